@@ -1,0 +1,1 @@
+"""The `tangleidx` command-line application (installed as the package ``tangleidx_cli``)."""
