@@ -1,0 +1,201 @@
+"""Distance and similarity between TangleLists, frames and symmetric variants of a frame.
+
+In: TangleTables (one query frame, many candidate frames). Out: frame distances D and
+normalised similarities s = 1 - D / (M1 + M2).
+
+* Element cost: an element is the vector ``gli * e_(type, twist)`` in R^12 (4 types x 3
+  twist letters); the cost of substituting one element by another is the L1 distance of
+  their vectors (``|g1 - g2|`` when type and twist agree, ``|g1| + |g2|`` when they do not),
+  and inserting or deleting an element costs ``|g|``, its distance to the zero vector.
+* TangleList distance: the edit distance with those costs (dynamic programming).
+* Frame distance D: the sum over the 100 path pairs. M is the sum of |g| over a frame's
+  elements; D <= M1 + M2 (delete everything, insert everything), so s lies in [0, 1], and
+  s = 1 when neither frame has a tangle.
+* Symmetries: ``swap`` exchanges the characters (path-pair table transposed, AA <-> BB);
+  ``mirror`` exchanges left and right (paths relabelled; GLI negated because a reflection
+  reverses linking, except on a path pair where exactly one path is walked backwards after
+  the relabelling, which negates it once more and exchanges AB <-> BA). The similarity is the best over the allowed variants of the query.
+
+Why D is a metric: the element costs are the L1 metric on vectors in R^12 with the empty
+element at 0; an edit distance whose costs come from a metric is itself a metric on
+sequences (non-negative, symmetric, zero only between equal sequences since no element has
+g = 0, and the triangle inequality holds by composing edit scripts). A sum of metrics over
+path pairs is a metric. The best over symmetries, min over the group {id, swap, mirror,
+both} acting by isometries, is a metric between orbits. s itself is not a metric: 1 - s
+is D normalised by the two frames' masses, which can break the triangle inequality.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import body
+from .tanglelist import AA, AB, BA, BB, TangleTable
+
+_SWAP_PAIR = (np.arange(body.N_PATH_PAIRS) % body.N_PATHS) * body.N_PATHS + np.arange(body.N_PATH_PAIRS) // body.N_PATHS
+_SWAP_KIND = np.array([AB, BA, BB, AA], dtype=np.uint8)
+_PA, _PB = np.divmod(np.arange(body.N_PATH_PAIRS), body.N_PATHS)
+_MIRROR_PAIR = body.MIRROR_PATH[_PA] * body.N_PATHS + body.MIRROR_PATH[_PB]
+_MIRROR_FLIPS_DIRECTION = body.MIRROR_REVERSED[_PA] ^ body.MIRROR_REVERSED[_PB]
+_FLIP_KIND = np.array([BA, AB, AA, BB], dtype=np.uint8)
+
+
+def _relabel(table: TangleTable, new_pair: np.ndarray, new_kind: np.ndarray, new_gli: np.ndarray) -> TangleTable:
+    frame = table.element_frame()
+    order = np.lexsort((np.arange(len(frame)), new_pair, frame))  # stable within a path pair
+    return TangleTable.from_elements(table.n_frames, frame[order], new_pair[order], new_kind[order],
+                                     table.twist[order], new_gli[order])
+
+
+def swapped(table: TangleTable) -> TangleTable:
+    """The same frames with characters A and B exchanged."""
+    return _relabel(table, _SWAP_PAIR[table.path_pair], _SWAP_KIND[table.kind], table.gli.copy())
+
+
+def mirrored(table: TangleTable) -> TangleTable:
+    """The same frames reflected left <-> right."""
+    pp = table.path_pair.astype(np.intp)
+    kind = np.where(_MIRROR_FLIPS_DIRECTION[pp], _FLIP_KIND[table.kind], table.kind).astype(np.uint8)
+    # A reflection negates every linking number; walking one path backwards negates it again.
+    sign = np.where(_MIRROR_FLIPS_DIRECTION[pp], 1.0, -1.0)
+    return _relabel(table, _MIRROR_PAIR[pp], kind, sign * table.gli)
+
+
+def query_variants(query: TangleTable, swap: bool = False, mirror: bool = False) -> list[TangleTable]:
+    """The query under each allowed symmetry: [q], [q, swap q], [q, mirror q] or all four."""
+    variants = [query]
+    if swap:
+        variants.append(swapped(query))
+    if mirror:
+        variants += [mirrored(v) for v in list(variants)]
+    return variants
+
+
+def _label(kind, twist):
+    return kind.astype(np.int64) * 3 + twist.astype(np.int64)
+
+
+def _edit_distances(q_label, q_gli, q_len, c_label, c_gli, c_len):
+    """Edit distances of G list pairs at once.
+
+    q_* and c_* are (G, Lq) and (G, Lc) padded arrays, *_len the true lengths. Returns (G,).
+    """
+    g, lq = q_gli.shape
+    lc = c_gli.shape[1]
+    qa, ca = np.abs(q_gli), np.abs(c_gli)
+    prev = np.concatenate([np.zeros((g, 1)), np.cumsum(ca, axis=1)], axis=1)   # row i = 0
+    rows = [prev]
+    for i in range(lq):
+        cur = np.empty((g, lc + 1))
+        cur[:, 0] = prev[:, 0] + qa[:, i]
+        same = q_label[:, i, None] == c_label
+        sub = np.where(same, np.abs(q_gli[:, i, None] - c_gli), qa[:, i, None] + ca)
+        for j in range(lc):
+            cur[:, j + 1] = np.minimum(np.minimum(prev[:, j + 1] + qa[:, i], cur[:, j] + ca[:, j]),
+                                       prev[:, j] + sub[:, j])
+        rows.append(cur)
+        prev = cur
+    table = np.stack(rows, axis=1)  # (G, Lq+1, Lc+1)
+    return table[np.arange(g), q_len, c_len]
+
+
+def _padded(group, label, gli, n_groups):
+    """Scatter elements (already sorted by group) into (n_groups, L) arrays."""
+    counts = np.bincount(group, minlength=n_groups)
+    width = max(int(counts.max(initial=0)), 1)
+    rank = np.arange(len(group)) - np.repeat(np.cumsum(counts) - counts, counts)
+    lab = np.full((n_groups, width), -1, dtype=np.int64)
+    val = np.zeros((n_groups, width))
+    lab[group, rank] = label
+    val[group, rank] = gli
+    return lab, val, counts
+
+
+def _plain_distances(query: TangleTable, table: TangleTable, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(D, M_candidate) of the single query frame against ``table`` frames ``rows``."""
+    q_pp = query.path_pair[: query.offsets[1]].astype(np.int64)
+    q_gli = query.gli[: query.offsets[1]]
+    q_label = _label(query.kind[: query.offsets[1]], query.twist[: query.offsets[1]])
+    m_q = np.abs(q_gli).sum()
+
+    starts, stops = table.offsets[rows], table.offsets[rows + 1]
+    counts = stops - starts
+    cand = np.repeat(np.arange(len(rows)), counts)
+    elem = np.repeat(starts, counts) + (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts))
+    c_gli_all = table.gli[elem]
+    m_c = np.bincount(cand, weights=np.abs(c_gli_all), minlength=len(rows))
+    distance = m_q + m_c
+    if len(q_pp) == 0:
+        return distance, m_c
+
+    # Path pairs where both frames have elements: replace (|q| + |c|) by their edit distance.
+    q_pairs = np.unique(q_pp)
+    c_pp = table.path_pair[elem].astype(np.int64)
+    shared = np.isin(c_pp, q_pairs)
+    if not shared.any():
+        return distance, m_c
+    key = cand[shared] * body.N_PATH_PAIRS + c_pp[shared]          # sorted: cand, then pp
+    groups, group = np.unique(key, return_inverse=True)
+    group_cand, group_pp = np.divmod(groups, body.N_PATH_PAIRS)
+    c_lab, c_val, c_len = _padded(group, _label(table.kind[elem[shared]], table.twist[elem[shared]]),
+                                  c_gli_all[shared], len(groups))
+    qi = np.searchsorted(q_pairs, q_pp)
+    ql, qv, qn = _padded(qi, q_label, q_gli, len(q_pairs))
+    slot = np.searchsorted(q_pairs, group_pp)
+    ed = _edit_distances(ql[slot], qv[slot], qn[slot], c_lab, c_val, c_len)
+    both = np.abs(qv[slot]).sum(axis=1) + np.abs(c_val).sum(axis=1)
+    np.subtract.at(distance, group_cand, both - ed)
+    return np.maximum(distance, 0.0), m_c
+
+
+def _rows(table: TangleTable, rows) -> np.ndarray:
+    return np.arange(table.n_frames) if rows is None else np.asarray(rows, dtype=np.int64).reshape(-1)
+
+
+def distances(query: TangleTable, table: TangleTable, rows=None) -> np.ndarray:
+    """Frame distance D from the single frame of ``query`` to frames ``rows`` of ``table``.
+
+    Returns
+    -------
+    ndarray (N,) float64
+        Sum over the 100 path pairs of the TangleList edit distance.
+    """
+    return _plain_distances(query, table, _rows(table, rows))[0]
+
+
+def similarity_from_distance(distance: np.ndarray, mass_query: float, mass_candidates: np.ndarray) -> np.ndarray:
+    """s = 1 - D / (M_q + M_c), and 1 where both masses are 0."""
+    total = mass_query + mass_candidates
+    return np.where(total > 0, 1.0 - distance / np.where(total > 0, total, 1.0), 1.0)
+
+
+def similarities(query: TangleTable, table: TangleTable, rows=None, swap: bool = False,
+                 mirror: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised similarity (best over the allowed symmetries) and the distance that gave it.
+
+    Returns
+    -------
+    (similarity, distance) : two (N,) float64 arrays, similarity in [0, 1].
+    """
+    rows = _rows(table, rows)
+    best_s = np.full(len(rows), -np.inf)
+    best_d = np.zeros(len(rows))
+    for variant in query_variants(query, swap, mirror):
+        d, m_c = _plain_distances(variant, table, rows)
+        s = similarity_from_distance(d, float(np.abs(variant.gli).sum()), m_c)
+        better = s > best_s
+        best_s[better], best_d[better] = s[better], d[better]
+    return best_s, best_d
+
+
+def tanglelist_distance(a: list[tuple[str, float, str]], b: list[tuple[str, float, str]]) -> float:
+    """Edit distance of two TangleLists given as ``[(type, gli, twist), ...]`` (for tests and docs)."""
+    n, m = len(a), len(b)
+    d = np.zeros((n + 1, m + 1))
+    d[1:, 0] = np.cumsum([abs(g) for _, g, _ in a])
+    d[0, 1:] = np.cumsum([abs(g) for _, g, _ in b])
+    for i, (ka, ga, ta) in enumerate(a, 1):
+        for j, (kb, gb, tb) in enumerate(b, 1):
+            sub = abs(ga - gb) if (ka, ta) == (kb, tb) else abs(ga) + abs(gb)
+            d[i, j] = min(d[i - 1, j] + abs(ga), d[i, j - 1] + abs(gb), d[i - 1, j - 1] + sub)
+    return float(d[n, m])

@@ -1,0 +1,306 @@
+"""Untangling a path pair's tangle into its TangleList (paper §3.4), and the TangleTable.
+
+In: the minimal subtangles of one path pair (from :mod:`tangleidx.subtangles`), with the
+lengths and joint positions along both strands. Out: the TangleList, a sequence of elements
+(type, GLI, twist); and :class:`TangleTable`, the TangleLists of many frames in ragged arrays.
+
+The procedure (the decisions where the paper's text stops are argued in docs/ALGORITHM.md):
+
+* The tangle T is the window rows r0..r1 x columns c0..c1 of the GLI matrix (at first the
+  whole matrix); G is the set of minimal subtangles inside the window. Strand a has ends
+  a-start (row r0) and a-end (row r1), strand b has b-start and b-end.
+* A pair of ends can be twisted to remove S from G when S is the closest subtangle to both
+  ends: S reaches furthest towards each of them (smallest i0 for a-start, largest i1 for
+  a-end, smallest j0 for b-start, largest j1 for b-end), so no other subtangle lies between
+  S and those ends (condition 1), and the closest subtangle from e1 and from e2 is the same
+  one (condition 2). The six pairs and their types: (a-start, b-start) and (a-end, b-end) are
+  AB, (a-start, b-end) and (a-end, b-start) are BA, (a-start, a-end) is AA (the two ends of a
+  close around a middle part of b), (b-start, b-end) is BB.
+* Among all valid (S, pair) the twist taken is the one with the least free strand between
+  the twisted ends and S (as fractions of each strand's length), then the one that releases
+  the least strand (free strand plus S's own extent), then the one whose two ends are
+  closest in space. Both are invariant to rigid motion, scale, reflection, exchanging the
+  characters and reversing a strand, so the TangleList transforms exactly under each.
+* The element (type, GLI of S, twist) is recorded; the twisted ends move past S (a corner
+  twist shortens both strands past S; AA/BB consume the wrapping strand); subtangles no longer
+  inside the window are gone. The first twist is H; the letter flips each time the pair of
+  twisted ends changes and repeats when the same pair is twisted again.
+* When subtangles remain but none can be twisted (a non-rational remainder, e.g. a pinwheel
+  of four), the one of largest |GLI| is recorded with twist N (type from its nearest pair of
+  ends), it and every subtangle overlapping it are removed, and the process goes on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from . import body
+
+KIND_NAMES: tuple[str, ...] = ("AB", "BA", "AA", "BB")
+TWIST_NAMES: tuple[str, ...] = ("H", "V", "N")
+AB, BA, AA, BB = 0, 1, 2, 3
+H, V, N = 0, 1, 2
+
+# The six pairs of ends: 0 (a-start, b-start), 1 (a-end, b-end), 2 (a-start, b-end),
+# 3 (a-end, b-start), 4 (a-start, a-end), 5 (b-start, b-end).
+PAIR_KIND = np.array([AB, AB, BA, BA, AA, BB], dtype=np.int64)
+MAX_SUBTANGLES = 1024
+MAX_ELEMENTS = 64
+
+
+@njit(cache=True, nogil=True)
+def _pair_key(pair, i0, i1, j0, j1, r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b):
+    """Sort key of twisting ``pair`` to remove block (i0..i1, j0..j1) from window (r0..r1, c0..c1).
+
+    (free strand between the twisted ends and the block, strand the twist releases (free
+    strand plus the block's own extent), distance between the two ends in space); lengths
+    as fractions of each strand's whole length.
+    """
+    len_a = cum_a[-1] if cum_a[-1] > 0 else 1.0
+    len_b = cum_b[-1] if cum_b[-1] > 0 else 1.0
+    free_as = (cum_a[i0] - cum_a[r0]) / len_a
+    free_ae = (cum_a[r1 + 1] - cum_a[i1 + 1]) / len_a
+    free_bs = (cum_b[j0] - cum_b[c0]) / len_b
+    free_be = (cum_b[c1 + 1] - cum_b[j1 + 1]) / len_b
+    span_a = (cum_a[i1 + 1] - cum_a[i0]) / len_a
+    span_b = (cum_b[j1 + 1] - cum_b[j0]) / len_b
+    if pair == 0:
+        cost = free_as + free_bs; used = span_a + span_b; p = joints_a[r0]; q = joints_b[c0]
+    elif pair == 1:
+        cost = free_ae + free_be; used = span_a + span_b; p = joints_a[r1 + 1]; q = joints_b[c1 + 1]
+    elif pair == 2:
+        cost = free_as + free_be; used = span_a + span_b; p = joints_a[r0]; q = joints_b[c1 + 1]
+    elif pair == 3:
+        cost = free_ae + free_bs; used = span_a + span_b; p = joints_a[r1 + 1]; q = joints_b[c0]
+    elif pair == 4:
+        cost = free_as + free_ae; used = span_a + span_a; p = joints_a[r0]; q = joints_a[r1 + 1]
+    else:
+        cost = free_bs + free_be; used = span_b + span_b; p = joints_b[c0]; q = joints_b[c1 + 1]
+    d = np.sqrt((p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2)
+    return cost, cost + used, d
+
+
+@njit(cache=True, nogil=True)
+def _less(x, y):
+    """Lexicographic x < y for 3-tuples of floats (spelled out: numba's tuple < is not)."""
+    if x[0] != y[0]:
+        return x[0] < y[0]
+    if x[1] != y[1]:
+        return x[1] < y[1]
+    return x[2] < y[2]
+
+
+@njit(cache=True, nogil=True)
+def untangle_kernel(subs, count, m, n, cum_a, cum_b, joints_a, joints_b, kinds, twists, glis):
+    """Untangle one tangle; see the module docstring.
+
+    ``subs[:count]`` are the minimal subtangles (i0, i1, j0, j1, gli); ``cum_a`` (m+1,) and
+    ``cum_b`` (n+1,) the cumulative segment lengths along the strands; ``joints_a`` (m+1, 3)
+    and ``joints_b`` (n+1, 3) the joints along them. Writes the elements into kinds, twists,
+    glis and returns how many (-1 if they do not fit).
+    """
+    alive = np.ones(count, dtype=np.bool_)
+    n_alive = count
+    r0, r1, c0, c1 = 0, m - 1, 0, n - 1
+    n_out = 0
+    last_pair = -1
+    letter = H
+    while n_alive > 0:
+        lo_i, hi_i, lo_j, hi_j = m, -1, n, -1
+        for s in range(count):
+            if alive[s]:
+                lo_i = min(lo_i, int(subs[s, 0])); hi_i = max(hi_i, int(subs[s, 1]))
+                lo_j = min(lo_j, int(subs[s, 2])); hi_j = max(hi_j, int(subs[s, 3]))
+        best_s, best_pair = -1, -1
+        best = (np.inf, np.inf, np.inf)
+        for s in range(count):
+            if not alive[s]:
+                continue
+            i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
+            at_as, at_ae, at_bs, at_be = i0 == lo_i, i1 == hi_i, j0 == lo_j, j1 == hi_j
+            for pair in range(6):
+                if pair == 0: ok = at_as and at_bs
+                elif pair == 1: ok = at_ae and at_be
+                elif pair == 2: ok = at_as and at_be
+                elif pair == 3: ok = at_ae and at_bs
+                elif pair == 4: ok = at_as and at_ae
+                else: ok = at_bs and at_be
+                if not ok:
+                    continue
+                key = _pair_key(pair, i0, i1, j0, j1, r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
+                if _less(key, best):
+                    best_s, best_pair, best = s, pair, key
+        if n_out >= kinds.shape[0]:
+            return -1
+        if best_s >= 0:
+            s = best_s
+            i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
+            if last_pair >= 0 and best_pair != last_pair:
+                letter = V if letter == H else H
+            last_pair = best_pair
+            kinds[n_out] = PAIR_KIND[best_pair]
+            twists[n_out] = letter
+            glis[n_out] = subs[s, 4]
+            n_out += 1
+            if best_pair == 0 or best_pair == 2 or best_pair == 4:
+                r0 = i1 + 1
+            if best_pair == 1 or best_pair == 3 or best_pair == 4:
+                r1 = i0 - 1
+            if best_pair == 0 or best_pair == 3 or best_pair == 5:
+                c0 = j1 + 1
+            if best_pair == 1 or best_pair == 2 or best_pair == 5:
+                c1 = j0 - 1
+            for t in range(count):
+                if alive[t] and (t == s or subs[t, 0] < r0 or subs[t, 1] > r1 or subs[t, 2] < c0 or subs[t, 3] > c1):
+                    alive[t] = False
+                    n_alive -= 1
+        else:
+            # Non-rational remainder: record the strongest subtangle, drop what overlaps it.
+            s = -1
+            for t in range(count):
+                if alive[t] and (s < 0 or abs(subs[t, 4]) > abs(subs[s, 4])):
+                    s = t
+            i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
+            best_pair, best = 0, (np.inf, np.inf, np.inf)
+            for pair in range(6):
+                key = _pair_key(pair, i0, i1, j0, j1, r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
+                if _less(key, best):
+                    best_pair, best = pair, key
+            kinds[n_out] = PAIR_KIND[best_pair]
+            twists[n_out] = N
+            glis[n_out] = subs[s, 4]
+            n_out += 1
+            for t in range(count):
+                if alive[t] and not (subs[t, 1] < i0 or subs[t, 0] > i1 or subs[t, 3] < j0 or subs[t, 2] > j1):
+                    alive[t] = False
+                    n_alive -= 1
+    return n_out
+
+
+def untangle(matrix: np.ndarray, threshold: float = 0.5, lengths_a=None, lengths_b=None,
+             joints_a=None, joints_b=None) -> list[tuple[str, float, str]]:
+    """The TangleList of one m x n GLI matrix, as ``[(type, gli, twist), ...]``.
+
+    ``lengths_a`` (m,) / ``lengths_b`` (n,) are the segment lengths along the strands and
+    ``joints_a`` (m+1, 3) / ``joints_b`` (n+1, 3) the joints along them; they only break ties
+    between twists (unit lengths and a straight line of joints when omitted).
+    """
+    from .subtangles import minimal_subtangles_kernel
+
+    matrix = np.ascontiguousarray(matrix, dtype=np.float64)
+    m, n = matrix.shape
+    la = np.ones(m) if lengths_a is None else np.asarray(lengths_a, dtype=np.float64)
+    lb = np.ones(n) if lengths_b is None else np.asarray(lengths_b, dtype=np.float64)
+    ja = np.c_[np.arange(m + 1.0), np.zeros((m + 1, 2))] if joints_a is None else np.asarray(joints_a, float)
+    jb = np.c_[np.arange(n + 1.0), np.ones((n + 1, 1)), np.zeros((n + 1, 1))] if joints_b is None else np.asarray(joints_b, float)
+    subs = np.zeros((MAX_SUBTANGLES, 5))
+    count = minimal_subtangles_kernel(matrix, m, n, threshold, subs)
+    kinds = np.zeros(MAX_ELEMENTS, np.int64); twists = np.zeros(MAX_ELEMENTS, np.int64); glis = np.zeros(MAX_ELEMENTS)
+    k = untangle_kernel(subs, count, m, n, np.r_[0.0, np.cumsum(la)], np.r_[0.0, np.cumsum(lb)],
+                        np.ascontiguousarray(ja), np.ascontiguousarray(jb), kinds, twists, glis)
+    return [(KIND_NAMES[kinds[e]], float(glis[e]), TWIST_NAMES[twists[e]]) for e in range(k)]
+
+
+@dataclass(frozen=True)
+class TangleTable:
+    """The TangleLists of F frames (100 path pairs each), in ragged arrays.
+
+    Attributes
+    ----------
+    offsets : int64 (F + 1,)
+        Frame f's elements are ``offsets[f]:offsets[f + 1]``, sorted by path pair, then in
+        TangleList order.
+    path_pair : uint8 (E,)
+        ``10 * path_a + path_b`` (names in ``body.PATH_PAIR_NAMES``).
+    kind : uint8 (E,)
+        0 AB, 1 BA, 2 AA, 3 BB (``KIND_NAMES``).
+    twist : uint8 (E,)
+        0 H, 1 V, 2 N = non-rational remainder (``TWIST_NAMES``).
+    gli : float64 (E,)
+        GLI of the untwisted subtangle (dimensionless).
+    mass : float32 (F, 100)
+        Sum of |gli| over each path pair's elements.
+    """
+
+    offsets: np.ndarray
+    path_pair: np.ndarray
+    kind: np.ndarray
+    twist: np.ndarray
+    gli: np.ndarray
+    mass: np.ndarray
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.offsets) - 1
+
+    @property
+    def n_elements(self) -> int:
+        return len(self.gli)
+
+    @staticmethod
+    def from_elements(n_frames: int, frame: np.ndarray, path_pair, kind, twist, gli) -> "TangleTable":
+        """Build a table from flat element arrays already sorted by (frame, path pair, order)."""
+        frame = np.asarray(frame, dtype=np.int64)
+        offsets = np.zeros(n_frames + 1, dtype=np.int64)
+        np.cumsum(np.bincount(frame, minlength=n_frames), out=offsets[1:])
+        path_pair = np.asarray(path_pair, dtype=np.uint8)
+        gli = np.asarray(gli, dtype=np.float64)
+        mass = np.zeros((n_frames, body.N_PATH_PAIRS), dtype=np.float64)
+        np.add.at(mass, (frame, path_pair.astype(np.intp)), np.abs(gli))
+        return TangleTable(offsets, path_pair, np.asarray(kind, dtype=np.uint8),
+                           np.asarray(twist, dtype=np.uint8), gli, mass.astype(np.float32))
+
+    @staticmethod
+    def empty(n_frames: int) -> "TangleTable":
+        z = np.zeros(0)
+        return TangleTable.from_elements(n_frames, z.astype(np.int64), z, z, z, z)
+
+    def element_frame(self) -> np.ndarray:
+        """Frame number of every element, shape (E,)."""
+        return np.repeat(np.arange(self.n_frames), np.diff(self.offsets))
+
+    def take(self, indices) -> "TangleTable":
+        """The frames ``indices`` (in that order) as a new table."""
+        indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+        counts = self.offsets[indices + 1] - self.offsets[indices]
+        starts = self.offsets[indices]
+        # Element index of each kept element: its frame's start plus its rank within the frame.
+        rank = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+        elem = np.repeat(starts, counts) + rank
+        offsets = np.zeros(len(indices) + 1, dtype=np.int64)
+        np.cumsum(counts, out=offsets[1:])
+        return TangleTable(offsets, self.path_pair[elem], self.kind[elem], self.twist[elem],
+                           self.gli[elem], self.mass[indices])
+
+    @staticmethod
+    def concatenate(tables) -> "TangleTable":
+        tables = list(tables)
+        if not tables:
+            return TangleTable.empty(0)
+        shift = np.cumsum([0] + [t.n_elements for t in tables[:-1]])
+        offsets = np.concatenate([[0]] + [t.offsets[1:] + s for t, s in zip(tables, shift)])
+        return TangleTable(
+            offsets.astype(np.int64),
+            np.concatenate([t.path_pair for t in tables]),
+            np.concatenate([t.kind for t in tables]),
+            np.concatenate([t.twist for t in tables]),
+            np.concatenate([t.gli for t in tables]),
+            np.concatenate([t.mass for t in tables]),
+        )
+
+    def frame_elements(self, f: int) -> list[tuple[str, str, float, str]]:
+        """Frame f's elements as ``(path pair name, type, gli, twist)``."""
+        sl = slice(self.offsets[f], self.offsets[f + 1])
+        return [(body.PATH_PAIR_NAMES[p], KIND_NAMES[k], float(g), TWIST_NAMES[t])
+                for p, k, g, t in zip(self.path_pair[sl], self.kind[sl], self.gli[sl], self.twist[sl])]
+
+    def equals(self, other: "TangleTable", atol: float = 0.0) -> bool:
+        """Same frames, same elements (GLI within ``atol``)."""
+        return (np.array_equal(self.offsets, other.offsets)
+                and np.array_equal(self.path_pair, other.path_pair)
+                and np.array_equal(self.kind, other.kind)
+                and np.array_equal(self.twist, other.twist)
+                and np.allclose(self.gli, other.gli, rtol=0, atol=atol))
