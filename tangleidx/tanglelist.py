@@ -18,8 +18,8 @@ The procedure (the decisions where the paper's text stops are argued in docs/ALG
   close around a middle part of b), (b-start, b-end) is BB.
 * Among all valid (S, pair) the twist taken is the one with the least free strand between
   the twisted ends and S (as fractions of each strand's length), then the one that releases
-  the least strand (free strand plus S's own extent), then the one whose two ends are
-  closest in space. Both are invariant to rigid motion, scale, reflection, exchanging the
+  the least strand (free strand plus S's own extent), then the strongest (largest |GLI|),
+  then the one whose two ends are closest in space. Both are invariant to rigid motion, scale, reflection, exchanging the
   characters and reversing a strand, so the TangleList transforms exactly under each.
 * The element (type, GLI of S, twist) is recorded; the twisted ends move past S (a corner
   twist shortens both strands past S; AA/BB consume the wrapping strand); subtangles no longer
@@ -52,12 +52,12 @@ MAX_ELEMENTS = 64
 
 
 @njit(cache=True, nogil=True)
-def _pair_key(pair, i0, i1, j0, j1, r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b):
+def _pair_key(pair, i0, i1, j0, j1, gli, r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b):
     """Sort key of twisting ``pair`` to remove block (i0..i1, j0..j1) from window (r0..r1, c0..c1).
 
     (free strand between the twisted ends and the block, strand the twist releases (free
-    strand plus the block's own extent), distance between the two ends in space); lengths
-    as fractions of each strand's whole length.
+    strand plus the block's own extent), -|GLI of the block|, distance between the two ends
+    in space); lengths as fractions of each strand's whole length.
     """
     len_a = cum_a[-1] if cum_a[-1] > 0 else 1.0
     len_b = cum_b[-1] if cum_b[-1] > 0 else 1.0
@@ -80,17 +80,16 @@ def _pair_key(pair, i0, i1, j0, j1, r0, r1, c0, c1, cum_a, cum_b, joints_a, join
     else:
         cost = free_bs + free_be; used = span_b + span_b; p = joints_b[c0]; q = joints_b[c1 + 1]
     d = np.sqrt((p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2)
-    return cost, cost + used, d
+    return cost, cost + used, -abs(gli), d
 
 
 @njit(cache=True, nogil=True)
 def _less(x, y):
-    """Lexicographic x < y for 3-tuples of floats (spelled out: numba's tuple < is not)."""
-    if x[0] != y[0]:
-        return x[0] < y[0]
-    if x[1] != y[1]:
-        return x[1] < y[1]
-    return x[2] < y[2]
+    """Lexicographic x < y for 4-tuples of floats (spelled out: numba's tuple < is not)."""
+    for k in range(4):
+        if x[k] != y[k]:
+            return x[k] < y[k]
+    return False
 
 
 @njit(cache=True, nogil=True)
@@ -115,7 +114,7 @@ def untangle_kernel(subs, count, m, n, cum_a, cum_b, joints_a, joints_b, kinds, 
                 lo_i = min(lo_i, int(subs[s, 0])); hi_i = max(hi_i, int(subs[s, 1]))
                 lo_j = min(lo_j, int(subs[s, 2])); hi_j = max(hi_j, int(subs[s, 3]))
         best_s, best_pair = -1, -1
-        best = (np.inf, np.inf, np.inf)
+        best = (np.inf, np.inf, np.inf, np.inf)
         for s in range(count):
             if not alive[s]:
                 continue
@@ -130,7 +129,7 @@ def untangle_kernel(subs, count, m, n, cum_a, cum_b, joints_a, joints_b, kinds, 
                 else: ok = at_bs and at_be
                 if not ok:
                     continue
-                key = _pair_key(pair, i0, i1, j0, j1, r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
+                key = _pair_key(pair, i0, i1, j0, j1, subs[s, 4], r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
                 if _less(key, best):
                     best_s, best_pair, best = s, pair, key
         if n_out >= kinds.shape[0]:
@@ -164,9 +163,9 @@ def untangle_kernel(subs, count, m, n, cum_a, cum_b, joints_a, joints_b, kinds, 
                 if alive[t] and (s < 0 or abs(subs[t, 4]) > abs(subs[s, 4])):
                     s = t
             i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
-            best_pair, best = 0, (np.inf, np.inf, np.inf)
+            best_pair, best = 0, (np.inf, np.inf, np.inf, np.inf)
             for pair in range(6):
-                key = _pair_key(pair, i0, i1, j0, j1, r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
+                key = _pair_key(pair, i0, i1, j0, j1, subs[s, 4], r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
                 if _less(key, best):
                     best_pair, best = pair, key
             kinds[n_out] = PAIR_KIND[best_pair]
