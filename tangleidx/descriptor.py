@@ -10,8 +10,14 @@ The work per batch of frames is numpy over frames and segment pairs:
 2. a bound per path pair: a block of the path-pair matrix sums to at most the larger of its
    positive and its negative entries, so a path pair whose positive and negative totals both
    stay within the threshold has no subtangle and is skipped (most are, in most frames);
-3. the survivors' m x n matrices are gathered with their path directions' signs and handed,
-   all at once, to one compiled loop that finds minimal subtangles and untangles them.
+3. the surviving path pairs of the whole batch go, all at once, to one compiled loop that
+   reads each one's m x n matrix out of the segment matrix (with its path directions' signs),
+   finds the minimal subtangles and untangles them.
+
+Steps 1-3 are compiled loops (numba) over frames and segment pairs: one formula per segment
+pair with no numpy temporaries is 5x faster than the numpy expression, and untangling is
+sequential and branchy. ``tangleidx.gli.segment_gli`` and ``subtangles.minimal_subtangles``
+are the numpy statements of the same computations, and the tests hold the two together.
 """
 
 from __future__ import annotations
@@ -26,76 +32,99 @@ from .tanglelist import (KIND_NAMES, MAX_ELEMENTS, MAX_SUBTANGLES, TWIST_NAMES, 
                          untangle_kernel)
 
 
-def _path_incidence() -> tuple[np.ndarray, np.ndarray]:
-    """(10, 21) matrices: 1 where a path walks a segment forwards / backwards."""
-    forward = np.zeros((body.N_PATHS, body.N_SEGMENTS))
-    backward = np.zeros((body.N_PATHS, body.N_SEGMENTS))
-    for p in range(body.N_PATHS):
-        for seg, sign in zip(body.PATH_SEGMENT[p, : body.PATH_LENGTH[p]], body.PATH_SIGN[p]):
-            (forward if sign > 0 else backward)[p, seg] = 1.0
-    return forward, backward
-
-
-_FORWARD, _BACKWARD = _path_incidence()
+@njit(cache=True, nogil=True)
+def _path_pair_bound_kernel(g, path_segment, path_sign, path_length, out):
+    """out[f, a, b] = max(positive total, negative total) of path pair (a, b)'s matrix in frame f."""
+    n_paths = path_length.shape[0]
+    n_seg = g.shape[2]
+    pos_a = np.zeros((n_paths, n_seg))   # per path a and B segment j: sum of positive sA_i * G_ij
+    neg_a = np.zeros((n_paths, n_seg))
+    for f in range(g.shape[0]):
+        pos_a[:] = 0.0
+        neg_a[:] = 0.0
+        for a in range(n_paths):
+            for k in range(path_length[a]):
+                i, si = path_segment[a, k], path_sign[a, k]
+                for j in range(n_seg):
+                    v = si * g[f, i, j]
+                    if v > 0:
+                        pos_a[a, j] += v
+                    else:
+                        neg_a[a, j] -= v
+        for a in range(n_paths):
+            for b in range(n_paths):
+                pos, neg = 0.0, 0.0
+                for k in range(path_length[b]):
+                    j = path_segment[b, k]
+                    if path_sign[b, k] > 0:
+                        pos += pos_a[a, j]; neg += neg_a[a, j]
+                    else:
+                        pos += neg_a[a, j]; neg += pos_a[a, j]
+                out[f, a, b] = max(pos, neg)
 
 
 def path_pair_bound(segment_gli_matrix: np.ndarray) -> np.ndarray:
-    """Upper bound on |sum| of any block of each path-pair matrix, shape (F, 10, 10)."""
-    pos = np.maximum(segment_gli_matrix, 0.0)
-    neg = np.maximum(-segment_gli_matrix, 0.0)
+    """Upper bound on |sum| of any block of each path-pair matrix, shape (F, 10, 10).
 
-    def walk(g, fa, fb):  # sum over path a (rows fa) x path b (rows fb) of g
-        return np.einsum("as,fst,bt->fab", fa, g, fb, optimize=True)
-
-    same = walk(pos, _FORWARD, _FORWARD) + walk(pos, _BACKWARD, _BACKWARD)
-    cross = walk(neg, _FORWARD, _BACKWARD) + walk(neg, _BACKWARD, _FORWARD)
-    positive_total = same + cross
-    negative_total = (walk(neg, _FORWARD, _FORWARD) + walk(neg, _BACKWARD, _BACKWARD)
-                      + walk(pos, _FORWARD, _BACKWARD) + walk(pos, _BACKWARD, _FORWARD))
-    return np.maximum(positive_total, negative_total)
+    A block sums to at most the larger of the sum of its positive entries and the sum of its
+    negative entries, and these only grow with the block; so the whole path-pair matrix's
+    positive and negative totals bound every block.
+    """
+    g = np.ascontiguousarray(segment_gli_matrix, dtype=np.float64)
+    out = np.empty((len(g), body.N_PATHS, body.N_PATHS))
+    _path_pair_bound_kernel(g, body.PATH_SEGMENT, body.PATH_SIGN, body.PATH_LENGTH, out)
+    return out
 
 
 # Not cached on disk: numba's cache of a caller does not notice edits to callees in other
 # modules, and this is the one caller that spans two (subtangles, tanglelist).
 @njit(cache=False, nogil=True)
-def _untangle_batch(matrices, rows, cols, cum_a, cum_b, joints_a, joints_b, threshold,
-                    counts, kinds, twists, glis):
+def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sign, path_joint,
+                    path_length, threshold, counts, kinds, twists, glis):
+    """Gather each candidate path pair's matrix and strands, find and untangle its subtangles."""
+    size = path_segment.shape[1]
+    matrix = np.zeros((size, size))
+    cum_a = np.zeros(size + 1)
+    cum_b = np.zeros(size + 1)
+    joints_a = np.zeros((size + 1, 3))
+    joints_b = np.zeros((size + 1, 3))
     subs = np.zeros((MAX_SUBTANGLES, 5))
-    for k in range(matrices.shape[0]):
-        m, n = rows[k], cols[k]
-        c = minimal_subtangles_kernel(matrices[k], m, n, threshold, subs)
+    for k in range(frame.shape[0]):
+        f, pa, pb = frame[k], path_a[k], path_b[k]
+        m, n = path_length[pa], path_length[pb]
+        for i in range(m):
+            for j in range(n):
+                matrix[i, j] = path_sign[pa, i] * path_sign[pb, j] * g[f, path_segment[pa, i], path_segment[pb, j]]
+        for joints, cum, pos, p, length in ((joints_a, cum_a, pos_a, pa, m), (joints_b, cum_b, pos_b, pb, n)):
+            for v in range(length + 1):
+                for c in range(3):
+                    joints[v, c] = pos[f, path_joint[p, v], c]
+            cum[0] = 0.0
+            for v in range(length):
+                d = 0.0
+                for c in range(3):
+                    d += (joints[v + 1, c] - joints[v, c]) ** 2
+                cum[v + 1] = cum[v] + np.sqrt(d)
+        c = minimal_subtangles_kernel(matrix, m, n, threshold, subs)
         if c < 0:
             counts[k] = -1
             continue
-        counts[k] = untangle_kernel(subs, c, m, n, cum_a[k, : m + 1], cum_b[k, : n + 1],
-                                    joints_a[k, : m + 1], joints_b[k, : n + 1],
-                                    kinds[k], twists[k], glis[k])
+        counts[k] = untangle_kernel(subs, c, m, n, cum_a[: m + 1], cum_b[: n + 1],
+                                    joints_a[: m + 1], joints_b[: n + 1], kinds[k], twists[k], glis[k])
 
 
 def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float):
     g = segment_matrix(pos_a, pos_b)
     frame, path_a, path_b = np.nonzero(path_pair_bound(g) > threshold)
-    seg_a = body.PATH_SEGMENT[path_a]                          # (K, L)
-    seg_b = body.PATH_SEGMENT[path_b]
-    sign = body.PATH_SIGN[path_a][:, :, None] * body.PATH_SIGN[path_b][:, None, :]
-    matrices = np.ascontiguousarray(g[frame[:, None, None], seg_a[:, :, None], seg_b[:, None, :]] * sign)
-    joints_a = np.ascontiguousarray(pos_a[frame[:, None], body.PATH_JOINT[path_a]])  # (K, L+1, 3)
-    joints_b = np.ascontiguousarray(pos_b[frame[:, None], body.PATH_JOINT[path_b]])
-
-    def cumulative_length(joints, path):
-        step = np.linalg.norm(np.diff(joints, axis=1), axis=2) * (body.PATH_SIGN[path] != 0)
-        return np.concatenate([np.zeros((len(path), 1)), np.cumsum(step, axis=1)], axis=1)
-
     k = len(frame)
     counts = np.zeros(k, dtype=np.int64)
     kinds = np.zeros((k, MAX_ELEMENTS), dtype=np.int64)
     twists = np.zeros((k, MAX_ELEMENTS), dtype=np.int64)
     glis = np.zeros((k, MAX_ELEMENTS))
-    _untangle_batch(matrices, body.PATH_LENGTH[path_a], body.PATH_LENGTH[path_b],
-                    cumulative_length(joints_a, path_a), cumulative_length(joints_b, path_b),
-                    joints_a, joints_b, float(threshold), counts, kinds, twists, glis)
+    _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, body.PATH_SEGMENT, body.PATH_SIGN,
+                    body.PATH_JOINT, body.PATH_LENGTH, float(threshold), counts, kinds, twists, glis)
     if (counts < 0).any():
-        raise RuntimeError("tangle too complex for the fixed element buffers (MAX_ELEMENTS)")
+        raise RuntimeError("tangle too complex for the fixed subtangle/element buffers")
     keep = np.arange(MAX_ELEMENTS)[None, :] < counts[:, None]
     return (np.repeat(frame, counts), np.repeat(path_a * body.N_PATHS + path_b, counts),
             kinds[keep], twists[keep], glis[keep])

@@ -4,22 +4,30 @@ In: 3-D end points of segments (any leading shape), or the canonical joint posit
 characters over F frames. Out: the GLI of every segment pair, and the (F, 21, 21) matrix of
 every segment of character A against every segment of character B.
 
-The GLI of two straight segments is computed in closed form as the signed solid angle of the
-quadrilateral their end points span, divided by 4*pi (Klenin & Langowski, Biopolymers 54,
-2000), the discretisation of Eq. 1 of the paper:
+The GLI of two straight segments is computed in closed form (Klenin & Langowski,
+Biopolymers 54, 2000), the discretisation of Eq. 1 of the paper:
 
     GLI(g1, g2) = 1/(4 pi) * integral integral (dg1 x dg2) . (g1 - g2) / |g1 - g2|^3
 
-For segments p0->p1 and q0->q1 let r_ij be the vector from end i of the first to end j of the
-second. The four unit normals of the faces of the tetrahedron (p0, p1, q0, q1) seen from the
-origin give the solid angle as a sum of four arcsines; its sign is that of
-(r_q x r_p) . r_00. Degenerate pairs (zero length, parallel, coplanar, touching) have a zero
-normal somewhere, and their GLI is 0, which is also the correct limit.
+For segments p0->p1 and q0->q1 the directions q(t) - p(s) sweep a spherical quadrilateral with
+corners r_ij = q_j - p_i; the GLI is its signed solid angle over 4 pi (Klenin & Langowski's
+solid-angle formulation). We evaluate the quadrilateral as two triangles (r00, r01, r11) and
+(r00, r11, r10), each with Van Oosterom & Strackee's formula
+tan(omega/2) = [a b c] / (|a||b||c| + (a.b)|c| + (a.c)|b| + (b.c)|a|): one atan2 per triangle,
+well conditioned where Klenin & Langowski's four arcsines lose digits near +-1.
+Degenerate pairs (zero length, parallel, coplanar, touching) have [a b c] = 0 and get 0,
+which is also the correct limit for all but exactly crossing segments, where the GLI jumps
+between +-1/2 and 0 is the mean of the two limits.
+
+``segment_gli`` is the numpy version for any leading shape; ``segment_matrix`` (all segments
+of A against all of B, frame by frame) runs the same formula compiled, as the hot loop of
+indexing.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from . import body
 from .errors import InputError
@@ -27,15 +35,16 @@ from .errors import InputError
 _INV_4PI = 1.0 / (4.0 * np.pi)
 
 
-def _cross(ax, ay, az, bx, by, bz):
-    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-
-
-def _unit(x, y, z):
-    n = np.sqrt(x * x + y * y + z * z)
-    # A zero normal means a degenerate face; its arcsine terms then vanish.
-    inv = np.divide(1.0, n, out=np.zeros_like(n), where=n > 1e-300)
-    return x * inv, y * inv, z * inv
+def _triangle_solid_angle(a, b, c):
+    """Signed solid angle of the spherical triangle with corners along a, b, c (tuples of xyz arrays)."""
+    la = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    lb = np.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    lc = np.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    det = (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+           + a[2] * (b[0] * c[1] - b[1] * c[0]))
+    den = (la * lb * lc + (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) * lc
+           + (a[0] * c[0] + a[1] * c[1] + a[2] * c[2]) * lb + (b[0] * c[0] + b[1] * c[1] + b[2] * c[2]) * la)
+    return np.where(det == 0.0, 0.0, 2.0 * np.arctan2(det, den))
 
 
 def segment_gli(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
@@ -49,29 +58,47 @@ def segment_gli(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) 
     Returns
     -------
     ndarray, shape (...)
-        The Gauss linking integral, in (-0.5, 0.5). Zero for degenerate pairs, never NaN.
+        The Gauss linking integral, in [-0.5, 0.5]. Zero for degenerate pairs, never NaN.
     """
-    p0, p1, q0, q1 = (np.asarray(a, dtype=np.float64) for a in (p0, p1, q0, q1))
-    # r_ij: from end i of segment p to end j of segment q.
-    r00 = [q0[..., k] - p0[..., k] for k in range(3)]
-    r01 = [q1[..., k] - p0[..., k] for k in range(3)]
-    r10 = [q0[..., k] - p1[..., k] for k in range(3)]
-    r11 = [q1[..., k] - p1[..., k] for k in range(3)]
-    n1 = _unit(*_cross(*r00, *r01))
-    n2 = _unit(*_cross(*r01, *r11))
-    n3 = _unit(*_cross(*r11, *r10))
-    n4 = _unit(*_cross(*r10, *r00))
+    p0, p1, q0, q1 = (np.asarray(x, dtype=np.float64) for x in (p0, p1, q0, q1))
+    r00 = tuple(q0[..., k] - p0[..., k] for k in range(3))
+    r01 = tuple(q1[..., k] - p0[..., k] for k in range(3))
+    r11 = tuple(q1[..., k] - p1[..., k] for k in range(3))
+    r10 = tuple(q0[..., k] - p1[..., k] for k in range(3))
+    omega = _triangle_solid_angle(r00, r01, r11) + _triangle_solid_angle(r00, r11, r10)
+    return -omega * _INV_4PI
 
-    def asin_dot(a, b):
-        return np.arcsin(np.clip(a[0] * b[0] + a[1] * b[1] + a[2] * b[2], -1.0, 1.0))
 
-    omega = asin_dot(n1, n2) + asin_dot(n2, n3) + asin_dot(n3, n4) + asin_dot(n4, n1)
-    # Orientation: sign of (dq x dp) . r00 with dp = p1 - p0, dq = q1 - q0.
-    dp = [p1[..., k] - p0[..., k] for k in range(3)]
-    dq = [q1[..., k] - q0[..., k] for k in range(3)]
-    c = _cross(*dq, *dp)
-    triple = c[0] * r00[0] + c[1] * r00[1] + c[2] * r00[2]
-    return np.sign(triple) * omega * _INV_4PI
+@njit(cache=True, nogil=True, inline="always")
+def _triangle_kernel(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc):
+    det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
+    if det == 0.0:
+        return 0.0
+    den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (ax * cx + ay * cy + az * cz) * lb \
+        + (bx * cx + by * cy + bz * cz) * la
+    return 2.0 * np.arctan2(det, den)
+
+
+@njit(cache=True, nogil=True)
+def _segment_matrix_kernel(pos_a, pos_b, start, end, out):
+    for f in range(pos_a.shape[0]):
+        for i in range(start.shape[0]):
+            p0x, p0y, p0z = pos_a[f, start[i], 0], pos_a[f, start[i], 1], pos_a[f, start[i], 2]
+            p1x, p1y, p1z = pos_a[f, end[i], 0], pos_a[f, end[i], 1], pos_a[f, end[i], 2]
+            for j in range(start.shape[0]):
+                q0x, q0y, q0z = pos_b[f, start[j], 0], pos_b[f, start[j], 1], pos_b[f, start[j], 2]
+                q1x, q1y, q1z = pos_b[f, end[j], 0], pos_b[f, end[j], 1], pos_b[f, end[j], 2]
+                ax, ay, az = q0x - p0x, q0y - p0y, q0z - p0z        # r00
+                bx, by, bz = q1x - p0x, q1y - p0y, q1z - p0z        # r01
+                cx, cy, cz = q1x - p1x, q1y - p1y, q1z - p1z        # r11
+                dx, dy, dz = q0x - p1x, q0y - p1y, q0z - p1z        # r10
+                la = np.sqrt(ax * ax + ay * ay + az * az)
+                lb = np.sqrt(bx * bx + by * by + bz * bz)
+                lc = np.sqrt(cx * cx + cy * cy + cz * cz)
+                ld = np.sqrt(dx * dx + dy * dy + dz * dz)
+                omega = (_triangle_kernel(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc)
+                         + _triangle_kernel(ax, ay, az, cx, cy, cz, dx, dy, dz, la, lc, ld))
+                out[f, i, j] = -omega * _INV_4PI
 
 
 def validate_positions(positions: np.ndarray, name: str = "positions") -> np.ndarray:
@@ -99,11 +126,11 @@ def segment_matrix(positions_a: np.ndarray, positions_b: np.ndarray) -> np.ndarr
         ``G[f, i, j]`` is the GLI of segment i of A (body.SEGMENTS, oriented parent -> child)
         and segment j of B in frame f.
     """
-    a0 = positions_a[:, body.SEGMENT_START, None, :]
-    a1 = positions_a[:, body.SEGMENT_END, None, :]
-    b0 = positions_b[:, None, body.SEGMENT_START, :]
-    b1 = positions_b[:, None, body.SEGMENT_END, :]
-    return segment_gli(a0, a1, b0, b1)
+    pos_a = np.ascontiguousarray(positions_a, dtype=np.float64)
+    pos_b = np.ascontiguousarray(positions_b, dtype=np.float64)
+    out = np.empty((len(pos_a), body.N_SEGMENTS, body.N_SEGMENTS))
+    _segment_matrix_kernel(pos_a, pos_b, body.SEGMENT_START, body.SEGMENT_END, out)
+    return out
 
 
 def path_pair_matrices(segment_gli_matrix: np.ndarray) -> np.ndarray:

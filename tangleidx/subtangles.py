@@ -5,11 +5,11 @@ and the threshold (0.5). Out: every *minimal subtangle*, a contiguous sub-matrix
 rows i0..i1 x columns j0..j1 whose sum exceeds the threshold in magnitude and that contains
 no smaller such sub-matrix, with its GLI (the sum).
 
-The sum of every block comes from one 2-D prefix sum (four look-ups a block). Minimality
-uses one containment table: ``C(R)`` is true when block R contains a qualifying block, and
-``C(R) = Q(R) or C`` of R's four one-step shrinks (drop the first/last row/column), because
-every proper sub-block of R lies inside one of those shrinks. R is minimal when it qualifies
-and none of its shrinks contains a qualifying block.
+The sum of every block comes from one 2-D prefix sum (four look-ups a block). In the numpy
+version, minimality uses one containment table: ``C(R)`` is true when block R contains a
+qualifying block, computed for all blocks by four cumulative ORs (one per bound); R is
+minimal when it qualifies and none of its four one-step shrinks (drop the first/last
+row/column) contains a qualifying block, since every proper sub-block lies in one of them.
 
 ``minimal_subtangles`` is the readable numpy version (all blocks at once, used in tests and
 docs); ``minimal_subtangles_kernel`` is the compiled version the batch pipeline calls, with
@@ -83,8 +83,15 @@ def minimal_subtangles(matrix: np.ndarray, threshold: float = DEFAULT_THRESHOLD)
 def minimal_subtangles_kernel(matrix, m, n, threshold, out):
     """Compiled twin of :func:`minimal_subtangles` on the top-left (m, n) block of ``matrix``.
 
-    Writes rows (i0, i1, j0, j1, gli) into ``out`` (capacity rows) in (i0, i1, j0, j1) order
-    and returns how many; -1 if ``out`` is too small.
+    Writes rows (i0, i1, j0, j1, gli) into ``out`` in (i0, i1, j0, j1) order and returns how
+    many; -1 if ``out`` has too few rows.
+
+    Blocks are visited with i0 and j0 descending and i1, j1 ascending, so every proper
+    sub-block of a block comes before it. A qualifying block is minimal exactly when it
+    contains no minimal block found so far. For the current corner (i0, j0), ``stair[i1]`` is
+    the smallest j1 of a found minimal block inside rows i0..i1 and columns from j0: every
+    block (i0, i1, j0, j1 >= stair[i1]) contains one, so the scan over j1 stops there. Blocks
+    whose sum of |entries| is within the threshold cannot qualify and skip the exact sum.
     """
     prefix = np.zeros((m + 1, n + 1))
     absprefix = np.zeros((m + 1, n + 1))
@@ -93,39 +100,23 @@ def minimal_subtangles_kernel(matrix, m, n, threshold, out):
             v = matrix[i, j]
             prefix[i + 1, j + 1] = v + prefix[i, j + 1] + prefix[i + 1, j] - prefix[i, j]
             absprefix[i + 1, j + 1] = abs(v) + absprefix[i, j + 1] + absprefix[i + 1, j] - absprefix[i, j]
-    # contains[i0, h, j0, w]: block rows i0..i0+h, cols j0..j0+w contains a qualifying block.
-    contains = np.zeros((m, m, n, n), dtype=np.bool_)
-    qualifies = np.zeros((m, m, n, n), dtype=np.bool_)
-    for h in range(m):
-        for w in range(n):
-            for i0 in range(m - h):
-                i1 = i0 + h + 1
-                for j0 in range(n - w):
-                    j1 = j0 + w + 1
-                    q = False
-                    # |sum| <= sum of |entries|: skip the exact sum when the bound fails.
-                    if absprefix[i1, j1] - absprefix[i0, j1] - absprefix[i1, j0] + absprefix[i0, j0] > threshold:
-                        s = prefix[i1, j1] - prefix[i0, j1] - prefix[i1, j0] + prefix[i0, j0]
-                        q = abs(s) > threshold
-                    qualifies[i0, h, j0, w] = q
-                    c = q
-                    if not c and h > 0:
-                        c = contains[i0 + 1, h - 1, j0, w] or contains[i0, h - 1, j0, w]
-                    if not c and w > 0:
-                        c = contains[i0, h, j0 + 1, w - 1] or contains[i0, h, j0, w - 1]
-                    contains[i0, h, j0, w] = c
+    # best[i0, j0, i1]: smallest j1 of a minimal block with rows in i0..i1 and first column >= j0.
+    best = np.full((m + 1, n + 1, m), n, dtype=np.int64)
+    stair = np.empty(m, dtype=np.int64)
     count = 0
-    for i0 in range(m):
-        for i1 in range(i0, m):
-            h = i1 - i0
-            for j0 in range(n):
-                for j1 in range(j0, n):
-                    w = j1 - j0
-                    if not qualifies[i0, h, j0, w]:
+    for i0 in range(m - 1, -1, -1):
+        for j0 in range(n - 1, -1, -1):
+            for i1 in range(m):
+                stair[i1] = min(best[i0 + 1, j0, i1], best[i0, j0 + 1, i1])
+            for i1 in range(i0, m):
+                if absprefix[i1 + 1, n] - absprefix[i0, n] <= threshold:
+                    continue
+                for j1 in range(j0, stair[i1]):
+                    mass = absprefix[i1 + 1, j1 + 1] - absprefix[i0, j1 + 1] - absprefix[i1 + 1, j0] + absprefix[i0, j0]
+                    if mass <= threshold:
                         continue
-                    if h > 0 and (contains[i0 + 1, h - 1, j0, w] or contains[i0, h - 1, j0, w]):
-                        continue
-                    if w > 0 and (contains[i0, h, j0 + 1, w - 1] or contains[i0, h, j0, w - 1]):
+                    s = prefix[i1 + 1, j1 + 1] - prefix[i0, j1 + 1] - prefix[i1 + 1, j0] + prefix[i0, j0]
+                    if abs(s) <= threshold:
                         continue
                     if count >= out.shape[0]:
                         return -1
@@ -133,6 +124,18 @@ def minimal_subtangles_kernel(matrix, m, n, threshold, out):
                     out[count, 1] = i1
                     out[count, 2] = j0
                     out[count, 3] = j1
-                    out[count, 4] = prefix[i1 + 1, j1 + 1] - prefix[i0, j1 + 1] - prefix[i1 + 1, j0] + prefix[i0, j0]
+                    out[count, 4] = s
                     count += 1
+                    for later in range(i1, m):
+                        stair[later] = min(stair[later], j1)
+                    break
+            for i1 in range(m):
+                best[i0, j0, i1] = stair[i1]
+    # Insertion sort into (i0, i1, j0, j1) order: the order the untangling scans them in.
+    for a in range(1, count):
+        b = a
+        while b > 0 and (out[b - 1, 0], out[b - 1, 1], out[b - 1, 2], out[b - 1, 3]) > (out[b, 0], out[b, 1], out[b, 2], out[b, 3]):
+            for c in range(5):
+                out[b - 1, c], out[b, c] = out[b, c], out[b - 1, c]
+            b -= 1
     return count

@@ -164,3 +164,12 @@ def test_path_pair_matrix_signs_follow_path_directions():
     jb = pos_b[1, body.PATH_JOINT[pb, : body.PATH_LENGTH[pb] + 1]]
     direct = segment_gli(ja[:-1, None], ja[1:, None], jb[None, :-1], jb[None, 1:]).sum()
     assert abs(m[1, pa, pb].sum() - direct) < 1e-12
+
+
+def test_compiled_segment_matrix_equals_numpy_formula():
+    rng = np.random.default_rng(11)
+    pos_a, pos_b = rng.normal(size=(2, 50, body.N_JOINTS, 3))
+    direct = segment_gli(pos_a[:, body.SEGMENT_START, None], pos_a[:, body.SEGMENT_END, None],
+                         pos_b[:, None, body.SEGMENT_START], pos_b[:, None, body.SEGMENT_END])
+    # Same formula, same operation order but for numpy's vectorised sqrt/atan2: a few ulps.
+    assert np.abs(segment_matrix(pos_a, pos_b) - direct).max() < 1e-14

@@ -1,0 +1,38 @@
+# tangleidx: `make demo` builds the sample index and queries it; `make test` runs the tests.
+# Both create ./.venv and install the project into it on first use.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+INDEX := out/sample.h5
+
+.PHONY: install demo test samples bench bench-quick clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e ".[test]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/tangleidx build sample_bvh -o $(INDEX)
+	$(BIN)/tangleidx info $(INDEX)
+	$(BIN)/tangleidx query $(INDEX) headlock:40 -k 8 --swap
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+samples: $(STAMP)
+	$(BIN)/python -m tangleidx.samples sample_bvh
+
+bench-quick: $(STAMP)
+	$(BIN)/python benchmarks/run.py --quick
+
+bench: $(STAMP)
+	$(BIN)/python -m pip install -q -e ".[test,bench]"
+	$(BIN)/python benchmarks/run.py
+
+clean:
+	rm -rf $(VENV) out .pytest_cache .hypothesis
