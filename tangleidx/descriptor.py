@@ -27,9 +27,9 @@ from numba import njit
 
 from . import body
 from .gli import segment_matrix, validate_positions
-from .subtangles import DEFAULT_THRESHOLD, minimal_subtangles_kernel
+from .subtangles import DEFAULT_THRESHOLD, minimal_subtangles_into, new_workspace
 from .tanglelist import (KIND_NAMES, MAX_ELEMENTS, MAX_SUBTANGLES, TWIST_NAMES, TangleTable,
-                         untangle_kernel)
+                         merge_into_regions, untangle_kernel)
 
 
 @njit(cache=True, nogil=True)
@@ -89,6 +89,7 @@ def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_s
     joints_a = np.zeros((size + 1, 3))
     joints_b = np.zeros((size + 1, 3))
     subs = np.zeros((MAX_SUBTANGLES, 5))
+    workspace = new_workspace(size, size)
     for k in range(frame.shape[0]):
         f, pa, pb = frame[k], path_a[k], path_b[k]
         m, n = path_length[pa], path_length[pb]
@@ -105,11 +106,12 @@ def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_s
                 for c in range(3):
                     d += (joints[v + 1, c] - joints[v, c]) ** 2
                 cum[v + 1] = cum[v] + np.sqrt(d)
-        c = minimal_subtangles_kernel(matrix, m, n, threshold, subs)
+        c = minimal_subtangles_into(matrix, m, n, threshold, subs, workspace)
         if c < 0:
             counts[k] = -1
             continue
-        counts[k] = untangle_kernel(subs, c, m, n, cum_a[: m + 1], cum_b[: n + 1],
+        c = merge_into_regions(subs, c, matrix, threshold)
+        counts[k] = untangle_kernel(subs, c, matrix, m, n, cum_a[: m + 1], cum_b[: n + 1],
                                     joints_a[: m + 1], joints_b[: n + 1], kinds[k], twists[k], glis[k])
 
 

@@ -145,7 +145,9 @@ def _plain_distances(query: TangleTable, table: TangleTable, rows: np.ndarray) -
     ed = _edit_distances(ql[slot], qv[slot], qn[slot], c_lab, c_val, c_len)
     both = np.abs(qv[slot]).sum(axis=1) + np.abs(c_val).sum(axis=1)
     np.subtract.at(distance, group_cand, both - ed)
-    return np.maximum(distance, 0.0), m_c
+    # D was built as a difference of sums: snap rounding residue (identical lists) to 0.
+    distance[distance <= 1e-12 * (m_q + m_c)] = 0.0
+    return distance, m_c
 
 
 def _rows(table: TangleTable, rows) -> np.ndarray:

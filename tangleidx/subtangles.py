@@ -93,16 +93,39 @@ def minimal_subtangles_kernel(matrix, m, n, threshold, out):
     block (i0, i1, j0, j1 >= stair[i1]) contains one, so the scan over j1 stops there. Blocks
     whose sum of |entries| is within the threshold cannot qualify and skip the exact sum.
     """
-    prefix = np.zeros((m + 1, n + 1))
-    absprefix = np.zeros((m + 1, n + 1))
+    size_m, size_n = matrix.shape
+    return minimal_subtangles_into(matrix, m, n, threshold, out, new_workspace(size_m, size_n))
+
+
+@njit(cache=True, nogil=True)
+def new_workspace(size_m, size_n):
+    """Scratch arrays for :func:`minimal_subtangles_into` on matrices up to size_m x size_n."""
+    return (np.zeros((size_m + 1, size_n + 1)), np.zeros((size_m + 1, size_n + 1)),
+            np.zeros((size_m + 1, size_n + 1, size_m), dtype=np.int64), np.zeros(size_m, dtype=np.int64))
+
+
+@njit(cache=True, nogil=True)
+def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
+    """:func:`minimal_subtangles_kernel` with caller-owned scratch arrays (no allocation)."""
+    prefix, absprefix, best, stair = workspace
+    for i in range(m + 1):
+        prefix[i, 0] = 0.0
+        absprefix[i, 0] = 0.0
+    for j in range(n + 1):
+        prefix[0, j] = 0.0
+        absprefix[0, j] = 0.0
     for i in range(m):
         for j in range(n):
             v = matrix[i, j]
             prefix[i + 1, j + 1] = v + prefix[i, j + 1] + prefix[i + 1, j] - prefix[i, j]
             absprefix[i + 1, j + 1] = abs(v) + absprefix[i, j + 1] + absprefix[i + 1, j] - absprefix[i, j]
-    # best[i0, j0, i1]: smallest j1 of a minimal block with rows in i0..i1 and first column >= j0.
-    best = np.full((m + 1, n + 1, m), n, dtype=np.int64)
-    stair = np.empty(m, dtype=np.int64)
+    # best[i0, j0, i1]: smallest j1 of a minimal block with rows in i0..i1 and first column >= j0
+    # (n: none). Only the borders need setting; every inner entry is written before it is read.
+    for i1 in range(m):
+        for j0 in range(n + 1):
+            best[m, j0, i1] = n
+        for i0 in range(m + 1):
+            best[i0, n, i1] = n
     count = 0
     for i0 in range(m - 1, -1, -1):
         for j0 in range(n - 1, -1, -1):

@@ -1,13 +1,16 @@
 """Untangling a path pair's tangle into its TangleList (paper §3.4), and the TangleTable.
 
-In: the minimal subtangles of one path pair (from :mod:`tangleidx.subtangles`), with the
-lengths and joint positions along both strands. Out: the TangleList, a sequence of elements
+In: the minimal subtangles of one path pair (from :mod:`tangleidx.subtangles`) and its GLI
+matrix, with the lengths and joint positions along both strands. Out: the TangleList, a sequence of elements
 (type, GLI, twist); and :class:`TangleTable`, the TangleLists of many frames in ragged arrays.
 
 The procedure (the decisions where the paper's text stops are argued in docs/ALGORITHM.md):
 
+* Overlapping minimal subtangles are successive twists of the same two sub-strands (a tight
+  twist or a loop gives a band of them, each just over 0.5): they are merged into one *twist
+  region*, their bounding box: one continued-fraction term, whose GLI counts its half-twists.
 * The tangle T is the window rows r0..r1 x columns c0..c1 of the GLI matrix (at first the
-  whole matrix); G is the set of minimal subtangles inside the window. Strand a has ends
+  whole matrix); G is the set of twist regions inside the window. Strand a has ends
   a-start (row r0) and a-end (row r1), strand b has b-start and b-end.
 * A pair of ends can be twisted to remove S from G when S is the closest subtangle to both
   ends: S reaches furthest towards each of them (smallest i0 for a-start, largest i1 for
@@ -17,17 +20,25 @@ The procedure (the decisions where the paper's text stops are argued in docs/ALG
   AB, (a-start, b-end) and (a-end, b-start) are BA, (a-start, a-end) is AA (the two ends of a
   close around a middle part of b), (b-start, b-end) is BB.
 * Among all valid (S, pair) the twist taken is the one with the least free strand between
-  the twisted ends and S (as fractions of each strand's length), then the one that releases
-  the least strand (free strand plus S's own extent), then the strongest (largest |GLI|),
-  then the one whose two ends are closest in space. Both are invariant to rigid motion, scale, reflection, exchanging the
-  characters and reversing a strand, so the TangleList transforms exactly under each.
-* The element (type, GLI of S, twist) is recorded; the twisted ends move past S (a corner
-  twist shortens both strands past S; AA/BB consume the wrapping strand); subtangles no longer
+  the two twisted ends and where S's linking begins (the point along each strand where 10 %
+  of S's |GLI| mass is reached, so the measure moves continuously with the posture), as
+  fractions of each strand's length; then the strongest (largest |GLI|); then the one whose
+  two ends are closest in space. All are invariant to rigid motion, scale and reflection and
+  follow exchanging the characters or reversing a strand, so the TangleList transforms
+  exactly under each.
+* The element (type, GLI, twist) is recorded, where the GLI is what the twist releases: the
+  window's GLI before the twist minus after it (so the elements of a TangleList add up to
+  the path pair's GLI, less what is left untangled, and move continuously with the
+  posture); the twisted ends move past S (a corner
+  twist shortens both strands past S; AA/BB consume the wrapping strand); regions no longer
   inside the window are gone. The first twist is H; the letter flips each time the pair of
-  twisted ends changes and repeats when the same pair is twisted again.
-* When subtangles remain but none can be twisted (a non-rational remainder, e.g. a pinwheel
-  of four), the one of largest |GLI| is recorded with twist N (type from its nearest pair of
-  ends), it and every subtangle overlapping it are removed, and the process goes on.
+  twisted ends changes and repeats when the same pair is twisted again, where twisting the
+  two starts and twisting the two ends count as the same pair (a horizontal twist may be
+  applied at either side of a rational tangle, the flype), and likewise for the two BA
+  pairs: the letter flips exactly when the type changes.
+* When regions remain but none can be twisted (a non-rational remainder, e.g. a pinwheel of
+  four), the one of largest |GLI| is recorded with twist N (type from its nearest pair of
+  ends), it is removed, and the process goes on.
 """
 
 from __future__ import annotations
@@ -49,58 +60,166 @@ H, V, N = 0, 1, 2
 PAIR_KIND = np.array([AB, AB, BA, BA, AA, BB], dtype=np.int64)
 MAX_SUBTANGLES = 1024
 MAX_ELEMENTS = 64
+# A region's GLI 'begins' where this share of its |GLI| mass along a strand is reached.
+EXTENT_SHARE = 0.1
 
 
 @njit(cache=True, nogil=True)
-def _pair_key(pair, i0, i1, j0, j1, gli, r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b):
-    """Sort key of twisting ``pair`` to remove block (i0..i1, j0..j1) from window (r0..r1, c0..c1).
+def _quantile_position(weights, cum, lo, hi, share):
+    """Where along the strand (cum's unit) rows lo..hi have accumulated ``share`` of their weight.
 
-    (free strand between the twisted ends and the block, strand the twist releases (free
-    strand plus the block's own extent), -|GLI of the block|, distance between the two ends
-    in space); lengths as fractions of each strand's whole length.
+    Each segment's weight is spread evenly along it, so the answer moves continuously with
+    the weights.
+    """
+    total = 0.0
+    for i in range(lo, hi + 1):
+        total += weights[i]
+    if total <= 0.0:
+        return cum[lo] if share < 0.5 else cum[hi + 1]
+    target = share * total
+    acc = 0.0
+    for i in range(lo, hi + 1):
+        w = weights[i]
+        if w > 0.0 and acc + w >= target:
+            return cum[i] + (target - acc) / w * (cum[i + 1] - cum[i])
+        acc += w
+    return cum[hi + 1]
+
+
+@njit(cache=True, nogil=True)
+def region_extents(subs, count, matrix, cum_a, cum_b):
+    """(count, 4): where each region's |GLI| begins and ends along strand a and strand b.
+
+    Columns: position on a where 10 % of the region's row mass is reached, where 90 % is,
+    and the same two on b (absolute lengths along the strands).
+    """
+    out = np.zeros((count, 4))
+    rows = np.zeros(matrix.shape[0])
+    cols = np.zeros(matrix.shape[1])
+    for s in range(count):
+        i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
+        rows[:] = 0.0
+        cols[:] = 0.0
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                v = abs(matrix[i, j])
+                rows[i] += v
+                cols[j] += v
+        out[s, 0] = _quantile_position(rows, cum_a, i0, i1, EXTENT_SHARE)
+        out[s, 1] = _quantile_position(rows, cum_a, i0, i1, 1.0 - EXTENT_SHARE)
+        out[s, 2] = _quantile_position(cols, cum_b, j0, j1, EXTENT_SHARE)
+        out[s, 3] = _quantile_position(cols, cum_b, j0, j1, 1.0 - EXTENT_SHARE)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _pair_key(pair, extent, gli, r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b):
+    """Sort key of twisting ``pair`` of ends to remove a region from window (r0..r1, c0..c1).
+
+    (free strand between the two ends and where the region's GLI begins, as fractions of
+    each strand's length; -|GLI|; distance between the two ends in space).
     """
     len_a = cum_a[-1] if cum_a[-1] > 0 else 1.0
     len_b = cum_b[-1] if cum_b[-1] > 0 else 1.0
-    free_as = (cum_a[i0] - cum_a[r0]) / len_a
-    free_ae = (cum_a[r1 + 1] - cum_a[i1 + 1]) / len_a
-    free_bs = (cum_b[j0] - cum_b[c0]) / len_b
-    free_be = (cum_b[c1 + 1] - cum_b[j1 + 1]) / len_b
-    span_a = (cum_a[i1 + 1] - cum_a[i0]) / len_a
-    span_b = (cum_b[j1 + 1] - cum_b[j0]) / len_b
+    free_as = (extent[0] - cum_a[r0]) / len_a
+    free_ae = (cum_a[r1 + 1] - extent[1]) / len_a
+    free_bs = (extent[2] - cum_b[c0]) / len_b
+    free_be = (cum_b[c1 + 1] - extent[3]) / len_b
     if pair == 0:
-        cost = free_as + free_bs; used = span_a + span_b; p = joints_a[r0]; q = joints_b[c0]
+        cost = free_as + free_bs; p = joints_a[r0]; q = joints_b[c0]
     elif pair == 1:
-        cost = free_ae + free_be; used = span_a + span_b; p = joints_a[r1 + 1]; q = joints_b[c1 + 1]
+        cost = free_ae + free_be; p = joints_a[r1 + 1]; q = joints_b[c1 + 1]
     elif pair == 2:
-        cost = free_as + free_be; used = span_a + span_b; p = joints_a[r0]; q = joints_b[c1 + 1]
+        cost = free_as + free_be; p = joints_a[r0]; q = joints_b[c1 + 1]
     elif pair == 3:
-        cost = free_ae + free_bs; used = span_a + span_b; p = joints_a[r1 + 1]; q = joints_b[c0]
+        cost = free_ae + free_bs; p = joints_a[r1 + 1]; q = joints_b[c0]
     elif pair == 4:
-        cost = free_as + free_ae; used = span_a + span_a; p = joints_a[r0]; q = joints_a[r1 + 1]
+        cost = free_as + free_ae; p = joints_a[r0]; q = joints_a[r1 + 1]
     else:
-        cost = free_bs + free_be; used = span_b + span_b; p = joints_b[c0]; q = joints_b[c1 + 1]
+        cost = free_bs + free_be; p = joints_b[c0]; q = joints_b[c1 + 1]
     d = np.sqrt((p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2)
-    return cost, cost + used, -abs(gli), d
+    return cost, -abs(gli), d
 
 
 @njit(cache=True, nogil=True)
 def _less(x, y):
-    """Lexicographic x < y for 4-tuples of floats (spelled out: numba's tuple < is not)."""
-    for k in range(4):
-        if x[k] != y[k]:
-            return x[k] < y[k]
-    return False
+    """Lexicographic x < y for the 3-tuple keys (spelled out: numba's tuple < is not).
+
+    The first two components count as equal within 1e-9: they are sums of lengths computed
+    in different orders for mirror-image configurations, and rounding must not decide.
+    """
+    if abs(x[0] - y[0]) > 1e-9:
+        return x[0] < y[0]
+    if abs(x[1] - y[1]) > 1e-9:
+        return x[1] < y[1]
+    return x[2] < y[2]
 
 
 @njit(cache=True, nogil=True)
-def untangle_kernel(subs, count, m, n, cum_a, cum_b, joints_a, joints_b, kinds, twists, glis):
+def merge_into_regions(subs, count, matrix, threshold):
+    """Merge overlapping minimal subtangles into twist regions, in place; return their count.
+
+    Blocks that share a cell are merged into their bounding box until no two boxes overlap;
+    a region's GLI is the sum of the matrix over its box. Rows stay in (i0, i1, j0, j1) order.
+    """
+    alive = np.ones(count, dtype=np.bool_)
+    changed = True
+    while changed:
+        changed = False
+        for a in range(count):
+            if not alive[a]:
+                continue
+            for b in range(a + 1, count):
+                if alive[b] and not (subs[b, 1] < subs[a, 0] or subs[b, 0] > subs[a, 1]
+                                     or subs[b, 3] < subs[a, 2] or subs[b, 2] > subs[a, 3]):
+                    subs[a, 0] = min(subs[a, 0], subs[b, 0]); subs[a, 1] = max(subs[a, 1], subs[b, 1])
+                    subs[a, 2] = min(subs[a, 2], subs[b, 2]); subs[a, 3] = max(subs[a, 3], subs[b, 3])
+                    alive[b] = False
+                    changed = True
+    kept = 0
+    for a in range(count):
+        if not alive[a]:
+            continue
+        total = 0.0
+        for i in range(int(subs[a, 0]), int(subs[a, 1]) + 1):
+            for j in range(int(subs[a, 2]), int(subs[a, 3]) + 1):
+                total += matrix[i, j]
+        for c in range(4):
+            subs[kept, c] = subs[a, c]
+        subs[kept, 4] = total
+        kept += 1
+    # Merged boxes can leave the scan order; restore (i0, i1, j0, j1) order.
+    for a in range(1, kept):
+        b = a
+        while b > 0 and (subs[b - 1, 0], subs[b - 1, 1], subs[b - 1, 2], subs[b - 1, 3]) > (subs[b, 0], subs[b, 1], subs[b, 2], subs[b, 3]):
+            for c in range(5):
+                subs[b - 1, c], subs[b, c] = subs[b, c], subs[b - 1, c]
+            b -= 1
+    return kept
+
+
+@njit(cache=True, nogil=True)
+def _window_sum(prefix, r0, r1, c0, c1):
+    if r0 > r1 or c0 > c1:
+        return 0.0
+    return prefix[r1 + 1, c1 + 1] - prefix[r0, c1 + 1] - prefix[r1 + 1, c0] + prefix[r0, c0]
+
+
+@njit(cache=True, nogil=True)
+def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b, kinds, twists, glis):
     """Untangle one tangle; see the module docstring.
 
-    ``subs[:count]`` are the minimal subtangles (i0, i1, j0, j1, gli); ``cum_a`` (m+1,) and
-    ``cum_b`` (n+1,) the cumulative segment lengths along the strands; ``joints_a`` (m+1, 3)
-    and ``joints_b`` (n+1, 3) the joints along them. Writes the elements into kinds, twists,
-    glis and returns how many (-1 if they do not fit).
+    ``subs[:count]`` are the twist regions (i0, i1, j0, j1, gli) from
+    :func:`merge_into_regions` of the m x n ``matrix``; ``cum_a`` (m+1,) and ``cum_b`` (n+1,)
+    the cumulative segment lengths along the strands; ``joints_a`` (m+1, 3) and ``joints_b``
+    (n+1, 3) the joints along them. Writes the elements into kinds, twists, glis and returns
+    how many (-1 if they do not fit).
     """
+    prefix = np.zeros((m + 1, n + 1))
+    for i in range(m):
+        for j in range(n):
+            prefix[i + 1, j + 1] = matrix[i, j] + prefix[i, j + 1] + prefix[i + 1, j] - prefix[i, j]
+    extents = region_extents(subs, count, matrix, cum_a, cum_b)
     alive = np.ones(count, dtype=np.bool_)
     n_alive = count
     r0, r1, c0, c1 = 0, m - 1, 0, n - 1
@@ -114,7 +233,7 @@ def untangle_kernel(subs, count, m, n, cum_a, cum_b, joints_a, joints_b, kinds, 
                 lo_i = min(lo_i, int(subs[s, 0])); hi_i = max(hi_i, int(subs[s, 1]))
                 lo_j = min(lo_j, int(subs[s, 2])); hi_j = max(hi_j, int(subs[s, 3]))
         best_s, best_pair = -1, -1
-        best = (np.inf, np.inf, np.inf, np.inf)
+        best = (np.inf, np.inf, np.inf)
         for s in range(count):
             if not alive[s]:
                 continue
@@ -129,7 +248,7 @@ def untangle_kernel(subs, count, m, n, cum_a, cum_b, joints_a, joints_b, kinds, 
                 else: ok = at_bs and at_be
                 if not ok:
                     continue
-                key = _pair_key(pair, i0, i1, j0, j1, subs[s, 4], r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
+                key = _pair_key(pair, extents[s], subs[s, 4], r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
                 if _less(key, best):
                     best_s, best_pair, best = s, pair, key
         if n_out >= kinds.shape[0]:
@@ -137,13 +256,10 @@ def untangle_kernel(subs, count, m, n, cum_a, cum_b, joints_a, joints_b, kinds, 
         if best_s >= 0:
             s = best_s
             i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
-            if last_pair >= 0 and best_pair != last_pair:
+            if last_pair >= 0 and PAIR_KIND[best_pair] != PAIR_KIND[last_pair]:
                 letter = V if letter == H else H
             last_pair = best_pair
-            kinds[n_out] = PAIR_KIND[best_pair]
-            twists[n_out] = letter
-            glis[n_out] = subs[s, 4]
-            n_out += 1
+            before = _window_sum(prefix, r0, r1, c0, c1)
             if best_pair == 0 or best_pair == 2 or best_pair == 4:
                 r0 = i1 + 1
             if best_pair == 1 or best_pair == 3 or best_pair == 4:
@@ -152,30 +268,31 @@ def untangle_kernel(subs, count, m, n, cum_a, cum_b, joints_a, joints_b, kinds, 
                 c0 = j1 + 1
             if best_pair == 1 or best_pair == 2 or best_pair == 5:
                 c1 = j0 - 1
+            kinds[n_out] = PAIR_KIND[best_pair]
+            twists[n_out] = letter
+            glis[n_out] = before - _window_sum(prefix, r0, r1, c0, c1)   # the GLI the twist releases
+            n_out += 1
             for t in range(count):
                 if alive[t] and (t == s or subs[t, 0] < r0 or subs[t, 1] > r1 or subs[t, 2] < c0 or subs[t, 3] > c1):
                     alive[t] = False
                     n_alive -= 1
         else:
-            # Non-rational remainder: record the strongest subtangle, drop what overlaps it.
+            # Non-rational remainder: record the strongest region as it stands, and drop it.
             s = -1
             for t in range(count):
                 if alive[t] and (s < 0 or abs(subs[t, 4]) > abs(subs[s, 4])):
                     s = t
-            i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
-            best_pair, best = 0, (np.inf, np.inf, np.inf, np.inf)
+            best_pair, best = 0, (np.inf, np.inf, np.inf)
             for pair in range(6):
-                key = _pair_key(pair, i0, i1, j0, j1, subs[s, 4], r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
+                key = _pair_key(pair, extents[s], subs[s, 4], r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
                 if _less(key, best):
                     best_pair, best = pair, key
             kinds[n_out] = PAIR_KIND[best_pair]
             twists[n_out] = N
             glis[n_out] = subs[s, 4]
             n_out += 1
-            for t in range(count):
-                if alive[t] and not (subs[t, 1] < i0 or subs[t, 0] > i1 or subs[t, 3] < j0 or subs[t, 2] > j1):
-                    alive[t] = False
-                    n_alive -= 1
+            alive[s] = False
+            n_alive -= 1
     return n_out
 
 
@@ -196,9 +313,9 @@ def untangle(matrix: np.ndarray, threshold: float = 0.5, lengths_a=None, lengths
     ja = np.c_[np.arange(m + 1.0), np.zeros((m + 1, 2))] if joints_a is None else np.asarray(joints_a, float)
     jb = np.c_[np.arange(n + 1.0), np.ones((n + 1, 1)), np.zeros((n + 1, 1))] if joints_b is None else np.asarray(joints_b, float)
     subs = np.zeros((MAX_SUBTANGLES, 5))
-    count = minimal_subtangles_kernel(matrix, m, n, threshold, subs)
+    count = merge_into_regions(subs, minimal_subtangles_kernel(matrix, m, n, threshold, subs), matrix, threshold)
     kinds = np.zeros(MAX_ELEMENTS, np.int64); twists = np.zeros(MAX_ELEMENTS, np.int64); glis = np.zeros(MAX_ELEMENTS)
-    k = untangle_kernel(subs, count, m, n, np.r_[0.0, np.cumsum(la)], np.r_[0.0, np.cumsum(lb)],
+    k = untangle_kernel(subs, count, matrix, m, n, np.r_[0.0, np.cumsum(la)], np.r_[0.0, np.cumsum(lb)],
                         np.ascontiguousarray(ja), np.ascontiguousarray(jb), kinds, twists, glis)
     return [(KIND_NAMES[kinds[e]], float(glis[e]), TWIST_NAMES[twists[e]]) for e in range(k)]
 
