@@ -1,0 +1,650 @@
+"""Read and write Biovision Hierarchy (BVH) motion files.
+
+In: a ``.bvh`` file (or its bytes). Out: a :class:`Motion` — the :class:`Skeleton` (joint
+names in file order with End Sites as joints named ``f"{parent}_End"``, parent indices,
+rest offsets in file units, per-joint channel lists and the first frame column of each
+joint) and the frame matrix ``(F, C)`` float64 (degrees for rotation channels, file units
+for position channels) with the frame time in seconds. :func:`write_bvh` is the inverse and
+writes deterministic text.
+
+Parsing: the HIERARCHY block is read by the small tokenizer in this module, not by the
+``bvh`` PyPI package, because that package keeps no line numbers, accepts unbalanced braces
+and malformed CHANNELS silently, and tokenizes character by character in Python. The
+MOTION block (the bulk of the bytes) is validated and converted with numpy in a few
+vectorised passes: a byte-class check (non-numeric characters), a per-line value count
+from token starts, one float conversion of all tokens, and a finiteness check. Every
+problem raises :class:`~tangleidx.errors.BVHError` with a one-line message
+``path: what is wrong`` that names the offending line where there is one. The ``bvh``
+package is only used by the tests, to confirm that files written here load there too.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Union
+
+import numpy as np
+
+from .errors import BVHError, InputError
+
+__all__ = ["Skeleton", "Motion", "read_bvh", "parse_bvh", "write_bvh", "format_bvh",
+           "CHANNEL_NAMES", "END_SITE_SUFFIX"]
+
+#: The six BVH channel names, in their canonical spelling.
+CHANNEL_NAMES: tuple[str, ...] = ("Xposition", "Yposition", "Zposition",
+                                  "Xrotation", "Yrotation", "Zrotation")
+_CHANNEL_LOOKUP = {c.lower(): c for c in CHANNEL_NAMES}
+#: End Sites become joints named ``parent + END_SITE_SUFFIX``.
+END_SITE_SUFFIX = "_End"
+
+
+@dataclass
+class Skeleton:
+    """A BVH joint tree.
+
+    Attributes:
+        names: joint names in file order; End Sites included, named ``f"{parent}_End"``.
+        parents: ``(J,)`` int, index of each joint's parent, -1 for the root; every parent
+            precedes its children.
+        offsets: ``(J, 3)`` float64 rest offset from the parent, file units.
+        channels: per joint, the channel names in file order (e.g.
+            ``("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation")``);
+            empty for End Sites.
+        channel_start: ``(J,)`` int, column of the joint's first channel in a frame row
+            (for a joint without channels, the column where its channels would start).
+        end_site: ``(J,)`` bool, True for End Sites. Optional at construction: when omitted,
+            a joint is taken for an End Site if it has no channels, no children and a name
+            ending in ``_End``.
+    """
+
+    names: list[str]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: list[tuple[str, ...]]
+    channel_start: np.ndarray
+    end_site: np.ndarray | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        self.names = [str(n) for n in self.names]
+        self.parents = np.asarray(self.parents, dtype=np.intp).reshape(-1)
+        self.offsets = np.asarray(self.offsets, dtype=np.float64).reshape(-1, 3)
+        self.channels = [tuple(_canonical_channel(c) for c in ch) for ch in self.channels]
+        self.channel_start = np.asarray(self.channel_start, dtype=np.intp).reshape(-1)
+        n = len(self.names)
+        if n == 0:
+            raise InputError("a skeleton needs at least one joint")
+        for what, arr in (("parents", self.parents), ("offsets", self.offsets),
+                          ("channels", self.channels), ("channel_start", self.channel_start)):
+            if len(arr) != n:
+                raise InputError(f"skeleton has {n} names but {len(arr)} {what}")
+        if self.parents[0] != -1 or np.any(self.parents[1:] < 0) or np.any(
+                self.parents[1:] >= np.arange(1, n)):
+            raise InputError("skeleton parents must be -1 for joint 0 and precede each child")
+        if len(set(self.names)) != n:
+            raise InputError("skeleton joint names must be unique")
+        if not np.all(np.isfinite(self.offsets)):
+            raise InputError("skeleton offsets must be finite")
+        if self.end_site is None:
+            has_child = np.zeros(n, dtype=bool)
+            has_child[self.parents[1:]] = True
+            self.end_site = np.array(
+                [not ch and not has_child[j] and j > 0 and nm.endswith(END_SITE_SUFFIX)
+                 for j, (nm, ch) in enumerate(zip(self.names, self.channels))], dtype=bool)
+        else:
+            self.end_site = np.asarray(self.end_site, dtype=bool).reshape(-1)
+            if len(self.end_site) != n:
+                raise InputError(f"skeleton has {n} names but {len(self.end_site)} end_site flags")
+        cols = [self.channel_start[j] + k for j, ch in enumerate(self.channels) for k in range(len(ch))]
+        if sorted(cols) != list(range(len(cols))):
+            raise InputError("skeleton channel columns must cover 0..C-1 exactly once")
+        self._index = {nm: j for j, nm in enumerate(self.names)}
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints J (End Sites included)."""
+        return len(self.names)
+
+    @property
+    def n_channels(self) -> int:
+        """Number of channels C, the length of one frame row."""
+        return sum(len(ch) for ch in self.channels)
+
+    def index(self, name: str) -> int:
+        """Index of the joint called ``name`` (KeyError if there is none)."""
+        return self._index[name]
+
+    def children(self, joint: int) -> list[int]:
+        """Indices of the direct children of joint ``joint``."""
+        return [int(j) for j in np.flatnonzero(self.parents == joint)]
+
+    def descendants(self, joint: int) -> list[int]:
+        """Indices of all joints below ``joint`` (not including it), in file order."""
+        inside = np.zeros(self.n_joints, dtype=bool)
+        inside[joint] = True
+        for j in range(joint + 1, self.n_joints):
+            inside[j] = inside[self.parents[j]]
+        inside[joint] = False
+        return [int(j) for j in np.flatnonzero(inside)]
+
+    def ancestors(self, joint: int) -> list[int]:
+        """Indices from ``joint``'s parent up to the root."""
+        out = []
+        p = int(self.parents[joint])
+        while p >= 0:
+            out.append(p)
+            p = int(self.parents[p])
+        return out
+
+    def rest_positions(self) -> np.ndarray:
+        """``(J, 3)`` joint positions with every channel at zero and the root at its OFFSET."""
+        pos = np.zeros((self.n_joints, 3))
+        pos[0] = self.offsets[0]
+        for j in range(1, self.n_joints):
+            pos[j] = pos[self.parents[j]] + self.offsets[j]
+        return pos
+
+
+@dataclass
+class Motion:
+    """A skeleton with its frames.
+
+    Attributes:
+        skeleton: the joint tree.
+        frames: ``(F, C)`` float64 channel values; degrees for rotations, file units for
+            positions; columns as given by ``skeleton.channel_start``.
+        frame_time: seconds per frame (> 0).
+        path: the file it was read from, if any.
+    """
+
+    skeleton: Skeleton
+    frames: np.ndarray
+    frame_time: float
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        self.frames = np.asarray(self.frames, dtype=np.float64)
+        if self.frames.ndim != 2 or self.frames.shape[1] != self.skeleton.n_channels:
+            raise InputError(f"frames must have shape (F, {self.skeleton.n_channels}), "
+                             f"got {self.frames.shape}")
+        self.frame_time = float(self.frame_time)
+        if self.path is not None:
+            self.path = Path(self.path)
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames F."""
+        return int(self.frames.shape[0])
+
+
+def _canonical_channel(name: str) -> str:
+    try:
+        return _CHANNEL_LOOKUP[str(name).lower()]
+    except KeyError:
+        raise InputError(f"unknown channel {name!r}; expected one of {', '.join(CHANNEL_NAMES)}") from None
+
+
+# ---------------------------------------------------------------------------------------
+# Reading
+
+_TOKEN = re.compile(r"[{}]|[^\s{}]+")
+_KEYWORDS = {"ROOT", "JOINT", "End", "OFFSET", "CHANNELS", "{", "}", "MOTION", "HIERARCHY"}
+_FRAMES = re.compile(rb"\s*Frames[ \t]*:[ \t]*(\S*)[ \t]*\r?(?:\n|$)", re.IGNORECASE)
+_FRAME_TIME = re.compile(rb"\s*Frame[ \t]+Time[ \t]*:[ \t]*(\S*)[ \t]*\r?(?:\n|$)", re.IGNORECASE)
+_MOTION = re.compile(rb"^[ \t]*MOTION(?=[ \t]*\r?$)", re.MULTILINE)
+
+_NUMERIC = np.zeros(256, dtype=bool)
+_NUMERIC[np.frombuffer(b"0123456789+-.eE \t\r\n", dtype=np.uint8)] = True
+_SPACE = np.zeros(256, dtype=bool)
+_SPACE[np.frombuffer(b" \t\r\n", dtype=np.uint8)] = True
+
+
+def read_bvh(path: Union[str, Path]) -> Motion:
+    """Read a BVH file.
+
+    Args:
+        path: the ``.bvh`` file.
+    Returns:
+        a :class:`Motion` with ``frames`` of shape ``(F, C)``.
+    Raises:
+        BVHError: the file cannot be read, is truncated, has a malformed or empty
+            hierarchy, lacks MOTION / Frames: / Frame Time:, has a frame time that is not
+            positive, a line with the wrong number of values (the line is named), a
+            non-numeric or non-finite value, or a Frames: count that disagrees with the rows.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise BVHError("no such file", path) from None
+    except IsADirectoryError:
+        raise BVHError("is a directory, not a BVH file", path) from None
+    except OSError as exc:
+        raise BVHError(f"cannot read: {exc.strerror or exc}", path) from None
+    return parse_bvh(data, path)
+
+
+def parse_bvh(data: Union[bytes, str], path: Union[str, Path, None] = None) -> Motion:
+    """Parse the text of a BVH file (``bytes`` or ``str``); ``path`` is only used in messages.
+
+    Returns a :class:`Motion`; raises :class:`BVHError` as :func:`read_bvh` does.
+    """
+    if isinstance(data, str):
+        data = data.encode("utf-8")
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    if not data.strip():
+        raise BVHError("empty file", path)
+    m = _MOTION.search(data)
+    head = data if m is None else data[: m.start()]
+    skeleton = _parse_hierarchy(head, path, has_motion=m is not None)
+    motion_line = head.count(b"\n") + 1
+    frames, frame_time = _parse_motion(data[m.end():], motion_line, skeleton.n_channels, path)
+    return Motion(skeleton=skeleton, frames=frames, frame_time=frame_time,
+                  path=None if path is None else Path(path))
+
+
+def _decode(raw: bytes) -> str:
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
+
+
+def _tokens(text: str):
+    for lineno, line in enumerate(text.splitlines(), 1):
+        for tok in _TOKEN.findall(line):
+            yield tok, lineno
+
+
+class _Node:
+    __slots__ = ("name", "parent", "line", "offset", "channels", "start", "end_site", "index")
+
+    def __init__(self, name, parent, line, end_site):
+        self.name, self.parent, self.line, self.end_site = name, parent, line, end_site
+        self.offset = None
+        self.channels = None
+        self.start = 0
+        self.index = -1
+
+
+def _parse_hierarchy(raw: bytes, path, has_motion: bool) -> Skeleton:
+    toks = list(_tokens(_decode(raw)))
+    pos = 0
+    n_tok = len(toks)
+
+    def err(msg):
+        return BVHError(msg, path)
+
+    def eof_error(stack):
+        if stack:
+            node = stack[-1]
+            what = "End Site" if node.end_site else f"joint {node.name!r}"
+            return err(f"truncated: file ends inside the HIERARCHY ({what} opened on line "
+                       f"{node.line} is not closed)")
+        return err("truncated: file ends inside the HIERARCHY")
+
+    if n_tok == 0 or toks[0][0] != "HIERARCHY":
+        found = f"{toks[0][0]!r} on line {toks[0][1]}" if toks else "nothing"
+        raise err(f"not a BVH file: expected HIERARCHY, found {found}")
+    pos = 1
+    if pos >= n_tok:
+        if has_motion:
+            raise err("empty hierarchy: no ROOT joint before MOTION")
+        raise err("truncated: file ends after HIERARCHY (no ROOT joint, no MOTION)")
+    if toks[pos][0] != "ROOT":
+        raise err(f"empty hierarchy: expected ROOT on line {toks[pos][1]}, found {toks[pos][0]!r}")
+
+    nodes: list[_Node] = []
+    stack: list[_Node] = []
+    column = 0
+
+    def read_name(pos, keyword_line):
+        parts = []
+        while pos < n_tok and toks[pos][0] != "{":
+            if toks[pos][0] in _KEYWORDS or toks[pos][1] != keyword_line:
+                break
+            parts.append(toks[pos][0])
+            pos += 1
+        if pos >= n_tok:
+            raise eof_error(stack)
+        if toks[pos][0] != "{":
+            raise err(f"line {toks[pos][1]}: expected '{{' after the joint name, "
+                      f"found {toks[pos][0]!r}")
+        if not parts:
+            raise err(f"line {keyword_line}: joint without a name")
+        return " ".join(parts), pos + 1
+
+    def read_numbers(pos, count, what, line):
+        vals = []
+        for k in range(count):
+            if pos + k >= n_tok:
+                raise eof_error(stack)
+            tok, tline = toks[pos + k]
+            try:
+                v = float(tok)
+            except ValueError:
+                raise err(f"line {tline}: {what} needs {count} numbers, found {tok!r}") from None
+            if not np.isfinite(v):
+                raise err(f"line {tline}: {what} value {tok!r} is not finite")
+            vals.append(v)
+        return vals, pos + count
+
+    # ROOT
+    root_line = toks[pos][1]
+    name, pos = read_name(pos + 1, root_line)
+    root = _Node(name, None, root_line, False)
+    nodes.append(root)
+    stack.append(root)
+    while stack:
+        if pos >= n_tok:
+            raise eof_error(stack)
+        tok, line = toks[pos]
+        node = stack[-1]
+        if tok == "OFFSET":
+            if node.offset is not None:
+                raise err(f"line {line}: second OFFSET in {_what(node)}")
+            node.offset, pos = read_numbers(pos + 1, 3, "OFFSET", line)
+        elif tok == "CHANNELS":
+            if node.channels is not None:
+                raise err(f"line {line}: second CHANNELS in {_what(node)}")
+            if pos + 1 >= n_tok:
+                raise eof_error(stack)
+            count_tok = toks[pos + 1][0]
+            if not count_tok.isdigit():
+                raise err(f"line {line}: CHANNELS needs a channel count, found {count_tok!r}")
+            count = int(count_tok)
+            if count > 6:
+                raise err(f"line {line}: CHANNELS {count}: a joint has at most 6 channels")
+            if node.end_site and count:
+                raise err(f"line {line}: an End Site cannot have channels")
+            chans = []
+            pos += 2
+            for k in range(count):
+                if pos >= n_tok:
+                    raise eof_error(stack)
+                ctok, cline = toks[pos]
+                canon = _CHANNEL_LOOKUP.get(ctok.lower())
+                if canon is None:
+                    if ctok in _KEYWORDS:
+                        raise err(f"line {line}: CHANNELS {count} lists only {k} channel names")
+                    raise err(f"line {cline}: unknown channel {ctok!r} (expected one of "
+                              f"{', '.join(CHANNEL_NAMES)})")
+                if canon in chans:
+                    raise err(f"line {cline}: channel {canon} listed twice for {_what(node)}")
+                chans.append(canon)
+                pos += 1
+            node.channels = tuple(chans)
+            node.start = column
+            column += count
+        elif tok == "JOINT":
+            if node.end_site:
+                raise err(f"line {line}: JOINT inside an End Site")
+            name, pos = read_name(pos + 1, line)
+            child = _Node(name, node, line, False)
+            nodes.append(child)
+            stack.append(child)
+        elif tok == "End":
+            if pos + 2 >= n_tok:
+                raise eof_error(stack)
+            if toks[pos + 1][0].lower() != "site" or toks[pos + 2][0] != "{":
+                raise err(f"line {line}: expected 'End Site {{', found "
+                          f"{' '.join(t for t, _ in toks[pos:pos + 3])!r}")
+            if node.end_site:
+                raise err(f"line {line}: End Site inside an End Site")
+            child = _Node(node.name + END_SITE_SUFFIX, node, line, True)
+            nodes.append(child)
+            stack.append(child)
+            pos += 3
+        elif tok == "}":
+            if node.offset is None:
+                raise err(f"line {line}: {_what(node)} (line {node.line}) has no OFFSET")
+            if node.channels is None:
+                node.channels = ()
+                node.start = column
+            stack.pop()
+            pos += 1
+        elif tok == "ROOT":
+            raise err(f"line {line}: ROOT inside a joint (unclosed '{{'?)")
+        else:
+            raise err(f"line {line}: unexpected {tok!r} in {_what(node)}")
+    if pos < n_tok:
+        tok, line = toks[pos]
+        if tok == "ROOT":
+            raise err(f"line {line}: more than one ROOT joint is not supported")
+        raise err(f"line {line}: unexpected {tok!r} after the hierarchy")
+    if not has_motion:
+        raise err("truncated: no MOTION section after the HIERARCHY")
+
+    # Unique names: End Site names may collide with real joints or with each other.
+    names: list[str] = []
+    taken = {n.name for n in nodes if not n.end_site}
+    if len(taken) != sum(not n.end_site for n in nodes):
+        seen = set()
+        for n in nodes:
+            if not n.end_site:
+                if n.name in seen:
+                    raise err(f"line {n.line}: joint name {n.name!r} is used twice")
+                seen.add(n.name)
+    for k, n in enumerate(nodes):
+        n.index = k
+        name = n.name
+        if n.end_site:
+            base, suffix = name, 2
+            while name in taken:
+                name = f"{base}{suffix}"
+                suffix += 1
+            taken.add(name)
+        names.append(name)
+    parents = np.array([-1 if n.parent is None else n.parent.index for n in nodes], dtype=np.intp)
+    return Skeleton(names=names, parents=parents,
+                    offsets=np.array([n.offset for n in nodes], dtype=np.float64),
+                    channels=[n.channels for n in nodes],
+                    channel_start=np.array([n.start for n in nodes], dtype=np.intp),
+                    end_site=np.array([n.end_site for n in nodes], dtype=bool))
+
+
+def _what(node: _Node) -> str:
+    return f"End Site of {node.parent.name!r}" if node.end_site else f"joint {node.name!r}"
+
+
+def _parse_motion(rest: bytes, motion_line: int, n_channels: int, path):
+    def err(msg):
+        return BVHError(msg, path)
+
+    # ``rest`` starts right after the word MOTION; line numbers count from the MOTION line.
+    def line_at(offset: int) -> int:
+        return motion_line + rest.count(b"\n", 0, offset)
+
+    m = _FRAMES.match(rest)
+    if m is None:
+        if not rest.strip():
+            raise err("truncated: file ends after MOTION (no 'Frames:' line)")
+        raise err(f"line {line_at(len(rest) - len(rest.lstrip()))}: expected 'Frames: N' after MOTION")
+    line = line_at(m.start(1))
+    frames_tok = m.group(1).decode("latin-1")
+    if not frames_tok.isdigit():
+        raise err(f"line {line}: 'Frames:' needs a whole number, found {frames_tok!r}")
+    n_header = int(frames_tok)
+    end = m.end()
+    m = _FRAME_TIME.match(rest, end)
+    if m is None:
+        if not rest[end:].strip():
+            raise err("truncated: file ends after 'Frames:' (no 'Frame Time:' line)")
+        raise err(f"line {line + 1}: expected 'Frame Time: seconds' after 'Frames:'")
+    line = line_at(m.start(1))
+    ft_tok = m.group(1).decode("latin-1")
+    try:
+        frame_time = float(ft_tok)
+    except ValueError:
+        raise err(f"line {line}: 'Frame Time:' needs a number, found {ft_tok!r}") from None
+    if not np.isfinite(frame_time) or frame_time <= 0:
+        raise err(f"line {line}: frame time must be a positive number of seconds, found {ft_tok!r}")
+    data = rest[m.end():]
+    first = line_at(m.end())  # file line number of data line 0
+    if n_channels == 0:
+        raise err("the hierarchy declares no channels")
+
+    buf = np.frombuffer(data, dtype=np.uint8)
+    if buf.size == 0:
+        if n_header:
+            raise err(f"truncated: 'Frames: {n_header}' but no frame rows follow")
+        raise err("no frames ('Frames: 0')")
+    # 1. only digits, signs, points, exponents and whitespace
+    bad = ~_NUMERIC[buf]
+    if bad.any():
+        at = int(np.argmax(bad))
+        tok = _token_at(data, at)
+        where = "line %d" % (first + data.count(b"\n", 0, at))
+        if tok.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+            raise err(f"{where}: non-finite value {tok!r}")
+        raise err(f"{where}: non-numeric value {tok!r}")
+    del bad
+    # 2. values per line, from token starts (a non-space byte after a space or at the start)
+    space = _SPACE[buf]
+    start = ~space
+    start[1:] &= space[:-1]
+    del space
+    tok_pos = np.flatnonzero(start)
+    del start
+    nl_pos = np.flatnonzero(buf == 10)
+    counts = np.diff(np.concatenate(([0], np.searchsorted(tok_pos, nl_pos), [tok_pos.size])))
+    rows = np.flatnonzero(counts)           # data lines that hold values (blank lines skipped)
+    n_rows = rows.size
+    wrong = rows[counts[rows] != n_channels]
+    if wrong.size:
+        k = int(wrong[0])
+        have = int(counts[k])
+        if k == rows[-1] and have < n_channels and n_rows <= max(n_header, 1):
+            raise err(f"truncated: line {first + k} (frame {n_rows} of {n_header}) has "
+                      f"{have} of {n_channels} values")
+        raise err(f"line {first + k}: expected {n_channels} values, found {have}")
+    if n_rows == 0:
+        if n_header:
+            raise err(f"truncated: 'Frames: {n_header}' but no frame rows follow")
+        raise err("no frames ('Frames: 0')")
+    # 3. conversion: numpy's C parser; a malformed number ("1.2.3", "1e") is then located
+    try:
+        values = np.loadtxt(io.BytesIO(data), dtype=np.float64, ndmin=2, comments=None)
+    except ValueError:
+        values = None
+    if values is None or values.shape != (n_rows, n_channels):
+        for i, tok in enumerate(data.split()):
+            try:
+                float(tok)
+            except ValueError:
+                raise err(f"line {first + int(rows[i // n_channels])}: malformed number "
+                          f"{tok.decode('latin-1')!r}") from None
+        raise err("cannot read the frame values")  # pragma: no cover - parsers agree
+    # 4. finite ("1e999" overflows to inf)
+    finite = np.isfinite(values)
+    if not finite.all():
+        i = int(np.argmin(finite.ravel()))
+        raise err(f"line {first + int(rows[i // n_channels])}: value "
+                  f"{_token_at(data, int(tok_pos[i]))!r} is not finite")
+    # 5. the header
+    if n_rows != n_header:
+        if n_rows < n_header:
+            raise err(f"truncated: 'Frames: {n_header}' but only {n_rows} frame rows follow")
+        raise err(f"'Frames: {n_header}' but {n_rows} frame rows follow")
+    return values, frame_time
+
+
+def _token_at(data: bytes, at: int) -> str:
+    lo = at
+    while lo > 0 and data[lo - 1] not in b" \t\r\n":
+        lo -= 1
+    hi = at
+    while hi < len(data) and data[hi] not in b" \t\r\n":
+        hi += 1
+    return data[lo:hi].decode("utf-8", errors="replace")
+
+
+# ---------------------------------------------------------------------------------------
+# Writing
+
+def _unpack(data) -> Motion:
+    if isinstance(data, Motion):
+        return data
+    try:
+        skeleton, frames, frame_time = data
+    except (TypeError, ValueError):
+        raise InputError("write_bvh needs a Motion or a (skeleton, frames, frame_time) tuple") from None
+    return Motion(skeleton=skeleton, frames=frames, frame_time=frame_time)
+
+
+_WRITE_BLOCK = 4096
+
+
+def _num(x: float) -> str:
+    s = "%.6f" % (float(x) + 0.0)
+    return "0.000000" if s == "-0.000000" else s
+
+
+def format_bvh(data) -> str:
+    """BVH text for a :class:`Motion` or a ``(skeleton, frames (F, C), frame_time)`` tuple.
+
+    Offsets and channel values are written with ``%.6f`` (so values round-trip to within
+    5e-7), the frame time with ``%.9g``; tabs indent, ``\\n`` ends lines; the same input
+    always gives the same text. Frame columns are written in joint order.
+    """
+    motion = _unpack(data)
+    sk = motion.skeleton
+    if motion.n_frames == 0:
+        raise InputError("cannot write a BVH file with no frames")
+    if not np.all(np.isfinite(motion.frames)):
+        raise InputError("frames must be finite")
+    if not (np.isfinite(motion.frame_time) and motion.frame_time > 0):
+        raise InputError("frame_time must be a positive number of seconds")
+    children = [[] for _ in range(sk.n_joints)]
+    for j in range(1, sk.n_joints):
+        children[sk.parents[j]].append(j)
+    out = ["HIERARCHY"]
+    order: list[int] = []  # columns in the order they are written
+
+    def emit(j: int, depth: int) -> None:
+        ind = "\t" * depth
+        if sk.end_site[j]:
+            out.append(f"{ind}End Site")
+        elif j == 0:
+            out.append(f"ROOT {sk.names[j]}")
+        else:
+            out.append(f"{ind}JOINT {sk.names[j]}")
+        out.append(f"{ind}{{")
+        out.append(f"{ind}\tOFFSET " + " ".join(_num(v) for v in sk.offsets[j]))
+        if not sk.end_site[j]:
+            ch = sk.channels[j]
+            out.append(f"{ind}\tCHANNELS {len(ch)}" + "".join(" " + c for c in ch))
+            order.extend(range(sk.channel_start[j], sk.channel_start[j] + len(ch)))
+        for c in children[j]:
+            emit(c, depth + 1)
+        out.append(f"{ind}}}")
+
+    for j in range(sk.n_joints):
+        if sk.end_site[j] and (j == 0 or children[j] or sk.channels[j]):
+            raise InputError(f"End Site {sk.names[j]!r} must be a leaf without channels")
+    emit(0, 0)
+    out.append("MOTION")
+    out.append(f"Frames: {motion.n_frames}")
+    out.append("Frame Time: %.9g" % motion.frame_time)
+    row = " ".join(["%.6f"] * len(order)) + "\n"
+    body = []
+    for lo in range(0, motion.n_frames, _WRITE_BLOCK):  # blocks of rows bound the memory
+        vals = np.round(motion.frames[lo:lo + _WRITE_BLOCK, order], 6) + 0.0  # -0.0 -> 0.0
+        body.append((row * vals.shape[0]) % tuple(vals.ravel().tolist()))
+    return "\n".join(out) + "\n" + "".join(body)
+
+
+def write_bvh(path: Union[str, Path], data) -> Path:
+    """Write a :class:`Motion` (or ``(skeleton, frames, frame_time)``) to ``path``.
+
+    The text is :func:`format_bvh`'s; it loads with :func:`read_bvh` and with the ``bvh``
+    PyPI package. Returns the path written.
+    """
+    path = Path(path)
+    text = format_bvh(data)
+    with open(path, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(text)
+    return path

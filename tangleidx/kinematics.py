@@ -1,0 +1,287 @@
+"""Forward kinematics of BVH skeletons, and Euler angles <-> rotation matrices.
+
+In: a :class:`~tangleidx.bvh_io.Skeleton` and its frame matrix ``(F, C)`` (degrees for
+rotation channels, file units for position channels). Out: world joint positions
+``(F, J, 3)`` in file units (End Sites included), local rotation matrices ``(F, J, 3, 3)``,
+and the inverse map from rotation matrices to the Euler angles of a channel order.
+
+Conventions (the usual BVH ones):
+- Rotations are active, right-handed, acting on column vectors: ``Rx(a) = [[1,0,0],
+  [0,cos a,-sin a],[0,sin a,cos a]]`` and likewise for Y and Z.
+- A joint's rotation channels are composed in file order: channels
+  ``Zrotation Yrotation Xrotation`` give ``R = Rz(z) @ Ry(y) @ Rx(x)``.
+- A joint's local translation is its OFFSET; position channels replace the matching
+  component(s) of the OFFSET (for the root this is the usual "root position"; a non-root
+  joint with position channels is translated by the channel values instead of its OFFSET;
+  a component without a channel keeps its OFFSET value). The translation is expressed in
+  the parent's frame and applied before the joint's rotation, wherever the position
+  channels stand among the rotation channels.
+- World transform: ``G_j = G_parent @ R_j`` and ``p_j = p_parent + G_parent @ t_j``.
+Everything is float64 and vectorised over frames; the only Python loop is over joints.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .bvh_io import Skeleton
+from .errors import InputError
+
+__all__ = ["forward_kinematics", "global_transforms", "local_rotations", "local_translations",
+           "axis_rotation", "matrices_from_euler", "euler_from_matrices", "frames_from_local"]
+
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+def _check_frames(skeleton: Skeleton, frames) -> np.ndarray:
+    arr = np.asarray(frames, dtype=np.float64)
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != skeleton.n_channels:
+        raise InputError(f"frames must have shape (F, {skeleton.n_channels}) for this skeleton, "
+                         f"got {np.shape(frames)}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError("frames contain NaN or infinite values")
+    return arr
+
+
+def _check_order(order: str) -> str:
+    o = str(order).upper()
+    if len(o) != 3 or sorted(o) != ["X", "Y", "Z"]:
+        raise InputError(f"Euler order must be a permutation of XYZ, got {order!r}")
+    return o
+
+
+def axis_rotation(axis: str, degrees) -> np.ndarray:
+    """Rotation matrices about one axis.
+
+    Args:
+        axis: ``"X"``, ``"Y"`` or ``"Z"``.
+        degrees: array ``(...)`` of angles in degrees.
+    Returns:
+        ``(..., 3, 3)`` float64 active right-handed rotation matrices.
+    """
+    a = np.radians(np.asarray(degrees, dtype=np.float64))
+    c, s = np.cos(a), np.sin(a)
+    k = _AXIS[axis.upper()]
+    i, j = (k + 1) % 3, (k + 2) % 3
+    out = np.zeros(a.shape + (3, 3))
+    out[..., k, k] = 1.0
+    out[..., i, i] = c
+    out[..., j, j] = c
+    out[..., i, j] = -s
+    out[..., j, i] = s
+    return out
+
+
+def matrices_from_euler(angles, order: str) -> np.ndarray:
+    """Compose Euler angles into rotation matrices.
+
+    Args:
+        angles: ``(..., 3)`` degrees, ``angles[..., k]`` about axis ``order[k]``.
+        order: a permutation of ``"XYZ"`` such as ``"ZYX"`` (the file's channel order).
+    Returns:
+        ``(..., 3, 3)``: ``R_order[0](a0) @ R_order[1](a1) @ R_order[2](a2)``.
+    """
+    o = _check_order(order)
+    ang = np.asarray(angles, dtype=np.float64)
+    if ang.shape[-1:] != (3,):
+        raise InputError(f"angles must have shape (..., 3), got {ang.shape}")
+    out = axis_rotation(o[0], ang[..., 0])
+    out = out @ axis_rotation(o[1], ang[..., 1])
+    return out @ axis_rotation(o[2], ang[..., 2])
+
+
+def euler_from_matrices(R, order: str) -> np.ndarray:
+    """Euler angles of rotation matrices, the inverse of :func:`matrices_from_euler`.
+
+    Args:
+        R: ``(..., 3, 3)`` rotation matrices.
+        order: a permutation of ``"XYZ"``; the result is in that (channel) order.
+    Returns:
+        ``(..., 3)`` degrees ``(a0, a1, a2)`` with ``R = R_o0(a0) @ R_o1(a1) @ R_o2(a2)``,
+        ``a0, a2`` in (-180, 180] and ``a1`` in [-90, 90]. At gimbal lock (``|a1| = 90``)
+        the split between ``a0`` and ``a2`` is arbitrary but the matrix is reproduced.
+
+    Method: ``a0`` from the two entries of R that do not involve ``a2``, then ``a1, a2``
+    from ``R_o0(-a0) @ R``, which is exactly ``R_o1(a1) @ R_o2(a2)`` (stable everywhere,
+    including near gimbal lock).
+    """
+    o = _check_order(order)
+    M = np.asarray(R, dtype=np.float64)
+    if M.shape[-2:] != (3, 3):
+        raise InputError(f"R must have shape (..., 3, 3), got {M.shape}")
+    if not np.all(np.isfinite(M)):
+        raise InputError("R contains NaN or infinite values")
+    i, j, k = (_AXIS[c] for c in o)
+    e = 1.0 if (j - i) % 3 == 1 else -1.0  # +1 for the cyclic orders XYZ, YZX, ZXY
+    a0 = np.arctan2(-e * M[..., j, k], M[..., k, k])
+    N = axis_rotation(o[0], -np.degrees(a0)) @ M
+    a1 = np.arctan2(e * N[..., i, k], N[..., k, k])
+    a2 = np.arctan2(e * N[..., j, i], N[..., j, j])
+    out = np.degrees(np.stack([a0, a1, a2], axis=-1))
+    # atan2 returns [-pi, pi]; map -180 to 180 so the range is (-180, 180]
+    out[..., 0] = np.where(out[..., 0] <= -180.0, out[..., 0] + 360.0, out[..., 0])
+    out[..., 2] = np.where(out[..., 2] <= -180.0, out[..., 2] + 360.0, out[..., 2])
+    return out
+
+
+def _turn_right(M: np.ndarray, axis: str, degrees: np.ndarray) -> np.ndarray:
+    """``M @ axis_rotation(axis, degrees)`` for ``M (F, 3, 3)``, touching only two columns."""
+    a = np.radians(degrees)
+    c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+    k = _AXIS[axis]
+    i, j = (k + 1) % 3, (k + 2) % 3
+    out = M.copy()
+    out[:, :, i] = c * M[:, :, i] + s * M[:, :, j]
+    out[:, :, j] = c * M[:, :, j] - s * M[:, :, i]
+    return out
+
+
+def _joint_rotations(skeleton: Skeleton, fr: np.ndarray, base: np.ndarray, j: int) -> np.ndarray:
+    """``base @ R_j`` with R_j the joint's rotation channels composed in file order."""
+    start = skeleton.channel_start[j]
+    out = base
+    for c, name in enumerate(skeleton.channels[j]):
+        if name.endswith("rotation"):
+            out = _turn_right(out, name[0], fr[:, start + c])
+    return out
+
+
+def local_rotations(skeleton: Skeleton, frames) -> np.ndarray:
+    """Local rotation matrices of every joint.
+
+    Args:
+        skeleton: the joint tree.
+        frames: ``(F, C)`` channel values (degrees for rotations); ``(C,)`` means one frame.
+    Returns:
+        ``(F, J, 3, 3)``: each joint's rotation channels composed in file order; identity
+        for joints without rotation channels (End Sites).
+    """
+    fr = _check_frames(skeleton, frames)
+    n = fr.shape[0]
+    eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+    out = np.empty((n, skeleton.n_joints, 3, 3))
+    for j in range(skeleton.n_joints):
+        out[:, j] = _joint_rotations(skeleton, fr, eye, j)
+    return out
+
+
+def local_translations(skeleton: Skeleton, frames) -> np.ndarray:
+    """Local translation of every joint: ``(F, J, 3)`` file units.
+
+    The OFFSET, with each component that has a position channel replaced by that channel.
+    """
+    fr = _check_frames(skeleton, frames)
+    out = np.empty((fr.shape[0], skeleton.n_joints, 3))
+    out[:] = skeleton.offsets
+    for j, chans in enumerate(skeleton.channels):
+        start = skeleton.channel_start[j]
+        for c, name in enumerate(chans):
+            if name.endswith("position"):
+                out[:, j, _AXIS[name[0]]] = fr[:, start + c]
+    return out
+
+
+def global_transforms(skeleton: Skeleton, frames) -> tuple[np.ndarray, np.ndarray]:
+    """World positions ``(F, J, 3)`` and world rotations ``(F, J, 3, 3)`` of every joint."""
+    P, G = _world(skeleton, _check_frames(skeleton, frames), want_rotations=True)
+    return P, G
+
+
+def _world(skeleton: Skeleton, fr: np.ndarray, want_rotations: bool):
+    """World positions (F, J, 3) and, if asked, rotations (F, J, 3, 3); per-joint arrays are
+    kept contiguous while walking the tree (far faster than strided (F, J, ...) slices)."""
+    n = fr.shape[0]
+    start = skeleton.channel_start
+    eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+    Gs: list[np.ndarray | None] = []
+    P = np.empty((skeleton.n_joints, n, 3))
+    last_child = np.full(skeleton.n_joints, -1)
+    np.maximum.at(last_child, skeleton.parents[1:], np.arange(1, skeleton.n_joints))
+    for j, chans in enumerate(skeleton.channels):
+        p = skeleton.parents[j]
+        if j > 1 and not want_rotations:   # free rotations nobody below needs any more
+            q = skeleton.parents[j - 1]
+            if last_child[j - 1] < 0:
+                Gs[j - 1] = None
+            if q >= 0 and last_child[q] == j - 1:
+                Gs[q] = None
+        t = np.broadcast_to(skeleton.offsets[j], (n, 3))
+        pos = [(c, _AXIS[name[0]]) for c, name in enumerate(chans) if name.endswith("position")]
+        if pos:
+            t = t.copy()
+            for c, axis in pos:
+                t[:, axis] = fr[:, start[j] + c]
+        if p < 0:
+            P[j] = t
+            Gs.append(_joint_rotations(skeleton, fr, eye, j))
+            continue
+        Gp = Gs[p]
+        if pos:
+            P[j] = P[p] + np.einsum("fab,fb->fa", Gp, t)
+        else:
+            P[j] = P[p] + Gp @ skeleton.offsets[j]
+        Gs.append(_joint_rotations(skeleton, fr, Gp, j))
+    positions = np.ascontiguousarray(P.transpose(1, 0, 2))
+    if not want_rotations:
+        return positions, None
+    return positions, np.stack(Gs, axis=1)
+
+
+def forward_kinematics(skeleton: Skeleton, frames) -> np.ndarray:
+    """World positions of every joint (End Sites included).
+
+    Args:
+        skeleton: the joint tree.
+        frames: ``(F, C)`` channel values; ``(C,)`` means one frame.
+    Returns:
+        ``(F, J, 3)`` float64, file units, in ``skeleton.names`` order.
+    Raises:
+        InputError: ``frames`` has the wrong shape or non-finite values.
+    """
+    return _world(skeleton, _check_frames(skeleton, frames), want_rotations=False)[0]
+
+
+def frames_from_local(skeleton: Skeleton, rotations, translations=None) -> np.ndarray:
+    """Channel values that reproduce given local rotations (and translations).
+
+    Args:
+        skeleton: the joint tree.
+        rotations: ``(F, J, 3, 3)`` local rotation matrices; joints whose channels hold no
+            rotation ignore theirs.
+        translations: ``(F, J, 3)`` local translations used for the position channels, or
+            ``None`` for the OFFSETs.
+    Returns:
+        ``(F, C)`` frames such that ``local_rotations(skeleton, frames)`` equals
+        ``rotations`` for every joint with three rotation channels.
+    Raises:
+        InputError: shapes disagree, or a joint has one or two rotation channels (its
+            rotation cannot in general be written in them).
+    """
+    R = np.asarray(rotations, dtype=np.float64)
+    if R.ndim != 4 or R.shape[1:] != (skeleton.n_joints, 3, 3):
+        raise InputError(f"rotations must have shape (F, {skeleton.n_joints}, 3, 3), got {R.shape}")
+    n = R.shape[0]
+    if translations is None:
+        T = np.broadcast_to(skeleton.offsets, (n, skeleton.n_joints, 3))
+    else:
+        T = np.asarray(translations, dtype=np.float64)
+        if T.shape != (n, skeleton.n_joints, 3):
+            raise InputError(f"translations must have shape ({n}, {skeleton.n_joints}, 3), "
+                             f"got {T.shape}")
+    out = np.zeros((n, skeleton.n_channels))
+    for j, chans in enumerate(skeleton.channels):
+        start = skeleton.channel_start[j]
+        rot = [(c, name[0]) for c, name in enumerate(chans) if name.endswith("rotation")]
+        if rot and len(rot) != 3:
+            raise InputError(f"joint {skeleton.names[j]!r} has {len(rot)} rotation channels; "
+                             "frames_from_local needs 0 or 3")
+        if rot:
+            ang = euler_from_matrices(R[:, j], "".join(a for _, a in rot))
+            for k, (c, _) in enumerate(rot):
+                out[:, start + c] = ang[:, k]
+        for c, name in enumerate(chans):
+            if name.endswith("position"):
+                out[:, start + c] = T[:, j, _AXIS[name[0]]]
+    return out
