@@ -98,6 +98,22 @@ def minimal_subtangles_kernel(matrix, m, n, threshold, out):
 
 
 @njit(cache=True, nogil=True)
+def _any_block_exceeds(prefix, m, n, threshold, scratch):
+    """Whether some block's |sum| exceeds the threshold: max and min block sums by Kadane's
+    scan over columns for every pair of rows, O(m^2 n) instead of O(m^2 n^2)."""
+    for i0 in range(m):
+        for i1 in range(i0 + 1, m + 1):
+            low = high = 0.0           # extreme prefix sums over columns so far
+            for j in range(1, n + 1):
+                c = prefix[i1, j] - prefix[i0, j]
+                if c - low > threshold or high - c > threshold:
+                    return True
+                low = min(low, c)
+                high = max(high, c)
+    return False
+
+
+@njit(cache=True, nogil=True)
 def new_workspace(size_m, size_n):
     """Scratch arrays for :func:`minimal_subtangles_into` on matrices up to size_m x size_n."""
     return (np.zeros((size_m + 1, size_n + 1)), np.zeros((size_m + 1, size_n + 1)),
@@ -119,6 +135,8 @@ def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
             v = matrix[i, j]
             prefix[i + 1, j + 1] = v + prefix[i, j + 1] + prefix[i + 1, j] - prefix[i, j]
             absprefix[i + 1, j + 1] = abs(v) + absprefix[i, j + 1] + absprefix[i + 1, j] - absprefix[i, j]
+    if not _any_block_exceeds(prefix, m, n, threshold, stair):
+        return 0
     # best[i0, j0, i1]: smallest j1 of a minimal block with rows in i0..i1 and first column >= j0
     # (n: none). Only the borders need setting; every inner entry is written before it is read.
     for i1 in range(m):
