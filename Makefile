@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 INDEX := out/sample.h5
 
-.PHONY: install demo test samples bench bench-quick clean
+.PHONY: install demo test samples bench bench-quick clean clean-cache
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -21,8 +21,12 @@ demo: $(STAMP)
 	$(BIN)/tangleidx info $(INDEX)
 	$(BIN)/tangleidx query $(INDEX) headlock:40 -k 8 --swap
 
-test: $(STAMP)
+test: $(STAMP) clean-cache
 	$(BIN)/python -m pytest -q
+
+# numba's on-disk cache does not see edits to kernels called from another module.
+clean-cache:
+	find tangleidx -name '*.nbi' -delete -o -name '*.nbc' -delete
 
 samples: $(STAMP)
 	$(BIN)/python -m tangleidx.samples sample_bvh

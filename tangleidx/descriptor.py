@@ -76,9 +76,10 @@ def path_pair_bound(segment_gli_matrix: np.ndarray) -> np.ndarray:
     return out
 
 
-# Not cached on disk: numba's cache of a caller does not notice edits to callees in other
-# modules, and this is the one caller that spans two (subtangles, tanglelist).
-@njit(cache=False, nogil=True)
+# Cached on disk like every kernel. numba's cache of a caller does not notice edits to callees
+# in other modules: after editing subtangles.py or tanglelist.py, `make clean-cache` (the
+# test target does it) — an installed release is safe, its files change together.
+@njit(cache=True, nogil=True)
 def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sign, path_joint,
                     path_length, threshold, counts, kinds, twists, glis):
     """Gather each candidate path pair's matrix and strands, find and untangle its subtangles."""
@@ -183,3 +184,37 @@ def format_frame(table: TangleTable, frame: int = 0) -> str:
                           for k, g, t in zip(kind[sel], gli[sel], twist[sel]))
         lines.append(f"A:{a:<13} x B:{b:<13} [{items}]")
     return "\n".join(lines)
+
+
+def tangled_segments(position_a: np.ndarray, position_b: np.ndarray,
+                     threshold: float = DEFAULT_THRESHOLD) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
+    """Which segments make each twist region of one frame (for pictures and explanations).
+
+    Parameters
+    ----------
+    position_a, position_b : array_like, shape (22, 3)
+        One frame's canonical joint positions of A and B.
+
+    Returns
+    -------
+    list of (path_pair, segments_a, segments_b, gli)
+        One entry per twist region (merged overlapping minimal subtangles) of every tangled
+        path pair: the indices (into ``body.SEGMENTS``) of A's and B's segments in the
+        region's box, and the box's GLI.
+    """
+    pos_a = validate_positions(np.asarray(position_a, dtype=np.float64)[None], "position_a")
+    pos_b = validate_positions(np.asarray(position_b, dtype=np.float64)[None], "position_b")
+    g = segment_matrix(pos_a, pos_b)
+    _, path_a, path_b = np.nonzero(path_pair_bound(g) > threshold)
+    subs = np.zeros((MAX_SUBTANGLES, 5))
+    found = []
+    for pa, pb in zip(path_a, path_b):
+        m, n = body.PATH_LENGTH[pa], body.PATH_LENGTH[pb]
+        seg_a, seg_b = body.PATH_SEGMENT[pa, :m], body.PATH_SEGMENT[pb, :n]
+        matrix = np.ascontiguousarray(g[0][np.ix_(seg_a, seg_b)] * np.outer(body.PATH_SIGN[pa, :m], body.PATH_SIGN[pb, :n]))
+        count = merge_into_regions(subs, minimal_subtangles_into(matrix, m, n, float(threshold), subs,
+                                                                 new_workspace(m, n)), matrix, float(threshold))
+        for i0, i1, j0, j1, gli in subs[:count]:
+            found.append((int(pa * body.N_PATHS + pb), seg_a[int(i0):int(i1) + 1].copy(),
+                          seg_b[int(j0):int(j1) + 1].copy(), float(gli)))
+    return found
