@@ -1,10 +1,77 @@
-"""Entry point of the `tangleidx` command."""
+"""Entry point of the `tangleidx` command: build, query, show, info, verify.
+
+In: command-line arguments (and REFs on stdin for ``query INDEX -``). Out: results on stdout;
+progress bars, warnings and errors on stderr; the exit status 0 (success), 1 (ran but found
+nothing), 2 (bad usage or bad input), 130 (interrupted).
+
+This module only parses options, calls the library and formats what comes back. Every
+``TangleIdxError`` becomes one line ``tangleidx: error: <message>`` on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
 import click
 
+from . import commands
 
-@click.group()
+EXIT_OK, EXIT_NOTHING, EXIT_BAD, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class _TangleGroup(click.Group):
+    """A click group that turns library errors and Ctrl-C into one-line messages and exit codes."""
+
+    def invoke(self, ctx: click.Context):
+        from tangleidx.errors import TangleIdxError
+
+        try:
+            return super().invoke(ctx)
+        except TangleIdxError as exc:
+            raise commands.CLIError(str(exc)) from None
+        except KeyboardInterrupt:
+            raise commands.Interrupted(ctx.invoked_subcommand) from None
+        except BrokenPipeError:
+            _quiet_stdout()
+            ctx.exit(141)
+        except OSError as exc:
+            # The system refused (missing folder, permission, disk full): one line, like the rest.
+            where = exc.filename if exc.filename is not None else ""
+            reason = exc.strerror or str(exc)
+            raise commands.CLIError(f"{where}: {reason}" if where else reason) from None
+
+
+def _quiet_stdout() -> None:
+    """The reader of stdout went away (e.g. `| head`): point stdout at /dev/null and stop quietly."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
+@click.group(cls=_TangleGroup, epilog=commands.epilog(
+    "  tangleidx build sample_bvh -o samples.h5",
+    "  tangleidx query samples.h5 headlock:40 -k 5",
+    "  tangleidx show samples.h5 headlock:40",
+    "  tangleidx info samples.h5",
+    "",
+    "Run 'tangleidx COMMAND --help' for the options of a command.",
+))
+@click.version_option(package_name="tangleidx", prog_name="tangleidx",
+                      message="%(prog)s %(version)s")
 def main() -> None:
-    """tangleidx: index and search close-contact two-character motion capture."""
+    """Index and search two-character close-contact motion capture by how the bodies are
+    tangled (Ho & Komura 2009).
+
+    'build' turns a folder of BVH pairs into an HDF5 index of per-frame TangleLists; 'query'
+    finds the indexed frames whose tangles are most like a given frame's.
+    """
+
+
+for _command in commands.COMMANDS:
+    main.add_command(_command)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,342 @@
+"""The subcommands of `tangleidx`: option parsing, one library call each, output formatting.
+
+In: parsed options. Out: text on stdout (results) and stderr (progress, warnings, notes);
+the exit status through ``ctx.exit`` / ``CLIError``. The library is imported inside each command
+so that ``tangleidx --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from . import output
+
+EXIT_OK, EXIT_NOTHING, EXIT_BAD = 0, 1, 2
+
+EXIT_TEXT = (
+    "Exit status:",
+    "  0    success",
+    "  1    ran but found nothing (query: some REF had no result at or above",
+    "       --min-similarity; the others are still printed)",
+    "  2    bad usage or bad input (unreadable or malformed file, bad REF,",
+    "       foreign or damaged index, verify found a fault)",
+    "  130  interrupted (Ctrl-C); an interrupted build leaves the index as it was",
+)
+
+
+def epilog(*lines: str) -> str:
+    """A --help epilog: the given lines (an empty string starts a new block; the first block is
+    titled 'Examples:'), then the exit codes; every block is laid out verbatim (click's \\b)."""
+    blocks: list[list[str]] = [[]]
+    for line in lines:
+        if line == "":
+            blocks.append([])
+        else:
+            blocks[-1].append(line)
+    blocks = [b for b in blocks if b]
+    if blocks:
+        blocks[0].insert(0, "Examples:")
+    blocks.append(list(EXIT_TEXT))
+    return "\n\n".join("\b\n" + "\n".join(b) for b in blocks)
+
+
+class CLIError(click.ClickException):
+    """A one-line error: ``tangleidx: error: <message>`` on stderr, then exit ``exit_code``."""
+
+    def __init__(self, message: str, exit_code: int = EXIT_BAD):
+        super().__init__(" ".join(str(message).split()))
+        self.exit_code = exit_code
+
+    prefix = "error: "
+
+    def show(self, file=None) -> None:
+        click.echo(f"tangleidx: {self.prefix}{self.message}", err=True)
+
+
+class Interrupted(CLIError):
+    """Ctrl-C: ``tangleidx: interrupted ...`` on stderr, exit 130."""
+
+    prefix = ""
+
+    def __init__(self, command: str | None):
+        what = "interrupted"
+        if command == "build":
+            what += " (the index is as it was before this build; run the build again to finish it)"
+        super().__init__(what, exit_code=130)
+
+
+def warn_line(message: str) -> None:
+    """One warning line on stderr (through tqdm, so that a progress bar on screen stays intact)."""
+    from tqdm import tqdm
+
+    tqdm.write("tangleidx: warning: " + " ".join(str(message).split()), file=sys.stderr)
+
+
+def note_line(message: str) -> None:
+    click.echo("tangleidx: " + " ".join(str(message).split()), err=True)
+
+
+# ----------------------------------------------------------------------------------------- build
+
+@click.command(epilog=epilog(
+    "  tangleidx build sample_bvh -o samples.h5",
+    "  tangleidx build captures/ -o all.h5 --jobs 4 --stride 2",
+    "  tangleidx build /data/cmu -o cmu.h5 --pair 18_02.bvh 19_02.bvh",
+    "  tangleidx build captures/ -o all.h5 --prune      # also drop clips whose files are gone",
+    "",
+    "Pairing (first claim wins, each file in at most one pair):",
+    "  1. pairs.csv in any folder: header name,file_a,file_b; paths relative to it",
+    "  2. --pair A.bvh B.bvh (relative: capture folder first, then the current",
+    "     directory); the clip is named after the common stem (hug_A/hug_B -> hug)",
+    "  3. <name>_A.bvh + <name>_B.bvh (also _a/_b, _1/_2), in subfolders too:",
+    "     sub/<name>; any other .bvh file is named in a warning and skipped",
+))
+@click.argument("capture_dir", type=click.Path(path_type=Path))
+@click.option("-o", "--output", "index_path", required=True, metavar="INDEX",
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="The HDF5 index to write or update. Unchanged clips (same file contents) are kept "
+                   "as they are; changed ones are indexed again.")
+@click.option("-j", "--jobs", type=click.IntRange(min=0), default=1, show_default=True,
+              help="Worker processes; 0 = one per CPU.")
+@click.option("--stride", type=click.IntRange(min=1), default=None, metavar="K",
+              help="Index every K-th frame of each clip (frames 0, K, 2K, ...) [default: the "
+                   "existing index's stride, or 1 for a new index].")
+@click.option("--skeleton-map", type=click.Path(dir_okay=False, path_type=Path), metavar="FILE",
+              help="TOML or JSON file mapping canonical joint names to the files' joint names, "
+                   "for skeletons whose naming is not recognised automatically.")
+@click.option("--pair", "pairs", nargs=2, multiple=True, metavar="A.bvh B.bvh",
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="Index these two files as one clip (A is character A). Repeatable.")
+@click.option("--strict", is_flag=True,
+              help="Fail (exit 2) on the first file that would be skipped: unreadable, malformed, "
+                   "without a partner, or a refused pair.")
+@click.option("--prune", is_flag=True,
+              help="Drop clips from the index whose source files no longer exist.")
+@click.option("--threshold", type=click.FloatRange(min=0, min_open=True), default=None, metavar="T",
+              help="|GLI| threshold of a subtangle [default: the existing index's threshold, or 0.5 "
+                   "for a new index]. Changing --stride, --threshold or --skeleton-map re-indexes "
+                   "every clip.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
+def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, prune, threshold, quiet):
+    """Index the BVH pairs of CAPTURE_DIR into the HDF5 file INDEX.
+
+    Each clip is two BVH files, one per character, with the same frame time. Every frame (or
+    every K-th with --stride) is described by its TangleList and stored. Bad files are reported
+    one line each on stderr and skipped (unless --strict). An interrupted build (Ctrl-C or a
+    kill) leaves INDEX as it was; running it again finishes the work.
+    """
+    from tangleidx.build import build_index
+    from tangleidx.errors import PairingError
+    from tangleidx.pairing import find_pairs
+    from tangleidx.subtangles import DEFAULT_THRESHOLD
+
+    def pairing_warn(message: str) -> None:
+        if strict:
+            raise PairingError(f"{message}; --strict refuses to skip it")
+        warn_line(f"{message}; skipped")
+
+    if not index_path.parent.is_dir():
+        raise CLIError(f"{index_path}: cannot write the index: folder {index_path.parent} does not exist")
+    sources = find_pairs(capture_dir, explicit_pairs=pairs, warn=pairing_warn)
+    previous = _existing_params(index_path)
+    if stride is None:
+        stride = previous.stride if previous is not None else 1
+    if threshold is None:
+        threshold = previous.threshold if previous is not None else DEFAULT_THRESHOLD
+    report = build_index(
+        sources, index_path, jobs=jobs or (os.cpu_count() or 1), stride=stride, skeleton_map=skeleton_map,
+        strict=strict, prune=prune, threshold=threshold, progress=not quiet, warn=warn_line,
+    )
+    if not quiet:
+        click.echo(output.build_summary(report))
+
+
+def _existing_params(index_path: Path):
+    """Build parameters of the index already at ``index_path``, or None (absent or unusable)."""
+    from tangleidx.errors import IndexError_
+    from tangleidx.index import read_params
+
+    if not index_path.exists():
+        return None
+    try:
+        return read_params(index_path)
+    except IndexError_:
+        return None     # build_index refuses to overwrite it, with the reason
+
+
+# ----------------------------------------------------------------------------------------- query
+
+def _open(index_path):
+    from tangleidx.index import open_index
+    return open_index(index_path)
+
+
+def _stdin_refs():
+    """(line number, REF) for each non-blank, non-comment line of stdin."""
+    stream = click.get_text_stream("stdin")
+    for line_no, line in enumerate(stream, start=1):
+        text = line.strip()
+        if text and not text.startswith("#"):
+            yield line_no, text
+
+
+@click.command(epilog=epilog(
+    "  tangleidx query samples.h5 headlock:40",
+    "  tangleidx query samples.h5 headlock@1.5 -k 3 --swap --exclude-clip",
+    "  tangleidx query samples.h5 mine_A.bvh,mine_B.bvh:12 --format json",
+    "  printf 'hug:10\\npiggyback:30\\n' | tangleidx query samples.h5 - --format tsv",
+    "  tangleidx query samples.h5 - --format json < refs.txt | jq -r '.clip'",
+    "",
+    "REF forms (split at the LAST ':' or '@', so clip names may contain both):",
+    "  CLIP:FRAME        frame number as in the clip's file (0 = first frame);",
+    "                    it must be an indexed frame (see --stride of build)",
+    "  CLIP@SECONDS      the indexed frame nearest to that time",
+    "  A.bvh,B.bvh:FRAME a pair of files that need not be in the index",
+    "                    (A.bvh,B.bvh@SECONDS works too)",
+    "  -                 read one REF per line from stdin ('#' lines and blank lines",
+    "                    are skipped); a bad line is reported and the rest answered",
+    "",
+    "Output columns: query, rank, clip, frame, time (seconds), similarity",
+    "(1 - D/(M1+M2): 1 = same tangles), distance D (TangleList edit distance).",
+))
+@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("ref", metavar="REF")
+@click.option("-k", "k", type=click.IntRange(min=1), default=10, show_default=True,
+              help="Number of results per REF.")
+@click.option("--format", "fmt", type=click.Choice(["table", "json", "tsv"]), default="table",
+              show_default=True,
+              help="table: aligned columns for people; json: one object per line; tsv: header + rows.")
+@click.option("--swap", is_flag=True, help="Also match the frame with characters A and B exchanged.")
+@click.option("--mirror", is_flag=True, help="Also match the left/right mirror image of the frame.")
+@click.option("--min-similarity", type=float, default=0.0, show_default=True, metavar="S",
+              help="Leave out results with similarity below S.")
+@click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
+@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
+              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+@click.pass_context
+def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map):
+    """Find the indexed frames whose tangles are most like the frame REF.
+
+    Results are exact: the same top-k as comparing the query with every indexed frame, best
+    first (ties by index order).
+    """
+    from tangleidx.errors import TangleIdxError
+    from tangleidx.refs import resolve_ref
+    from tangleidx.search import search
+
+    index = _open(index_path)
+    batch = ref == "-"
+    refs = _stdin_refs() if batch else [(None, ref)]
+    status = EXIT_OK
+    seen = 0
+    tables = 0
+    for line_no, text in refs:
+        seen += 1
+        try:
+            q = resolve_ref(index, text, skeleton_map=skeleton_map)
+            hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
+                          exclude_clip=q.clip if exclude_clip else None)
+        except TangleIdxError as exc:
+            if not batch:
+                raise
+            click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
+            status = EXIT_BAD
+            continue
+        records = [output.hit_record(q.label, rank, h) for rank, h in enumerate(hits, start=1)]
+        if fmt == "json":
+            for r in records:
+                click.echo(output.json_line(r))
+        elif fmt == "tsv":
+            if not tables:       # the header once, before the first answered REF's rows
+                click.echo(output.tsv_header())
+                tables = 1
+            for r in records:
+                click.echo(output.tsv_row(r))
+        elif records:
+            if tables:
+                click.echo()
+            click.echo(output.hits_table(q.label, records))
+            tables += 1
+        if not records:
+            note_line(f"{q.label}: no result with similarity >= {min_similarity:g}")
+            status = max(status, EXIT_NOTHING)
+    if batch and seen == 0:
+        raise CLIError("no REF on stdin (expected one REF per line)")
+    ctx.exit(status)
+
+
+# ------------------------------------------------------------------------------------------ show
+
+@click.command(epilog=epilog(
+    "  tangleidx show samples.h5 headlock:40",
+    "  tangleidx show samples.h5 hug@2.0 --format json",
+    "  tangleidx show samples.h5 mine_A.bvh,mine_B.bvh:0",
+    "",
+    "REF is CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (see 'tangleidx query --help').",
+    "Each TangleList element is (type, GLI, twist): type AB/BA/AA/BB says which ends",
+    "were twisted, twist H/V alternates, N marks a non-rational remainder.",
+))
+@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("ref", metavar="REF")
+@click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
+@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
+              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+def show(index_path, ref, fmt, skeleton_map):
+    """Print the non-empty TangleLists of the frame REF, path pairs by name."""
+    from tangleidx.refs import resolve_ref
+
+    index = _open(index_path)
+    q = resolve_ref(index, ref, skeleton_map=skeleton_map)
+    if fmt == "json":
+        click.echo(output.json_line(output.frame_record(q)))
+    else:
+        from tangleidx import format_frame
+        click.echo(output.frame_title(q))
+        click.echo(format_frame(q.table, 0))
+
+
+# ------------------------------------------------------------------------------------------ info
+
+@click.command(epilog=epilog(
+    "  tangleidx info samples.h5",
+    "  tangleidx info samples.h5 --format json | jq '.clips[].name'",
+))
+@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
+def info(index_path, fmt):
+    """Summarise INDEX: clips, frames, share of tangled frames, build parameters, format version."""
+    index = _open(index_path)
+    summary = output.index_summary(index, index_path)
+    if fmt == "json":
+        click.echo(output.json_line(summary))
+    else:
+        click.echo(output.index_summary_text(summary))
+
+
+# ---------------------------------------------------------------------------------------- verify
+
+@click.command(epilog=epilog(
+    "  tangleidx verify samples.h5 && echo ok",
+))
+@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+def verify(index_path):
+    """Check the integrity of INDEX: layout, array shapes and ranges, offsets, per-frame masses.
+
+    Prints 'ok' and exits 0 when nothing is wrong; otherwise prints one fault per line on
+    stdout and exits 2.
+    """
+    from tangleidx.index import verify as verify_index
+
+    faults = verify_index(index_path)
+    if faults:
+        for fault in faults:
+            click.echo(" ".join(str(fault).split()))
+        raise CLIError(f"{index_path}: {len(faults)} fault{'s' if len(faults) != 1 else ''} found")
+    click.echo(f"{index_path}: ok")
+
+
+COMMANDS = (build, query, show, info, verify)

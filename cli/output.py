@@ -1,0 +1,177 @@
+"""Rendering of command results as text: aligned tables, JSON lines, TSV.
+
+In: plain Python values (hits, clip rows, frame elements). Out: strings for stdout. No I/O here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Sequence
+
+HIT_FIELDS = ("query", "rank", "clip", "frame", "time", "similarity", "distance")
+TIME_DECIMALS = 9      # times are frame * frame_time; 1 ns hides the float noise (0.9999999989999999)
+
+
+def _json_number(x: float) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def hit_record(label: str, rank: int, hit) -> dict:
+    """One search hit as a JSON-ready dict with the fields ``HIT_FIELDS`` (plus ``row``)."""
+    return {
+        "query": label,
+        "rank": rank,
+        "clip": hit.clip,
+        "frame": int(hit.frame),
+        "time": _json_number(round(hit.time, TIME_DECIMALS)),
+        "similarity": _json_number(hit.similarity),
+        "distance": _json_number(hit.distance),
+        "row": int(hit.row),
+    }
+
+
+def json_line(record: dict) -> str:
+    return json.dumps(record, ensure_ascii=False, separators=(", ", ": "))
+
+
+def tsv_escape(value) -> str:
+    return str(value).replace("\\", "\\\\").replace("\t", "\\t").replace("\n", "\\n")
+
+
+def tsv_header() -> str:
+    return "\t".join(HIT_FIELDS)
+
+
+def tsv_row(record: dict) -> str:
+    cells = []
+    for f in HIT_FIELDS:
+        v = record[f]
+        if isinstance(v, float):
+            v = repr(v)
+        cells.append(tsv_escape(v))
+    return "\t".join(cells)
+
+
+def aligned(headers: Sequence[str], rows: Iterable[Sequence], right: Sequence[bool] | None = None,
+            indent: str = "") -> str:
+    """A plain-text table: a header line, a rule, the rows; numeric columns right-aligned."""
+    rows = [[str(c) for c in r] for r in rows]
+    headers = [str(h) for h in headers]
+    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(headers)]
+    right = right or [False] * len(headers)
+
+    def line(cells):
+        parts = [c.rjust(w) if r else c.ljust(w) for c, w, r in zip(cells, widths, right)]
+        return (indent + "  ".join(parts)).rstrip()
+
+    out = [line(headers), indent + "  ".join("-" * w for w in widths)]
+    out += [line(r) for r in rows]
+    return "\n".join(out)
+
+
+def hits_table(label: str, records: list[dict]) -> str:
+    """Human table of one query's hits."""
+    rows = [(r["rank"], r["clip"], r["frame"], f"{r['time']:.3f}", f"{r['similarity']:.4f}",
+             f"{r['distance']:.4f}") for r in records]
+    title = f"query {label}: {len(records)} result{'s' if len(records) != 1 else ''}"
+    return title + "\n" + aligned(("rank", "clip", "frame", "time_s", "similarity", "distance"), rows,
+                                  right=(True, False, True, True, True, True))
+
+
+# ------------------------------------------------------------------------------------ build
+
+def build_summary(report) -> str:
+    """One line saying what a build did (tangleidx.build.BuildReport)."""
+    parts = [f"{report.indexed} indexed"]
+    for name in ("resumed", "reused", "kept", "skipped", "dropped"):
+        n = getattr(report, name)
+        if n:
+            parts.append(f"{n} {name}")
+    state = "written" if report.written else "unchanged"
+    return (f"{report.index_path}: {report.clips} clips, {report.frames} frames ({', '.join(parts)}; "
+            f"{report.frames_indexed} frames described in {report.seconds:.1f} s); index {state}")
+
+
+# ------------------------------------------------------------------------------------ show
+
+def frame_title(q) -> str:
+    """First line of `show`: where the frame comes from."""
+    where = f"clip {q.clip}" if q.clip is not None else "files " + q.label.rsplit(":", 1)[0].rsplit("@", 1)[0]
+    row = f", row {q.row}" if q.row is not None else ""
+    return f"{q.label}: {where}, frame {q.frame} ({q.time:.3f} s{row})"
+
+
+def frame_record(q) -> dict:
+    """The frame's TangleLists as a JSON-ready dict, grouped by path pair (by name)."""
+    from tangleidx import body
+
+    t = q.table
+    elements = t.frame_elements(0)
+    groups: dict[str, list] = {}
+    for pp, kind, gli, twist in elements:
+        groups.setdefault(pp, []).append({"type": kind, "gli": gli, "twist": twist})
+    mass = t.mass[0]
+    path_pairs = []
+    for name, items in groups.items():
+        a, b = name.split("/")
+        path_pairs.append({"path_pair": name, "path_a": a, "path_b": b,
+                           "mass": float(mass[body.PATH_PAIR_NAMES.index(name)]), "elements": items})
+    return {"query": q.label, "clip": q.clip, "frame": q.frame, "time": round(q.time, TIME_DECIMALS), "row": q.row,
+            "tangled": bool(elements), "mass": float(mass.sum()), "path_pairs": path_pairs}
+
+
+# ------------------------------------------------------------------------------------ info
+
+def index_summary(index, path) -> dict:
+    """Everything `info` prints, as a JSON-ready dict."""
+    import numpy as np
+
+    offsets = index.table.offsets
+    tangled = np.diff(offsets) > 0
+    per_clip = np.bincount(index.frame_clip[tangled], minlength=index.n_clips) if index.n_clips else []
+    clips = []
+    for i, c in enumerate(index.clips):
+        clips.append({
+            "name": c.name, "file_a": c.file_a, "file_b": c.file_b,
+            "frames": c.n_frames, "indexed_frames": c.n_indexed,
+            "tangled_frames": int(per_clip[i]),
+            "frame_time": c.frame_time, "duration": c.duration,
+            "length_unit": c.length_unit,
+        })
+    n = index.n_frames
+    return {
+        "index": str(path),
+        "format_version": index.format_version,
+        "written_by": f"tangleidx {index.writer_version}",
+        "clips": clips,
+        "n_clips": index.n_clips,
+        "indexed_frames": n,
+        "tangled_frames": int(tangled.sum()),
+        "tangled_share": float(tangled.mean()) if n else 0.0,
+        "elements": int(offsets[-1]) if len(offsets) else 0,
+        "params": index.params.as_dict(),
+    }
+
+
+def index_summary_text(s: dict) -> str:
+    p = s["params"]
+    lines = [
+        f"index           {s['index']}",
+        f"format version  {s['format_version']} (written by {s['written_by']})",
+        f"clips           {s['n_clips']}",
+        f"indexed frames  {s['indexed_frames']}",
+        f"tangled frames  {s['tangled_frames']} ({100 * s['tangled_share']:.1f}%)",
+        f"elements        {s['elements']}",
+        f"threshold       {p['threshold']:g}",
+        f"stride          {p['stride']}",
+        f"skeleton map    {p['skeleton_map'] or '(auto-detected)'}",
+        "",
+    ]
+    rows = [(c["name"], c["frames"], c["indexed_frames"], f"{100 * c['tangled_frames'] / max(c['indexed_frames'], 1):.1f}%",
+             f"{1 / c['frame_time']:.4g}" if c["frame_time"] > 0 else "?", f"{c['duration']:.2f}", c["length_unit"])
+            for c in s["clips"]]
+    lines.append(aligned(("clip", "frames", "indexed", "tangled", "fps", "seconds", "unit"), rows,
+                         right=(False, True, True, True, True, True, False)))
+    return "\n".join(lines)

@@ -1,0 +1,629 @@
+"""Build (or update) an index from pairs of BVH files.
+
+In: a list of :class:`ClipSource` (clip name, BVH file of character A, of character B), the
+index path and the build parameters. Out: the index file (:mod:`tangleidx.index`) and a
+:class:`BuildReport` (what was indexed, reused, skipped, dropped; frames; time per stage).
+
+Per clip: the sha256 of both files; both files read (:func:`tangleidx.bvh_io.read_bvh`),
+mapped onto the canonical body (detected, or from ``skeleton_map``: a TOML/JSON map file or a
+dict, used for both files) and their joint positions computed for every ``stride``-th frame
+(0, stride, 2 stride, ...); frame times that differ refuse the pair (PairingError); frame
+counts that differ use the common prefix, with a warning; then
+:func:`tangleidx.describe` (``threshold``) in fixed chunks of :data:`CHUNK` frames.
+
+Updating. When ``index_path`` already holds an index built with the same parameters
+(threshold, stride, skeleton map, tangleidx version), a clip with the same name and the same
+two file hashes is reused from it as is; other clips are (re)indexed. Clips of the old index
+whose names are not among ``sources`` are kept, or dropped with ``prune=True``. A source that
+fails (bad file) is reported and skipped, and its old entry, if any, is dropped: the index
+never describes files it could not read. Different parameters make every clip stale.
+
+Bad input: each failing clip gives one warning line (``warn``, naming the file and what is
+wrong) and is skipped; with ``strict=True`` the first failure is raised instead. If nothing
+at all is left to index, InputError. An existing file at ``index_path`` that is not a usable
+index is never overwritten (IndexError_).
+
+Parallelism: ``jobs > 1`` uses a process pool (spawn start method, so it behaves the same on
+every platform; a script that calls build_index with jobs > 1 needs the usual
+``if __name__ == "__main__":`` guard). A worker reads and maps a whole clip and, for a clip
+of at most SMALL_CLIP_CHUNKS chunks, describes it too; a bigger clip's positions come back and
+its chunks of CHUNK frames are spread over the workers. The chunk boundaries are the same as
+with ``jobs=1``, so the result is bit for bit the same. Each worker pays the start-up of a
+Python process and the loading of the compiled kernels (about a second), so jobs > 1 pays off
+from a few thousand frames on.
+
+Interruption (Ctrl-C, SIGTERM, SIGKILL at any moment) and how a rerun finishes the job:
+
+* The index at ``index_path`` is only ever replaced by :func:`tangleidx.index.write_index`,
+  which writes a temporary file ``.<name>.<pid>-<hex>.tmp`` beside it, fsyncs it and
+  ``os.replace``-s it over the old one. Until that instant the old index is untouched and
+  readable; after it the new one is complete. A killed writer leaves at most that temporary
+  file, which the next build removes.
+* Every clip finished during a build is staged at once in the sibling folder
+  ``<index_path>.partial/`` as ``<key>.npz`` (written to a temporary name, fsynced, renamed),
+  where ``key`` is the sha256 of both files' hashes and the build parameters. A rerun takes
+  staged clips instead of recomputing them (``BuildReport.resumed``), so it only does the
+  work that was lost, and its index has the same content as an uninterrupted build (clips are
+  always written sorted by name). A staged file that cannot be read is recomputed.
+* After the index is written the staging folder is deleted (with any temporary file a killed
+  stager left in it). Pool workers ignore SIGINT: on Ctrl-C the main process terminates them
+  (their unfinished clips are lost work, nothing else) and re-raises KeyboardInterrupt; a worker
+  whose main process died (SIGKILL) exits by itself within a second.
+* So a test that kills a build midway can wait for the first ``*.npz`` in
+  :func:`staging_dir` (at least one clip done), kill, check that the index is the old one
+  and verifies, rerun, and compare with an uninterrupted build.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+import re
+import shutil
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import body
+from .errors import BVHError, IndexError_, InputError, PairingError, TangleIdxError
+
+CHUNK = 2048                  # frames per describe call (fixed: results do not depend on jobs)
+SMALL_CLIP_CHUNKS = 2         # clips of at most this many chunks are described by the worker that loads them
+STAGE_FORMAT = 1              # bump when the staged .npz layout changes
+FRAME_TIME_RTOL = 1e-4        # frame times closer than this (relative) are the same clock
+_HASH_BLOCK = 1 << 20
+_FRAMES_LINE = re.compile(rb"Frames:[ \t]*(\d+)\s")
+
+
+@dataclass(frozen=True)
+class ClipSource:
+    """One two-character clip: its name and the BVH files of character A and character B."""
+
+    name: str
+    file_a: Path
+    file_b: Path
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "file_a", Path(self.file_a))
+        object.__setattr__(self, "file_b", Path(self.file_b))
+
+
+@dataclass
+class BuildReport:
+    """What a build did.
+
+    Clip counts: ``indexed`` (described in this run), ``resumed`` (taken from the staging
+    folder of an interrupted build), ``reused`` (unchanged, taken from the old index),
+    ``kept`` (old clips not among the sources, kept), ``skipped`` (bad sources),
+    ``dropped`` (old clips removed: pruned, or their source failed). ``clips`` / ``frames``:
+    what the index now holds; ``frames_indexed``: frames described in this run.
+    ``timings`` (seconds): ``hash``, ``parse`` (BVH reading), ``kinematics`` (mapping and
+    forward kinematics), ``describe``, ``write``; parse/kinematics/describe are summed over
+    workers (CPU seconds), so with jobs > 1 they may exceed the wall time ``seconds``.
+    ``written`` is False when nothing changed and the old index was left as it was.
+    """
+
+    index_path: Path
+    clips: int = 0
+    frames: int = 0
+    indexed: int = 0
+    resumed: int = 0
+    reused: int = 0
+    kept: int = 0
+    skipped: int = 0
+    dropped: int = 0
+    frames_indexed: int = 0
+    seconds: float = 0.0
+    timings: dict[str, float] = field(default_factory=lambda: {
+        "hash": 0.0, "parse": 0.0, "kinematics": 0.0, "describe": 0.0, "write": 0.0})
+    warnings: list[str] = field(default_factory=list)
+    written: bool = False
+
+    @property
+    def frames_per_second(self) -> float:
+        return self.frames_indexed / self.seconds if self.seconds > 0 else 0.0
+
+
+# ---------------------------------------------------------------------------------------
+# Per-clip work (module level: picklable for the spawn start method)
+# ---------------------------------------------------------------------------------------
+
+def _hash_and_peek(path: Path) -> tuple[str, int | None]:
+    """(sha256 hex, the ``Frames:`` count of a BVH file or None), reading the file once.
+
+    The count only sizes the progress bar (it is corrected once the file is parsed), so it is
+    looked for in the first few MB only.
+    """
+    h = hashlib.sha256()
+    frames = None
+    tail = b""
+    searched = 0
+    with open(path, "rb") as fh:
+        while True:
+            block = fh.read(_HASH_BLOCK)
+            if not block:
+                break
+            h.update(block)
+            if frames is None and searched < 4:
+                found = _FRAMES_LINE.search(tail + block)
+                if found:
+                    frames = int(found.group(1))
+                tail = block[-64:]
+                searched += 1
+    return h.hexdigest(), frames
+
+
+def _load_one(path: Path, mapping, stride: int, limit: int | None):
+    """Read one BVH file and map it: (positions (ceil(n/stride), 22, 3), frame_time, mapping,
+    unit hint, frames in file, parse seconds, kinematics seconds)."""
+    from .bvh_io import Motion, read_bvh
+    from .skeleton import canonical_positions, detect_mapping, unit_hint, validate_mapping
+
+    t0 = time.perf_counter()
+    try:
+        motion = read_bvh(path)
+    except OSError as exc:
+        raise BVHError(f"cannot read the file: {exc.strerror or exc}", path) from None
+    t1 = time.perf_counter()
+    sk = motion.skeleton
+    if mapping is None:
+        full = detect_mapping(sk, path)
+    elif all(c in mapping for c in body.JOINTS):
+        full = {c: mapping[c] for c in body.JOINTS}
+        validate_mapping(sk, full, path)
+    else:
+        full = detect_mapping(sk, path, partial=dict(mapping))
+    n = len(motion.frames) if limit is None else min(limit, len(motion.frames))
+    sub = Motion(skeleton=sk, frames=motion.frames[:n:stride], frame_time=motion.frame_time, path=motion.path)
+    positions = canonical_positions(sub, full)
+    t2 = time.perf_counter()
+    return positions, motion.frame_time, full, unit_hint(sk, full), len(motion.frames), t1 - t0, t2 - t1
+
+
+def _load_clip(source: ClipSource, mapping, stride: int) -> dict[str, Any]:
+    """Both files of a clip, checked as a pair. Raises TangleIdxError for bad input."""
+    a = _load_one(source.file_a, mapping, stride, None)
+    b = _load_one(source.file_b, mapping, stride, None)
+    (pos_a, ft_a, map_a, unit_a, n_a, pa, ka), (pos_b, ft_b, map_b, unit_b, n_b, pb, kb) = a, b
+    if abs(ft_a - ft_b) > FRAME_TIME_RTOL * max(ft_a, ft_b):
+        raise PairingError(f"frame time {ft_a:g} s, but {ft_b:g} s in {source.file_b}: "
+                           f"the two files of clip {source.name!r} do not share a clock", source.file_a)
+    n = min(n_a, n_b)
+    if n == 0:
+        raise InputError(f"no frames (clip {source.name!r})", source.file_a if n_a == 0 else source.file_b)
+    rows = -(-n // stride)
+    unit = unit_a if unit_a == unit_b else f"{unit_a} / {unit_b}"
+    return {"pos_a": pos_a[:rows], "pos_b": pos_b[:rows], "frame_time": ft_a, "mapping_a": map_a,
+            "mapping_b": map_b, "length_unit": unit, "n_frames_a": n_a, "n_frames_b": n_b,
+            "n_frames": n, "parse": pa + pb, "kinematics": ka + kb}
+
+
+def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float):
+    """The TangleTable of one chunk and the seconds it took."""
+    from .descriptor import describe
+
+    t0 = time.perf_counter()
+    table = describe(pos_a, pos_b, threshold=threshold, batch_frames=CHUNK)
+    return table, time.perf_counter() - t0
+
+
+def _load_and_describe(source: ClipSource, mapping, stride: int, threshold: float, max_chunks: int):
+    """A worker's task for one clip: load it; if it has at most ``max_chunks`` chunks, describe
+    them here too (same chunk boundaries as everywhere) and drop the positions, so small clips
+    never travel back and forth; otherwise return the positions for the main process to fan out.
+    """
+    result = _load_clip(source, mapping, stride)
+    n = len(result["pos_a"])
+    if -(-n // CHUNK) <= max_chunks:
+        parts, seconds = [], 0.0
+        for c0 in range(0, n, CHUNK):
+            table, sec = _describe_chunk(result["pos_a"][c0:c0 + CHUNK], result["pos_b"][c0:c0 + CHUNK], threshold)
+            parts.append(table)
+            seconds += sec
+        result["parts"], result["describe"] = parts, seconds
+        result["pos_a"] = result["pos_b"] = None
+        result["rows"] = n
+    return result
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(0.5)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _worker_init(parent: int) -> None:
+    """Pool workers: leave Ctrl-C to the main process; exit if the main process dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+# ---------------------------------------------------------------------------------------
+# Staging
+# ---------------------------------------------------------------------------------------
+
+def staging_dir(index_path: str | os.PathLike) -> Path:
+    """The sibling folder where finished clips wait for the final write."""
+    index_path = Path(index_path)
+    return index_path.with_name(index_path.name + ".partial")
+
+
+def _stage_key(sha_a: str, sha_b: str, params) -> str:
+    text = json.dumps({"stage": STAGE_FORMAT, "sha256_a": sha_a, "sha256_b": sha_b, **params.as_dict()},
+                      sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _write_stage(folder: Path, key: str, table, meta: dict[str, Any]) -> None:
+    folder.mkdir(exist_ok=True)
+    final = folder / f"{key}.npz"
+    tmp = folder / f".{key}.{os.getpid()}.tmp"
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, offsets=table.offsets, path_pair=table.path_pair, kind=table.kind,
+                     twist=table.twist, gli=table.gli, mass=table.mass,
+                     meta=np.array(json.dumps(meta, sort_keys=True)))
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, final)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+
+
+def _read_stage(folder: Path, key: str):
+    """(table, meta) of a staged clip, or None when absent or unreadable."""
+    from .tanglelist import TangleTable
+
+    path = folder / f"{key}.npz"
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            table = TangleTable(offsets=z["offsets"].astype(np.int64), path_pair=z["path_pair"].astype(np.uint8),
+                                kind=z["kind"].astype(np.uint8), twist=z["twist"].astype(np.uint8),
+                                gli=z["gli"].astype(np.float64), mass=z["mass"].astype(np.float32))
+            meta = json.loads(str(z["meta"]))
+        if table.offsets[-1] != len(table.gli) or table.mass.shape != (table.n_frames, body.N_PATH_PAIRS):
+            return None
+        return table, meta
+    except Exception:    # a damaged staged file is only a lost cache entry
+        return None
+
+
+# ---------------------------------------------------------------------------------------
+# The build
+# ---------------------------------------------------------------------------------------
+
+def _default_warn(message: str) -> None:
+    from tqdm import tqdm
+
+    tqdm.write(f"warning: {message}", file=sys.stderr)
+
+
+def _skeleton_map(skeleton_map) -> tuple[dict[str, str] | None, str]:
+    """(mapping dict or None, its canonical JSON for the build parameters)."""
+    if skeleton_map is None:
+        return None, ""
+    if isinstance(skeleton_map, Mapping):
+        mapping = {str(k): v for k, v in skeleton_map.items()}
+    else:
+        from .skeleton import load_mapping
+        mapping = load_mapping(Path(skeleton_map))
+    return mapping, json.dumps(mapping, sort_keys=True, separators=(",", ":"))
+
+
+def _check_args(sources, jobs, stride, threshold) -> None:
+    if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
+        raise InputError(f"stride must be a positive integer, got {stride!r}")
+    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1:
+        raise InputError(f"jobs must be a positive integer, got {jobs!r}")
+    if not (isinstance(threshold, (int, float, np.floating)) and np.isfinite(threshold) and threshold > 0):
+        raise InputError(f"threshold must be a positive number, got {threshold!r}")
+    names = [s.name for s in sources]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise PairingError(f"duplicate clip names: {', '.join(dup)}")
+
+
+class _Job:
+    """One clip to compute: its source, hashes, staging key, expected frames, results."""
+
+    def __init__(self, source: ClipSource, sha_a: str, sha_b: str, key: str, expected: int):
+        self.source, self.sha_a, self.sha_b, self.key, self.expected = source, sha_a, sha_b, key, expected
+        self.loaded: dict[str, Any] | None = None
+        self.parts: dict[int, Any] = {}
+        self.n_chunks = 0
+
+    def chunks(self) -> list[tuple[int, int]]:
+        n = len(self.loaded["pos_a"])
+        return [(c0, min(n, c0 + CHUNK)) for c0 in range(0, n, CHUNK)]
+
+
+def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *, jobs: int = 1,
+                stride: int = 1, skeleton_map: str | os.PathLike | Mapping[str, str] | None = None,
+                strict: bool = False, prune: bool = False, threshold: float = 0.5,
+                progress: bool = True, warn: Callable[[str], None] | None = None) -> BuildReport:
+    """Index ``sources`` into ``index_path`` (created or updated); see the module docstring.
+
+    Parameters
+    ----------
+    sources : the clips (unique names).
+    index_path : the HDF5 index file.
+    jobs : worker processes (1 = in this process).
+    stride : index every ``stride``-th frame of each clip.
+    skeleton_map : TOML/JSON map file or dict (canonical -> source joint), for both files of
+        every clip; None detects the mapping per file.
+    strict : raise the first bad clip's error instead of skipping it.
+    prune : drop old clips whose names are not among ``sources``.
+    threshold : |GLI| threshold of a subtangle.
+    progress : show a tqdm bar over frames (on stderr, only on a terminal).
+    warn : receives one line per problem (default: printed on stderr).
+    """
+    from . import __version__
+    from .index import ClipRecord, IndexParams, open_index, stale_temp_files, write_index
+    from .tanglelist import TangleTable
+
+    t_start = time.perf_counter()
+    sources = list(sources)
+    _check_args(sources, jobs, stride, threshold)
+    warn = warn or _default_warn
+    index_path = Path(index_path)
+    report = BuildReport(index_path=index_path)
+
+    def note(message: str) -> None:
+        report.warnings.append(message)
+        warn(message)
+
+    def problem(exc: TangleIdxError) -> None:
+        if strict:
+            raise exc
+        note(str(exc))
+
+    mapping, map_json = _skeleton_map(skeleton_map)
+    params = IndexParams(threshold=float(threshold), stride=int(stride), tangleidx_version=__version__,
+                         skeleton_map=map_json)
+    staging = staging_dir(index_path)
+    for leftover in stale_temp_files(index_path):
+        try:
+            leftover.unlink()
+        except OSError:
+            pass
+
+    # The old index, if any: its clips and their descriptors.
+    old = None
+    if index_path.exists():
+        try:
+            old = open_index(index_path)
+            old.load()
+        except IndexError_ as exc:
+            if old is not None:
+                old.close()
+            raise IndexError_(f"{str(exc).split(': ', 1)[-1]}; not overwriting it", index_path) from None
+        old.close()
+    old_by_name = {c.name: c for c in old.clips} if old is not None else {}
+    old_usable = old is not None and old.params == params
+
+    # Hash every source and decide: reuse, resume from staging, or compute.
+    entries: dict[str, tuple[Any, ...]] = {}    # name -> (record fields, table, frame numbers)
+    jobs_todo: list[_Job] = []
+    source_names = {s.name for s in sources}
+    for src in sources:
+        t0 = time.perf_counter()
+        try:
+            sha_a, peek_a = _hash_and_peek(src.file_a)
+            sha_b, peek_b = _hash_and_peek(src.file_b)
+        except OSError as exc:
+            report.timings["hash"] += time.perf_counter() - t0
+            bad = exc.filename or src.file_a
+            problem(BVHError(f"cannot read the file: {exc.strerror or exc}", bad))
+            report.skipped += 1
+            continue
+        report.timings["hash"] += time.perf_counter() - t0
+        base = {"name": src.name, "file_a": str(src.file_a), "file_b": str(src.file_b),
+                "sha256_a": sha_a, "sha256_b": sha_b}
+        oc = old_by_name.get(src.name)
+        if old_usable and oc is not None and (oc.sha256_a, oc.sha256_b) == (sha_a, sha_b):
+            rows = np.arange(oc.first_row, oc.first_row + oc.n_indexed)
+            rec = {**asdict(oc), **base}
+            entries[src.name] = (rec, old.table.take(rows), old.frame_number[rows])
+            report.reused += 1
+            continue
+        key = _stage_key(sha_a, sha_b, params)
+        staged = _read_stage(staging, key)
+        if staged is not None:
+            table, meta = staged
+            entries[src.name] = ({**meta, **base}, table, np.arange(table.n_frames, dtype=np.int64) * stride)
+            report.resumed += 1
+            continue
+        expected = -(-min(peek_a or 0, peek_b or 0) // stride)
+        jobs_todo.append(_Job(src, sha_a, sha_b, key, expected))
+
+    # Compute what is left, staging each finished clip.
+    if jobs_todo:
+        _compute(jobs_todo, mapping, params, staging, jobs, progress, report, problem, note, entries)
+
+    # Old clips not among the sources: kept unless pruned; failed sources drop their entry.
+    for name, oc in old_by_name.items():
+        if name in entries:
+            continue
+        if name in source_names or prune:
+            report.dropped += 1
+            continue
+        if not old_usable:
+            note(f"{index_path}: clip {name!r} was built with other parameters and its files are not among "
+                 f"this build's sources: dropping it (pass its files to re-index it)")
+            report.dropped += 1
+            continue
+        rows = np.arange(oc.first_row, oc.first_row + oc.n_indexed)
+        entries[name] = (asdict(oc), old.table.take(rows), old.frame_number[rows])
+        report.kept += 1
+
+    if not entries:
+        raise InputError(f"nothing to index: {report.skipped} clip(s) skipped, none left", index_path)
+
+    names = sorted(entries)
+    records = [ClipRecord(**{**entries[n][0], "first_row": 0}) for n in names]
+    report.clips = len(records)
+    report.frames = int(sum(r.n_indexed for r in records))
+    unchanged = (old_usable and report.indexed == 0 and report.resumed == 0 and report.dropped == 0
+                 and [c.name for c in old.clips] == names
+                 and all(r == ClipRecord(**{**asdict(oc), "first_row": 0})
+                         for r, oc in zip(records, old.clips)))
+    if not unchanged:
+        t0 = time.perf_counter()
+        table = TangleTable.concatenate([entries[n][1] for n in names])
+        frame_number = np.concatenate([np.asarray(entries[n][2], dtype=np.int64) for n in names])
+        write_index(index_path, records, table, params, frame_number=frame_number)
+        report.timings["write"] = time.perf_counter() - t0
+        report.written = True
+    if staging.exists():
+        shutil.rmtree(staging, ignore_errors=True)
+    report.seconds = time.perf_counter() - t_start
+    return report
+
+
+def _record_meta(job: _Job) -> dict[str, Any]:
+    d = job.loaded
+    return {"frame_time": float(d["frame_time"]), "n_frames_a": int(d["n_frames_a"]),
+            "n_frames_b": int(d["n_frames_b"]), "n_frames": int(d["n_frames"]),
+            "n_indexed": int(d["rows"] if "rows" in d else len(d["pos_a"])), "mapping_a": d["mapping_a"], "mapping_b": d["mapping_b"],
+            "length_unit": d["length_unit"]}
+
+
+def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progress: bool,
+             report: BuildReport, problem, note, entries: dict) -> None:
+    """Load and describe the clips of ``todo``; stage and record each finished one."""
+    from tqdm import tqdm
+
+    from .tanglelist import TangleTable
+
+    bar = tqdm(total=sum(j.expected for j in todo), unit="frame", unit_scale=True, desc="indexing",
+               disable=True if not progress else None, file=sys.stderr, dynamic_ncols=True)
+
+    def loaded(job: _Job, result: dict) -> None:
+        job.loaded = result
+        report.timings["parse"] += result["parse"]
+        report.timings["kinematics"] += result["kinematics"]
+        n = result["rows"] if "rows" in result else len(result["pos_a"])
+        if n != job.expected:   # the Frames: peek was off (or the pair is shorter): fix the bar
+            bar.total = max(0, bar.total + n - job.expected)
+            bar.refresh()
+            job.expected = n
+        if result["n_frames_a"] != result["n_frames_b"]:
+            note(f"{job.source.file_a}: {result['n_frames_a']} frames, but {result['n_frames_b']} in "
+                 f"{job.source.file_b}: indexing the first {result['n_frames']} of clip {job.source.name!r}")
+
+    def failed(job: _Job, exc: TangleIdxError) -> None:
+        bar.total = max(0, bar.total - job.expected)
+        bar.refresh()
+        report.skipped += 1
+        problem(exc)
+
+    def finished(job: _Job) -> None:
+        table = TangleTable.concatenate([job.parts[i] for i in range(len(job.parts))])
+        meta = _record_meta(job)
+        _write_stage(staging, job.key, table, meta)
+        base = {"name": job.source.name, "file_a": str(job.source.file_a), "file_b": str(job.source.file_b),
+                "sha256_a": job.sha_a, "sha256_b": job.sha_b}
+        entries[job.source.name] = ({**meta, **base}, table,
+                                    np.arange(table.n_frames, dtype=np.int64) * params.stride)
+        report.indexed += 1
+        report.frames_indexed += table.n_frames
+        job.loaded = None     # free the positions
+
+    try:
+        n_chunks = sum(max(1, -(-j.expected // CHUNK)) for j in todo)
+        if jobs == 1 or n_chunks <= 1:
+            for job in todo:
+                try:
+                    result = _load_clip(job.source, mapping, params.stride)
+                except TangleIdxError as exc:
+                    failed(job, exc)
+                    continue
+                loaded(job, result)
+                for i, (c0, c1) in enumerate(job.chunks()):
+                    table, sec = _describe_chunk(result["pos_a"][c0:c1], result["pos_b"][c0:c1], params.threshold)
+                    job.parts[i] = table
+                    report.timings["describe"] += sec
+                    bar.update(c1 - c0)
+                finished(job)
+        else:
+            _compute_pool(todo, mapping, params, jobs, report, bar, loaded, failed, finished)
+    finally:
+        bar.close()
+
+
+def _compute_pool(todo, mapping, params, jobs, report, bar, loaded, failed, finished) -> None:
+    ctx = multiprocessing.get_context("spawn")
+    pending_loads = list(todo)
+    running: dict[Future, tuple[str, _Job, int]] = {}
+    in_memory = 0            # clips loaded whose chunks are not all done (bounds memory)
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
+                             initargs=(os.getpid(),)) as pool:
+        try:
+            def top_up() -> None:
+                loads_running = sum(1 for kind, _, _ in running.values() if kind == "load")
+                while pending_loads and in_memory + loads_running < jobs + 1:
+                    job = pending_loads.pop(0)
+                    f = pool.submit(_load_and_describe, job.source, mapping, params.stride, params.threshold,
+                                    SMALL_CLIP_CHUNKS)
+                    running[f] = ("load", job, -1)
+                    loads_running += 1
+
+            top_up()
+            while running:
+                done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                for fut in done:
+                    kind, job, i = running.pop(fut)
+                    if kind == "load":
+                        try:
+                            result = fut.result()
+                        except TangleIdxError as exc:
+                            failed(job, exc)
+                            continue
+                        loaded(job, result)
+                        if "parts" in result:            # a small clip, described by the worker
+                            job.parts = dict(enumerate(result["parts"]))
+                            report.timings["describe"] += result["describe"]
+                            bar.update(result["rows"])
+                            finished(job)
+                            continue
+                        in_memory += 1
+                        chunks = job.chunks()
+                        job.n_chunks = len(chunks)
+                        for ci, (c0, c1) in enumerate(chunks):
+                            f = pool.submit(_describe_chunk, result["pos_a"][c0:c1], result["pos_b"][c0:c1],
+                                            params.threshold)
+                            running[f] = ("chunk", job, ci)
+                    else:
+                        table, sec = fut.result()
+                        job.parts[i] = table
+                        report.timings["describe"] += sec
+                        bar.update(table.n_frames)
+                        if len(job.parts) == job.n_chunks:
+                            finished(job)
+                            in_memory -= 1
+                top_up()
+        except BaseException:
+            # Interrupted (Ctrl-C) or failed (strict): what the workers are doing is lost
+            # anyway (only whole clips are staged), so stop them now rather than wait.
+            for fut in running:
+                fut.cancel()
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            raise

@@ -1,0 +1,843 @@
+"""The on-disk index: one HDF5 file holding the TangleLists of every indexed frame.
+
+In: clip records (:class:`ClipRecord`), the TangleTable of all indexed frames in clip order,
+the build parameters (:class:`IndexParams`). Out: an HDF5 file (layout in
+docs/INDEX_FORMAT.md, format version :data:`FORMAT_VERSION`), and back from it an
+:class:`Index` with the clips, the per-frame arrays and the TangleTable.
+
+* :func:`write_index` writes atomically: a temporary file in the same folder, flushed and
+  fsynced, then ``os.replace`` over the target, so a reader (or a crash) only ever sees the
+  old file or the complete new one.
+* :func:`open_index` validates what it cheaply can (a file, HDF5, our root attribute, the
+  format version, every dataset present with consistent shapes) and raises
+  :class:`~tangleidx.errors.IndexError_` with a one-line message otherwise. The big arrays
+  (elements, mass) are read lazily on first use, so ``info`` on a huge index is quick.
+* :func:`verify` reads everything and lists the faults of the content (one line each).
+
+Frame numbers are 0-based rows of the clip's MOTION block; the time of frame ``f`` is
+``f * frame_time`` seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import secrets
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from . import body
+from .errors import IndexError_, InputError, ReferenceError_
+from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable
+
+FORMAT_VERSION = 1
+FORMAT_ATTR = "tangleidx_format"
+VERSION_ATTR = "tangleidx_version"
+
+# Dtypes on disk. The mass is a float16 summary (3 significant digits, for readers and for
+# verify); Index recomputes it in float32 from the elements, which are the data.
+MASS_DTYPE = np.float16
+GLI_DTYPE = np.float32
+FRAME_CHUNK = 16384          # rows per chunk of the per-frame arrays
+ELEMENT_CHUNK = 1 << 17       # elements per chunk of the element arrays
+# gzip (deflate) is in every HDF5 build, so any HDF5 tool reads the file; level 1 with the
+# shuffle filter: about 100 bytes a frame at 15 elements a frame, and fast to write.
+COMPRESSION = "gzip"
+COMPRESSION_OPTS = 1
+LOAD_CHUNK = 65536           # frames per step when recomputing the mass at load time
+
+CLIP_STRING_FIELDS = ("name", "file_a", "file_b", "mapping_a", "mapping_b", "length_unit")
+CLIP_HASH_FIELDS = ("sha256_a", "sha256_b")
+CLIP_INT_FIELDS = ("n_frames_a", "n_frames_b", "n_frames", "n_indexed", "first_row")
+CLIP_FLOAT_FIELDS = ("frame_time",)
+REQUIRED_DATASETS = (
+    tuple(f"clips/{n}" for n in CLIP_STRING_FIELDS + CLIP_HASH_FIELDS + CLIP_INT_FIELDS + CLIP_FLOAT_FIELDS)
+    + ("frames/clip", "frames/frame", "frames/mass",
+       "elements/offsets", "elements/path_pair", "elements/kind", "elements/twist", "elements/gli")
+)
+PARAM_ATTRS = ("threshold", "stride", "tangleidx_version", "skeleton_map")
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+@dataclass(frozen=True)
+class IndexParams:
+    """Build parameters stored in ``/params``; an index is stale when any of them changes.
+
+    threshold : float, the |GLI| above which a subtangle counts (paper: 0.5).
+    stride : int, every ``stride``-th frame of each clip is indexed (frames 0, stride, ...).
+    tangleidx_version : str, the package version that computed the descriptors.
+    skeleton_map : str, the user's skeleton mapping as canonical JSON ("" = auto-detected).
+    """
+
+    threshold: float
+    stride: int
+    tangleidx_version: str
+    skeleton_map: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class ClipRecord:
+    """One row of the clips table.
+
+    ``n_frames_a`` / ``n_frames_b`` are the frame counts of the two files, ``n_frames`` the
+    common prefix that was used, ``n_indexed`` how many of those frames are in the index
+    (``ceil(n_frames / stride)``), ``first_row`` the row of its first frame in the per-frame
+    arrays. ``frame_time`` is in seconds; ``length_unit`` is a guess of the files' length unit
+    (:func:`tangleidx.skeleton.unit_hint`), a hint only: the descriptors are scale-free.
+    ``mapping_a`` / ``mapping_b`` map canonical joint names (body.JOINTS) to the files' joint
+    names.
+    """
+
+    name: str
+    file_a: str
+    file_b: str
+    sha256_a: str
+    sha256_b: str
+    frame_time: float
+    n_frames_a: int
+    n_frames_b: int
+    n_frames: int
+    n_indexed: int
+    mapping_a: dict[str, str] = field(default_factory=dict)
+    mapping_b: dict[str, str] = field(default_factory=dict)
+    length_unit: str = "unknown"
+    first_row: int = 0
+
+    @property
+    def rows(self) -> range:
+        """Rows of this clip in the per-frame arrays."""
+        return range(self.first_row, self.first_row + self.n_indexed)
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last frame of the common prefix."""
+        return max(self.n_frames - 1, 0) * self.frame_time
+
+
+# ----------------------------------------------------------------------------------------
+# Writing
+# ----------------------------------------------------------------------------------------
+
+def _canonical_json(mapping: dict[str, str]) -> str:
+    return json.dumps(dict(mapping), sort_keys=True, separators=(",", ":"))
+
+
+def _check_write_input(clips: Sequence[ClipRecord], table: TangleTable,
+                       frame_number: np.ndarray | None, params: IndexParams) -> tuple[list[ClipRecord], np.ndarray]:
+    names = [c.name for c in clips]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise InputError(f"duplicate clip names: {', '.join(dup)}")
+    if int(params.stride) < 1:
+        raise InputError(f"stride must be >= 1, got {params.stride}")
+    n = int(sum(c.n_indexed for c in clips))
+    if table.n_frames != n:
+        raise InputError(f"table has {table.n_frames} frames but the clips index {n}")
+    e = len(table.gli)
+    if not (len(table.path_pair) == len(table.kind) == len(table.twist) == e) or len(table.offsets) != n + 1:
+        raise InputError("table element arrays have inconsistent lengths")
+    fault = _offsets_fault(np.asarray(table.offsets), e)
+    if fault:
+        raise InputError(f"bad table: {fault}")
+    for name, arr, limit in (("path_pair", table.path_pair, body.N_PATH_PAIRS), ("kind", table.kind, len(KIND_NAMES)),
+                             ("twist", table.twist, len(TWIST_NAMES))):
+        if e and int(np.max(arr)) >= limit:
+            raise InputError(f"bad table: {name} values must be < {limit}")
+    if not np.all(np.isfinite(table.gli)):
+        raise InputError("bad table: gli has non-finite values")
+    fixed, row = [], 0
+    for c in clips:   # first_row follows from the order
+        fixed.append(ClipRecord(**{**asdict(c), "first_row": row}))
+        row += c.n_indexed
+    if frame_number is None:
+        stride = int(params.stride)
+        frame_number = (np.concatenate([np.arange(c.n_indexed, dtype=np.int64) * stride for c in clips])
+                        if clips else np.zeros(0, np.int64))
+    frame_number = np.asarray(frame_number, dtype=np.int64)
+    if frame_number.shape != (n,):
+        raise InputError(f"frame_number has shape {frame_number.shape}, expected ({n},)")
+    return fixed, frame_number
+
+
+def _dataset(group, name: str, data: np.ndarray, chunk_rows: int, compress: bool = True) -> None:
+    data = np.asarray(data)
+    kwargs: dict[str, Any] = {"track_times": False}
+    if compress and data.shape[0] > 0:
+        kwargs["chunks"] = (min(chunk_rows, data.shape[0]),) + data.shape[1:]
+        kwargs.update(compression=COMPRESSION, compression_opts=COMPRESSION_OPTS, shuffle=True)
+    group.create_dataset(name, data=data, **kwargs)
+
+
+def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number: np.ndarray,
+                    params: IndexParams, tangleidx_version: str) -> None:
+    """Fill an open, empty h5py.File with the index (see docs/INDEX_FORMAT.md)."""
+    import h5py
+
+    n, e = table.n_frames, len(table.gli)
+    f.attrs[FORMAT_ATTR] = np.int64(FORMAT_VERSION)
+    f.attrs[VERSION_ATTR] = tangleidx_version
+    f.attrs["n_clips"] = np.int64(len(clips))
+    f.attrs["n_frames"] = np.int64(n)
+    f.attrs["n_elements"] = np.int64(e)
+    f.attrs["path_pair_names"] = json.dumps(list(body.PATH_PAIR_NAMES))
+    f.attrs["kind_names"] = json.dumps(list(KIND_NAMES))
+    f.attrs["twist_names"] = json.dumps(list(TWIST_NAMES))
+
+    p = f.create_group("params")
+    p.attrs["threshold"] = np.float64(params.threshold)
+    p.attrs["stride"] = np.int64(params.stride)
+    p.attrs["tangleidx_version"] = str(params.tangleidx_version)
+    p.attrs["skeleton_map"] = str(params.skeleton_map)
+
+    g = f.create_group("clips")
+    sdt = h5py.string_dtype("utf-8")
+    for name in CLIP_STRING_FIELDS:
+        values = [getattr(c, name) for c in clips]
+        if name.startswith("mapping"):
+            values = [_canonical_json(v) for v in values]
+        g.create_dataset(name, data=np.array(values, dtype=object), dtype=sdt, track_times=False)
+    for name in CLIP_HASH_FIELDS:
+        g.create_dataset(name, data=np.array([getattr(c, name) for c in clips], dtype="S64"),
+                         track_times=False)
+    for name in CLIP_INT_FIELDS:
+        g.create_dataset(name, data=np.array([getattr(c, name) for c in clips], dtype=np.int64),
+                         track_times=False)
+    for name in CLIP_FLOAT_FIELDS:
+        g.create_dataset(name, data=np.array([getattr(c, name) for c in clips], dtype=np.float64),
+                         track_times=False)
+
+    fr = f.create_group("frames")
+    clip_id = (np.repeat(np.arange(len(clips), dtype=np.int32), [c.n_indexed for c in clips])
+               if clips else np.zeros(0, np.int32))
+    _dataset(fr, "clip", clip_id, FRAME_CHUNK)
+    _dataset(fr, "frame", frame_number.astype(np.int64), FRAME_CHUNK)
+    # The float16 summary is computed from the GLI as stored (float32), not taken from
+    # table.mass, so the file depends on the stored elements only: rewriting a reused clip
+    # gives the same bytes of content as indexing it afresh.
+    gli32 = np.asarray(table.gli, dtype=GLI_DTYPE).astype(np.float64)
+    cols, _ = mass_from_elements(np.asarray(table.offsets, dtype=np.int64), np.asarray(table.path_pair), gli32)
+    mass = np.empty((n, body.N_PATH_PAIRS), dtype=MASS_DTYPE)
+    for r0 in range(0, n, LOAD_CHUNK):
+        mass[r0:r0 + LOAD_CHUNK] = cols[:, r0:r0 + LOAD_CHUNK].T
+    del cols
+    _dataset(fr, "mass", mass, FRAME_CHUNK)
+
+    el = f.create_group("elements")
+    _dataset(el, "offsets", np.asarray(table.offsets, dtype=np.int64), FRAME_CHUNK)
+    _dataset(el, "path_pair", np.asarray(table.path_pair, dtype=np.uint8), ELEMENT_CHUNK)
+    _dataset(el, "kind", np.asarray(table.kind, dtype=np.uint8), ELEMENT_CHUNK)
+    _dataset(el, "twist", np.asarray(table.twist, dtype=np.uint8), ELEMENT_CHUNK)
+    _dataset(el, "gli", np.asarray(table.gli, dtype=GLI_DTYPE), ELEMENT_CHUNK)
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:      # e.g. Windows: directories cannot be opened
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def temp_name(path: Path) -> Path:
+    """A fresh temporary file name beside ``path`` (same folder, hence same file system)."""
+    return path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+
+
+def stale_temp_files(path: Path) -> list[Path]:
+    """Temporary files left beside ``path`` by writers that were killed."""
+    path = Path(path)
+    pattern = re.compile(rf"^\.{re.escape(path.name)}\.\d+-[0-9a-f]{{8}}\.tmp$")
+    try:
+        return sorted(p for p in path.parent.iterdir() if pattern.match(p.name))
+    except OSError:
+        return []
+
+
+def write_index(path: str | os.PathLike, clips: Sequence[ClipRecord], table: TangleTable,
+                params: IndexParams, frame_number: np.ndarray | None = None,
+                tangleidx_version: str | None = None) -> Path:
+    """Write the index atomically and return its path.
+
+    ``clips`` in row order (``first_row`` is recomputed from that order), ``table`` the
+    TangleTable of all their indexed frames (``n_frames = sum(n_indexed)``; GLI is stored as
+    float32 and the float16 mass summary is computed from it, ``table.mass`` is not used),
+    ``frame_number``
+    (N,) the frame of each row in its file (default ``arange(n_indexed) * stride`` per clip).
+    The file appears at ``path`` complete or not at all; on any error the previous file at
+    ``path`` is untouched and the temporary file removed.
+    """
+    import h5py
+
+    from . import __version__
+
+    path = Path(path)
+    clips, frame_number = _check_write_input(list(clips), table, frame_number, params)
+    tmp = temp_name(path)
+    try:
+        with h5py.File(tmp, "w") as f:
+            _write_contents(f, clips, table, frame_number, params,
+                            tangleidx_version or __version__)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+    _fsync_dir(path.parent)
+    return path
+
+
+# ----------------------------------------------------------------------------------------
+# Reading
+# ----------------------------------------------------------------------------------------
+
+def _has_hdf5_signature(path: Path) -> bool:
+    """HDF5's signature sits at byte 0, 512, 1024, 2048, ... (after an optional user block)."""
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        offset = 0
+        while offset + 8 <= size:
+            fh.seek(offset)
+            if fh.read(8) == _HDF5_SIGNATURE:
+                return True
+            offset = 512 if offset == 0 else offset * 2
+    return False
+
+
+def _open_h5(path: Path):
+    import h5py
+
+    if not path.exists():
+        raise IndexError_("no such index file", path)
+    if not path.is_file():
+        raise IndexError_("not a file", path)
+    try:
+        signed = _has_hdf5_signature(path)
+    except OSError as exc:
+        raise IndexError_(f"cannot read: {exc.strerror or exc}", path) from None
+    if not signed:
+        raise IndexError_("not an HDF5 file", path)
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
+        raise IndexError_(f"damaged HDF5 file (truncated or corrupt): {reason}", path) from None
+
+
+def _check_structure(f, path: Path) -> None:
+    """Root attribute, version, datasets present, shapes consistent; IndexError_ otherwise."""
+    import h5py
+
+    if FORMAT_ATTR not in f.attrs:
+        raise IndexError_("not a tangleidx index (foreign HDF5 file)", path)
+    try:
+        version = int(f.attrs[FORMAT_ATTR])
+    except (TypeError, ValueError):
+        raise IndexError_(f"bad {FORMAT_ATTR} attribute {f.attrs[FORMAT_ATTR]!r}", path) from None
+    if version != FORMAT_VERSION:
+        writer = f.attrs.get(VERSION_ATTR, "unknown")
+        raise IndexError_(
+            f"index format version {version} (written by tangleidx {writer}); this tangleidx reads "
+            f"format version {FORMAT_VERSION}: rebuild the index", path)
+    missing = []
+    for name in REQUIRED_DATASETS:
+        try:
+            ok = isinstance(f.get(name), h5py.Dataset)
+        except (KeyError, OSError, RuntimeError):
+            ok = False
+        if not ok:
+            missing.append("/" + name)
+    if "params" not in f:
+        missing.insert(0, "/params")
+    if missing:
+        raise IndexError_(f"damaged index: missing datasets {', '.join(missing)}", path)
+    absent = [a for a in PARAM_ATTRS if a not in f["params"].attrs]
+    if absent:
+        raise IndexError_(f"damaged index: /params lacks attributes {', '.join(absent)}", path)
+    n_clips = f["clips/name"].shape[0]
+    for name in REQUIRED_DATASETS:
+        if name.startswith("clips/") and f[name].shape != (n_clips,):
+            raise IndexError_(f"damaged index: /{name} has shape {f[name].shape}, expected ({n_clips},)", path)
+    n = f["frames/clip"].shape[0]
+    e = f["elements/gli"].shape[0]
+    expect = {"frames/frame": (n,), "frames/mass": (n, body.N_PATH_PAIRS), "elements/offsets": (n + 1,),
+              "elements/path_pair": (e,), "elements/kind": (e,), "elements/twist": (e,)}
+    for name, shape in expect.items():
+        if f[name].shape != shape:
+            raise IndexError_(f"damaged index: /{name} has shape {f[name].shape}, expected {shape}", path)
+
+
+def _read(f, name: str, path: Path, sel=()) -> np.ndarray:
+    try:
+        return f[name][sel]
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise IndexError_(f"damaged index: cannot read /{name} ({' '.join(str(exc).split())})", path) from None
+
+
+def _strings(f, name: str, path: Path) -> list[str]:
+    try:
+        return [s for s in f[name].asstr()[()]]
+    except (OSError, RuntimeError, ValueError, UnicodeDecodeError) as exc:
+        raise IndexError_(f"damaged index: cannot read /{name} ({' '.join(str(exc).split())})", path) from None
+
+
+def _read_clips(f, path: Path) -> list[ClipRecord]:
+    cols: dict[str, list] = {}
+    for name in CLIP_STRING_FIELDS:
+        cols[name] = _strings(f, f"clips/{name}", path)
+    for name in CLIP_HASH_FIELDS:
+        cols[name] = [bytes(b).decode("ascii", "replace") for b in _read(f, f"clips/{name}", path)]
+    for name in CLIP_INT_FIELDS:
+        cols[name] = [int(v) for v in _read(f, f"clips/{name}", path)]
+    for name in CLIP_FLOAT_FIELDS:
+        cols[name] = [float(v) for v in _read(f, f"clips/{name}", path)]
+    clips = []
+    for i in range(len(cols["name"])):
+        row = {k: v[i] for k, v in cols.items()}
+        for key in ("mapping_a", "mapping_b"):
+            try:
+                row[key] = json.loads(row[key]) if row[key] else {}
+            except json.JSONDecodeError:
+                raise IndexError_(f"damaged index: /clips/{key}[{i}] is not JSON", path) from None
+        clips.append(ClipRecord(**row))
+    return clips
+
+
+def _read_raw_elements(f, path: Path):
+    """(offsets int64, path_pair uint8, kind uint8, twist uint8, gli float64) as stored."""
+    gli_ds = f["elements/gli"]
+    gli = np.empty(gli_ds.shape, dtype=np.float64)
+    try:
+        if gli.size:
+            gli_ds.read_direct(gli)   # float32 on disk, converted while reading
+    except (OSError, RuntimeError, ValueError, TypeError) as exc:
+        raise IndexError_(f"damaged index: cannot read /elements/gli ({' '.join(str(exc).split())})", path) from None
+    offsets = _read(f, "elements/offsets", path).astype(np.int64, copy=False)
+    path_pair = _read(f, "elements/path_pair", path).astype(np.uint8, copy=False)
+    kind = _read(f, "elements/kind", path).astype(np.uint8, copy=False)
+    twist = _read(f, "elements/twist", path).astype(np.uint8, copy=False)
+    return offsets, path_pair, kind, twist, gli
+
+
+def _offsets_fault(offsets: np.ndarray, n_elements: int) -> str | None:
+    if len(offsets) == 0:
+        return "/elements/offsets is empty"
+    if offsets[0] != 0:
+        return f"/elements/offsets[0] = {int(offsets[0])}, expected 0"
+    if offsets[-1] != n_elements:
+        return f"/elements/offsets[-1] = {int(offsets[-1])} but there are {n_elements} elements"
+    d = np.diff(offsets)
+    if np.any(d < 0):
+        return f"/elements/offsets decrease at frame {_first(d < 0)}"
+    return None
+
+
+def mass_from_elements(offsets: np.ndarray, path_pair: np.ndarray, gli: np.ndarray,
+                       chunk: int = LOAD_CHUNK) -> tuple[np.ndarray, np.ndarray]:
+    """(mass_columns float32 (100, N), total float64 (N,)) from ragged elements.
+
+    mass_columns[p, f] = sum of |gli| over frame f's elements on path pair p (summed in
+    float64, then rounded to float32, as TangleTable.from_elements does); total[f] = sum of
+    |gli| over frame f. Works a chunk of frames at a time to bound the temporaries.
+    Elements with path_pair >= 100 are ignored (verify reports them).
+    """
+    n = len(offsets) - 1
+    cols = np.zeros((body.N_PATH_PAIRS, n), dtype=np.float32)
+    total = np.zeros(n, dtype=np.float64)
+    for f0 in range(0, n, chunk):
+        f1 = min(n, f0 + chunk)
+        e0, e1 = int(offsets[f0]), int(offsets[f1])
+        if e1 <= e0:
+            continue
+        counts = np.diff(offsets[f0:f1 + 1])
+        frame = np.repeat(np.arange(f0, f1, dtype=np.int64), counts)
+        pp = path_pair[e0:e1].astype(np.int64)
+        absg = np.abs(gli[e0:e1])
+        total[f0:f1] = np.bincount(frame - f0, weights=absg, minlength=f1 - f0)
+        ok = pp < body.N_PATH_PAIRS
+        key = frame * body.N_PATH_PAIRS + pp
+        if ok.all() and np.all(key[1:] >= key[:-1]):
+            starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+            cols[pp[starts], frame[starts]] = np.add.reduceat(absg, starts)
+        else:   # unsorted or out-of-range elements (a damaged file): slow but still right
+            acc = np.zeros((body.N_PATH_PAIRS, f1 - f0))
+            np.add.at(acc, (pp[ok], frame[ok] - f0), absg[ok])
+            cols[:, f0:f1] = acc
+    return cols, total
+
+
+class Index:
+    """An opened index file (use :func:`open_index`).
+
+    Attributes: ``path``; ``format_version``; ``writer_version`` (tangleidx that wrote it);
+    ``params`` (:class:`IndexParams`); ``clips`` (list of :class:`ClipRecord`, row order);
+    ``frame_clip`` int32 (N,) clip id per row; ``frame_number`` int64 (N,) frame in the file.
+    Read on first use: ``table`` (TangleTable, float64 gli, float32 mass), ``mass_columns``
+    float32 (100, N) C-contiguous (the same memory as ``table.mass``, which is its transpose),
+    ``total_mass`` float64 (N,); the masses are recomputed from the elements (exact in float32),
+    not read from the float16 ``/frames/mass`` summary (see :meth:`stored_mass`). Close with :meth:`close` or use as a context manager.
+    """
+
+    def __init__(self, path: Path, f):
+        self.path = path
+        self._file = f
+        self.format_version = int(f.attrs[FORMAT_ATTR])
+        self.writer_version = str(f.attrs.get(VERSION_ATTR, "unknown"))
+        pa = f["params"].attrs
+        try:
+            self.params = IndexParams(threshold=float(pa["threshold"]), stride=int(pa["stride"]),
+                                      tangleidx_version=str(pa["tangleidx_version"]),
+                                      skeleton_map=str(pa["skeleton_map"]))
+        except (TypeError, ValueError) as exc:
+            raise IndexError_(f"damaged index: bad /params attribute ({exc})", path) from None
+        self.clips = _read_clips(f, path)
+        self.frame_clip = _read(f, "frames/clip", path).astype(np.int32, copy=False)
+        self.frame_number = _read(f, "frames/frame", path).astype(np.int64, copy=False)
+        self._by_name = {c.name: i for i, c in enumerate(self.clips)}
+        self._table: TangleTable | None = None
+        self._mass_columns: np.ndarray | None = None
+        self._total_mass: np.ndarray | None = None
+        self._frame_seconds: np.ndarray | None = None
+
+    # -- life cycle ---------------------------------------------------------------------
+    def close(self) -> None:
+        """Close the file; arrays already read stay usable."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def __enter__(self) -> "Index":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _need_file(self):
+        if self._file is None:
+            raise IndexError_("index was closed before its arrays were read", self.path)
+        return self._file
+
+    def load(self) -> "Index":
+        """Read every array now (after this the file may be closed)."""
+        _ = self.table, self.total_mass
+        return self
+
+    # -- sizes ----------------------------------------------------------------------------
+    @property
+    def n_frames(self) -> int:
+        return int(self.frame_clip.shape[0])
+
+    @property
+    def n_clips(self) -> int:
+        return len(self.clips)
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    # -- lazily read arrays --------------------------------------------------------------------
+    def _read_elements(self) -> None:
+        offsets, path_pair, kind, twist, gli = _read_raw_elements(self._need_file(), self.path)
+        fault = _offsets_fault(offsets, len(gli))
+        if fault:
+            raise IndexError_(f"damaged index: {fault}", self.path)
+        self._mass_columns, self._total_mass = mass_from_elements(offsets, path_pair, gli)
+        self._table = TangleTable(offsets=offsets, path_pair=path_pair, kind=kind, twist=twist,
+                                  gli=gli, mass=self._mass_columns.T)
+
+    @property
+    def table(self) -> TangleTable:
+        """The TangleTable of all N rows: gli float64 (of the stored float32), mass float32
+        recomputed from the elements (``table.mass`` is ``mass_columns.T``)."""
+        if self._table is None:
+            self._read_elements()
+        return self._table
+
+    @property
+    def mass_columns(self) -> np.ndarray:
+        """float32 (100, N), C-contiguous: column ``p`` is every frame's mass on path pair ``p``."""
+        if self._mass_columns is None:
+            self._read_elements()
+        return self._mass_columns
+
+    @property
+    def total_mass(self) -> np.ndarray:
+        """float64 (N,): M = sum of |gli| over each frame's elements."""
+        if self._total_mass is None:
+            self._read_elements()
+        return self._total_mass
+
+    def stored_mass(self, rows=None) -> np.ndarray:
+        """The float16 ``/frames/mass`` summary as stored, (N, 100) or (len(rows), 100)."""
+        f = self._need_file()
+        ds = f["frames/mass"]
+        try:
+            if rows is None:
+                return ds[()]
+            rows = np.asarray(rows, dtype=np.int64)
+            order = np.argsort(rows)
+            out = np.empty((len(rows), body.N_PATH_PAIRS), dtype=ds.dtype)
+            if len(rows):
+                uniq, inv = np.unique(rows[order], return_inverse=True)
+                out[order] = ds[uniq][inv]
+            return out
+        except (OSError, RuntimeError, ValueError) as exc:
+            raise IndexError_(f"damaged index: cannot read /frames/mass ({' '.join(str(exc).split())})",
+                              self.path) from None
+
+    # -- lookup ----------------------------------------------------------------------------
+    def clip_id(self, name: str) -> int:
+        """Position of clip ``name`` in :attr:`clips` (ReferenceError_ if unknown)."""
+        try:
+            return self._by_name[name]
+        except KeyError:
+            names = [c.name for c in self.clips]
+            shown = ", ".join(names[:8]) + (f", ... ({len(names)} clips)" if len(names) > 8 else "")
+            raise ReferenceError_(f"no clip named {name!r} in the index (clips: {shown or 'none'})",
+                                  self.path) from None
+
+    def clip(self, name: str) -> ClipRecord:
+        return self.clips[self.clip_id(name)]
+
+    def clip_of_row(self, row: int) -> ClipRecord:
+        return self.clips[int(self.frame_clip[self._check_row(row)])]
+
+    def _check_row(self, row: int) -> int:
+        row = int(row)
+        if not 0 <= row < self.n_frames:
+            raise ReferenceError_(f"row {row} out of range 0..{self.n_frames - 1}", self.path)
+        return row
+
+    @property
+    def frame_seconds(self) -> np.ndarray:
+        """float64 (N,): time of every row in its clip, seconds."""
+        if self._frame_seconds is None:
+            ft = np.array([c.frame_time for c in self.clips], dtype=np.float64)
+            self._frame_seconds = self.frame_number * ft[self.frame_clip] if self.n_frames else np.zeros(0)
+        return self._frame_seconds
+
+    def frame_time(self, row: int) -> float:
+        """Time of row ``row`` in its clip, seconds (frame number * frame time)."""
+        row = self._check_row(row)
+        return float(self.frame_number[row] * self.clips[int(self.frame_clip[row])].frame_time)
+
+    def row_of(self, clip: str, frame: int) -> int:
+        """Row of frame ``frame`` (0-based, as in the file) of clip ``clip``; it must be indexed."""
+        c = self.clip(clip)
+        frames = self.frame_number[c.first_row:c.first_row + c.n_indexed]
+        k = int(np.searchsorted(frames, frame))
+        if k < len(frames) and frames[k] == frame:
+            return c.first_row + k
+        stride = self.params.stride
+        last = int(frames[-1]) if len(frames) else -1
+        steps = "" if stride == 1 else f" in steps of {stride}"
+        raise ReferenceError_(f"frame {frame} of clip {clip!r} is not indexed (indexed: frames 0..{last}{steps})",
+                              self.path)
+
+    def row_at_seconds(self, clip: str, seconds: float) -> int:
+        """Row of the indexed frame of ``clip`` nearest to ``seconds`` (ties: the earlier)."""
+        c = self.clip(clip)
+        seconds = float(seconds)
+        half = 0.5 * c.frame_time
+        if not np.isfinite(seconds) or seconds < -half or seconds > c.duration + half:
+            raise ReferenceError_(f"{seconds:g} s is outside clip {clip!r} (0..{c.duration:.6g} s)", self.path)
+        if c.n_indexed == 0:
+            raise ReferenceError_(f"clip {clip!r} has no indexed frames", self.path)
+        times = self.frame_number[c.first_row:c.first_row + c.n_indexed] * c.frame_time
+        k = int(np.searchsorted(times, seconds))
+        if k == len(times) or (k > 0 and seconds - times[k - 1] <= times[k] - seconds):
+            k -= 1
+        return c.first_row + k
+
+
+def open_index(path: str | os.PathLike) -> Index:
+    """Open and validate an index file; IndexError_ (one line) when it is not a usable index."""
+    path = Path(path)
+    f = _open_h5(path)
+    try:
+        _check_structure(f, path)
+        return Index(path, f)
+    except BaseException:
+        f.close()
+        raise
+
+
+def read_params(path: str | os.PathLike) -> IndexParams:
+    """Just the build parameters of an index."""
+    with open_index(path) as idx:
+        return idx.params
+
+
+# ----------------------------------------------------------------------------------------
+# Verification
+# ----------------------------------------------------------------------------------------
+
+_HEX64 = re.compile(r"^[0-9a-f]{64}$")
+# Stored mass vs the |gli| sums: float16 keeps 11 significant bits (relative rounding 4.9e-4).
+MASS_RTOL = 1e-3 if MASS_DTYPE == np.float16 else 1e-5
+MASS_ATOL = 1e-4
+
+
+def _first(mask: np.ndarray) -> int:
+    return int(np.flatnonzero(mask)[0])
+
+
+def verify(path: str | os.PathLike) -> list[str]:
+    """Check an index's content; return its faults, one line each ([] = sound).
+
+    Raises IndexError_ only when the file cannot be opened as an index at all (missing,
+    not HDF5, foreign, other format version, datasets missing or of inconsistent shapes).
+    Checks: root counts; params; clip table (hashes, frame times, frame counts, contiguous
+    and covering row ranges, frame numbers increasing and in range); elements (offsets
+    monotone and in range, path_pair < 100, kind < 4, twist < 3, finite GLI, sorted by path
+    pair within a frame); the stored mass against the |gli| sums (float16 tolerance).
+    """
+    with open_index(path) as idx:
+        f = idx._file
+        try:
+            raw = _read_raw_elements(f, idx.path)
+        except IndexError_ as exc:
+            return [str(exc).split(": ", 1)[-1]]
+        faults = _verify_counts(idx, f, len(raw[4]))
+        faults += _verify_clips(idx)
+        faults += _verify_elements(idx, f, *raw)
+        return faults
+
+
+def _verify_counts(idx: Index, f, n_elements: int) -> list[str]:
+    out = []
+    for attr, actual in (("n_clips", idx.n_clips), ("n_frames", idx.n_frames),
+                         ("n_elements", n_elements)):
+        stored = f.attrs.get(attr)
+        if stored is None:
+            out.append(f"root attribute {attr} is missing")
+        elif int(stored) != actual:
+            out.append(f"root attribute {attr} = {int(stored)} but the datasets hold {actual}")
+    p = idx.params
+    if not (np.isfinite(p.threshold) and p.threshold > 0):
+        out.append(f"/params threshold {p.threshold} is not a positive number")
+    if p.stride < 1:
+        out.append(f"/params stride {p.stride} is < 1")
+    return out
+
+
+def _verify_clips(idx: Index) -> list[str]:
+    out = []
+    names = [c.name for c in idx.clips]
+    if len(set(names)) != len(names):
+        out.append(f"duplicate clip names: {sorted({n for n in names if names.count(n) > 1})}")
+    row = 0
+    stride = max(idx.params.stride, 1)
+    for i, c in enumerate(idx.clips):
+        where = f"clip {i} ({c.name!r})"
+        for key in ("sha256_a", "sha256_b"):
+            if not _HEX64.match(getattr(c, key)):
+                out.append(f"{where}: {key} is not a sha256 hex digest")
+        if not (np.isfinite(c.frame_time) and c.frame_time > 0):
+            out.append(f"{where}: frame_time {c.frame_time} is not a positive number")
+        if c.n_frames != min(c.n_frames_a, c.n_frames_b):
+            out.append(f"{where}: n_frames {c.n_frames} != min(n_frames_a, n_frames_b) = "
+                       f"{min(c.n_frames_a, c.n_frames_b)}")
+        expect_indexed = -(-c.n_frames // stride)
+        if c.n_indexed != expect_indexed:
+            out.append(f"{where}: n_indexed {c.n_indexed} but {c.n_frames} frames at stride {stride} "
+                       f"give {expect_indexed}")
+        if c.first_row != row:
+            out.append(f"{where}: first_row {c.first_row}, expected {row} (rows must be contiguous)")
+        lo, hi = max(c.first_row, 0), max(c.first_row, 0) + max(c.n_indexed, 0)
+        if hi > idx.n_frames:
+            out.append(f"{where}: rows {lo}..{hi - 1} run past the {idx.n_frames} frames")
+        else:
+            ids = idx.frame_clip[lo:hi]
+            if np.any(ids != i):
+                out.append(f"{where}: row {lo + _first(ids != i)} belongs to clip {int(ids[ids != i][0])}")
+            fr = idx.frame_number[lo:hi]
+            if len(fr):
+                if np.any(np.diff(fr) <= 0):
+                    out.append(f"{where}: frame numbers not increasing at row {lo + 1 + _first(np.diff(fr) <= 0)}")
+                if fr[0] < 0 or fr[-1] >= c.n_frames:
+                    out.append(f"{where}: frame numbers {int(fr.min())}..{int(fr.max())} outside 0..{c.n_frames - 1}")
+        row += max(c.n_indexed, 0)
+    if row != idx.n_frames:
+        out.append(f"clips cover {row} rows but the index has {idx.n_frames} frames")
+    bad = (idx.frame_clip < 0) | (idx.frame_clip >= max(idx.n_clips, 1)) if idx.n_frames else np.zeros(0, bool)
+    if bad.any():
+        out.append(f"/frames/clip[{_first(bad)}] = {int(idx.frame_clip[bad][0])} is not a clip id")
+    return out
+
+
+def _verify_elements(idx: Index, f, offsets, path_pair, kind, twist, gli) -> list[str]:
+    out = []
+    n, e = idx.n_frames, len(gli)
+    fault = _offsets_fault(offsets, e)
+    offsets_ok = fault is None
+    if fault:
+        out.append(fault)
+    for name, arr, limit in (("path_pair", path_pair, body.N_PATH_PAIRS), ("kind", kind, len(KIND_NAMES)),
+                             ("twist", twist, len(TWIST_NAMES))):
+        bad = arr >= limit
+        if bad.any():
+            out.append(f"/elements/{name}[{_first(bad)}] = {int(arr[bad][0])} (must be < {limit}); "
+                       f"{int(bad.sum())} such elements")
+    if not np.all(np.isfinite(gli)):
+        out.append(f"/elements/gli[{_first(~np.isfinite(gli))}] is not finite; "
+                   f"{int((~np.isfinite(gli)).sum())} such elements")
+    if not offsets_ok:
+        return out
+    frame = np.repeat(np.arange(n, dtype=np.int64), np.diff(offsets))
+    key = frame * body.N_PATH_PAIRS + path_pair.astype(np.int64)
+    unsorted = np.diff(key) < 0
+    if unsorted.any():
+        out.append(f"elements not sorted by path pair within frame {int(frame[1 + _first(unsorted)])}")
+    # The stored float16 mass must match the |gli| sums per (frame, path pair), zero elsewhere.
+    cols, _ = mass_from_elements(offsets, path_pair, gli)    # float32 (100, N)
+    n_bad = n_nonfinite = n_negative = 0
+    first_bad = first_nonfinite = first_negative = None
+    for r0 in range(0, n, FRAME_CHUNK):
+        r1 = min(n, r0 + FRAME_CHUNK)
+        try:
+            stored = f["frames/mass"][r0:r1].astype(np.float64)
+        except (OSError, RuntimeError, ValueError) as exc:
+            out.append(f"cannot read /frames/mass rows {r0}..{r1 - 1} ({' '.join(str(exc).split())})")
+            return out
+        expect = cols[:, r0:r1].T.astype(np.float64)
+        finite = np.isfinite(stored)
+        if not finite.all():
+            n_nonfinite += int((~finite).sum())
+            if first_nonfinite is None:
+                first_nonfinite = tuple(int(x) for x in np.argwhere(~finite)[0] + (r0, 0))
+        negative = stored < 0
+        if negative.any():
+            n_negative += int(negative.sum())
+            if first_negative is None:
+                first_negative = tuple(int(x) for x in np.argwhere(negative)[0] + (r0, 0))
+        bad = finite & (np.abs(stored - expect) > MASS_ATOL + MASS_RTOL * expect)
+        if bad.any():
+            n_bad += int(bad.sum())
+            if first_bad is None:
+                i, j = np.argwhere(bad)[0]
+                first_bad = (int(i) + r0, int(j), float(stored[i, j]), float(expect[i, j]))
+    if first_nonfinite:
+        out.append(f"/frames/mass[{first_nonfinite[0]}, {first_nonfinite[1]}] is not finite; "
+                   f"{n_nonfinite} such entries")
+    if first_negative:
+        out.append(f"/frames/mass[{first_negative[0]}, {first_negative[1]}] is negative; {n_negative} such entries")
+    if first_bad:
+        r, p, got, want = first_bad
+        out.append(f"/frames/mass[{r}, {p}] = {got:.5g} but the frame's elements on path pair {p} have "
+                   f"|gli| summing to {want:.5g}; {n_bad} such entries")
+    return out

@@ -1,0 +1,259 @@
+"""Pair the BVH files of a capture folder into two-character clips.
+
+In: a capture folder (searched recursively) and optional explicit pairs of file paths.
+Out: ``list[ClipSource]`` (``tangleidx.build.ClipSource(name, file_a, file_b)``), one per clip,
+with absolute paths; no file is read here beyond an optional ``pairs.csv`` manifest.
+
+Pairs come from three sources and every ``.bvh`` file belongs to at most one pair. Manifests and
+explicit pairs claim their files first; the suffix convention pairs the files left over. The list
+comes back in the order manifests, suffix convention, explicit pairs.
+
+1. ``pairs.csv`` manifests. A folder (the capture folder or any subfolder) holding a file named
+   ``pairs.csv`` lists its pairs: a header row with the columns ``name,file_a,file_b`` (any order,
+   other columns ignored), then one pair per row. Paths are relative to the manifest's folder
+   (absolute paths are allowed). Blank rows and rows whose first cell starts with ``#`` are
+   skipped. A manifest in a subfolder prefixes its names with that subfolder (``sub/name``).
+   Errors name the manifest and the line.
+2. The suffix convention, over the files not claimed by 1. or 3.: ``<name>_A.bvh`` with
+   ``<name>_B.bvh``; also ``_a``/``_b`` and ``_1``/``_2`` (the letter case may differ between the
+   two files). A file in a subfolder gets the subfolder in its clip name: ``sub/dir/name``.
+3. Explicit pairs (``--pair A.bvh B.bvh``). A relative path is looked up in the capture folder
+   first, then in the current directory. The clip is named after the common stem of the two file
+   names (see :func:`common_stem`).
+
+Any other ``.bvh`` file has no partner: it is named in a warning and skipped. Hidden files and
+folders (names starting with ``.``) are ignored. Clip names always use ``/`` as the folder separator.
+
+Errors (``PairingError``): a missing or empty capture folder, no pair at all, a duplicate clip
+name, a file used by two pairs or twice in one pair, a bad manifest row, a missing file.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+import warnings
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+
+from .build import ClipSource
+from .errors import PairingError
+
+MANIFEST_NAME = "pairs.csv"
+MANIFEST_COLUMNS = ("name", "file_a", "file_b")
+
+# Suffix convention: stem ends in _<role>. Role letters pair with letters, digits with digits.
+_SUFFIX = re.compile(r"^(?P<base>.+)_(?P<role>[AaBb12])$")
+_FIRST_ROLES = {"A": "letter", "a": "letter", "1": "digit"}
+_SECOND_ROLES = {"B": "letter", "b": "letter", "2": "digit"}
+_SEPARATORS = "_-. "
+
+
+def _default_warn(message: str) -> None:
+    warnings.warn(message, UserWarning, stacklevel=3)
+
+
+def common_stem(file_a: str | os.PathLike, file_b: str | os.PathLike) -> str:
+    """Clip name for an explicit pair of files.
+
+    The longest common prefix of the two file stems, cut back to a word boundary and stripped of
+    trailing separators (``_ - . space``): ``hug_A``/``hug_B`` -> ``hug``,
+    ``fight_left``/``fight_right`` -> ``fight``. When that leaves nothing, or the stems share no
+    whole word (``18_02``/``19_02``), the name is ``<stem_a>+<stem_b>`` (``18_02+19_02``).
+    """
+    a, b = Path(file_a).stem, Path(file_b).stem
+    n = 0
+    while n < min(len(a), len(b)) and a[n] == b[n]:
+        n += 1
+    prefix = a[:n]
+    if n < len(a) and n < len(b):
+        # The prefix stops inside a word unless it ends with (or both stems continue with) a separator.
+        at_boundary = (prefix and prefix[-1] in _SEPARATORS) or (a[n] in _SEPARATORS and b[n] in _SEPARATORS)
+        if not at_boundary:
+            cut = max(prefix.rfind(c) for c in _SEPARATORS)
+            prefix = prefix[: cut + 1] if cut >= 0 else ""
+    elif n < max(len(a), len(b)):
+        # One stem is a prefix of the other: it must end where the longer one has a separator.
+        longer = a if len(a) > len(b) else b
+        if longer[n] not in _SEPARATORS:
+            cut = max(prefix.rfind(c) for c in _SEPARATORS)
+            prefix = prefix[: cut + 1] if cut >= 0 else ""
+    prefix = prefix.rstrip(_SEPARATORS)
+    if not prefix or a == b:
+        return f"{a}+{b}" if a != b else a
+    return prefix
+
+
+def _is_hidden(relative: Path) -> bool:
+    return any(part.startswith(".") for part in relative.parts)
+
+
+def _scan(root: Path) -> tuple[list[Path], list[Path]]:
+    """All .bvh files and pairs.csv manifests under ``root`` (sorted, hidden entries skipped)."""
+    bvh, manifests = [], []
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+        for name in sorted(filenames):
+            if name.startswith("."):
+                continue
+            path = Path(dirpath) / name
+            if name.lower().endswith(".bvh"):
+                bvh.append(path.resolve())
+            elif name == MANIFEST_NAME:
+                manifests.append(path)
+    return bvh, manifests
+
+
+def _prefix(folder: Path, root: Path) -> str:
+    rel = folder.relative_to(root).as_posix()
+    return "" if rel == "." else rel + "/"
+
+
+def _read_manifest(manifest: Path, root: Path) -> list[tuple[str, Path, Path, str]]:
+    """Rows of one manifest as (clip name, file_a, file_b, where) with absolute, existing paths."""
+    folder = manifest.parent
+    prefix = _prefix(folder, root)
+    try:
+        text = manifest.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PairingError(f"cannot read the manifest: {exc}", manifest) from None
+    rows = csv.reader(text.splitlines())
+    header: dict[str, int] | None = None
+    out = []
+    for line_no, row in enumerate(rows, start=1):
+        cells = [c.strip() for c in row]
+        if not any(cells) or cells[0].startswith("#"):
+            continue
+        where = f"{manifest}:{line_no}"
+        if header is None:
+            lowered = [c.lower() for c in cells]
+            missing = [c for c in MANIFEST_COLUMNS if c not in lowered]
+            if missing:
+                raise PairingError(
+                    f"header row must name the columns name,file_a,file_b; missing {','.join(missing)} "
+                    f"(got {','.join(cells)!s})", where)
+            header = {c: lowered.index(c) for c in MANIFEST_COLUMNS}
+            continue
+        if len(cells) <= max(header.values()):
+            raise PairingError(f"expected {max(header.values()) + 1} cells (name,file_a,file_b), got {len(cells)}",
+                               where)
+        name, file_a, file_b = (cells[header[c]] for c in MANIFEST_COLUMNS)
+        for column, value in (("name", name), ("file_a", file_a), ("file_b", file_b)):
+            if not value:
+                raise PairingError(f"empty {column}", where)
+        paths = []
+        for column, value in (("file_a", file_a), ("file_b", file_b)):
+            path = Path(value)
+            path = (path if path.is_absolute() else folder / path).resolve()
+            if not path.is_file():
+                raise PairingError(f"{column} {value!r} does not exist (paths are relative to {folder})", where)
+            paths.append(path)
+        out.append((prefix + name, paths[0], paths[1], where))
+    if header is None:
+        raise PairingError("empty manifest: expected a header row name,file_a,file_b", manifest)
+    return out
+
+
+def _resolve_explicit(path: str | os.PathLike, root: Path) -> Path:
+    p = Path(path).expanduser()
+    candidates = [p] if p.is_absolute() else [root / p, Path.cwd() / p]
+    for c in candidates:
+        if c.is_file():
+            return c.resolve()
+    looked = " or ".join(str(c) for c in candidates)
+    raise PairingError(f"--pair file not found (looked for {looked})", path)
+
+
+def find_pairs(
+    capture_dir: str | os.PathLike,
+    explicit_pairs: Iterable[Sequence[str | os.PathLike]] = (),
+    warn: Callable[[str], None] | None = None,
+) -> list[ClipSource]:
+    """Pair the BVH files of ``capture_dir`` (see the module docstring for the rules).
+
+    ``explicit_pairs``: ``(file_a, file_b)`` tuples (``--pair``). ``warn`` receives one line per
+    file that has no partner (default: ``warnings.warn``); such files are left out. Returns the clips in the order
+    manifests (row order), suffix convention (sorted by name), explicit pairs (given order).
+    Raises ``PairingError``.
+    """
+    warn = _default_warn if warn is None else warn
+    root = Path(capture_dir).expanduser()
+    if not root.exists():
+        raise PairingError("capture folder does not exist", root)
+    if not root.is_dir():
+        raise PairingError("not a folder (give the folder that holds the .bvh files)", root)
+    root = root.resolve()
+    bvh_files, manifests = _scan(root)
+
+    clips: list[tuple[int, ClipSource]] = []   # (source rank: 0 manifest, 1 suffix, 2 explicit, clip)
+    names: dict[str, str] = {}       # clip name -> where it was defined
+    owner: dict[Path, str] = {}      # file -> clip name that uses it
+
+    def add(name: str, file_a: Path, file_b: Path, where: str, rank: int) -> None:
+        if name in names:
+            raise PairingError(f"duplicate clip name {name!r} (also from {names[name]}); "
+                               "name the pairs in pairs.csv to tell them apart", where)
+        if file_a == file_b:
+            raise PairingError(f"clip {name!r} uses the same file twice: {file_a}", where)
+        for f in (file_a, file_b):
+            if f in owner:
+                raise PairingError(f"file {f} is in two pairs: {owner[f]!r} and {name!r}", where)
+        names[name] = where
+        owner[file_a] = owner[file_b] = name
+        clips.append((rank, ClipSource(name, file_a, file_b)))
+
+    for manifest in manifests:
+        for name, file_a, file_b, where in _read_manifest(manifest, root):
+            add(name, file_a, file_b, where, 0)
+
+    for k, pair in enumerate(explicit_pairs, start=1):
+        pair = tuple(pair)
+        if len(pair) != 2:
+            raise PairingError(f"--pair takes exactly two files, got {len(pair)}")
+        file_a, file_b = (_resolve_explicit(p, root) for p in pair)
+        add(common_stem(file_a, file_b), file_a, file_b, f"--pair {pair[0]} {pair[1]}", 2)
+
+    # Suffix convention over the files nobody has claimed yet.
+    groups: dict[tuple[str, str], dict[str, list[Path]]] = {}
+    loose: list[Path] = []
+    for path in bvh_files:
+        if path in owner:
+            continue
+        m = _SUFFIX.match(path.stem)
+        role = m["role"] if m else None
+        if role in _FIRST_ROLES:
+            key, slot = (_prefix(path.parent, root) + m["base"], _FIRST_ROLES[role]), "first"
+        elif role in _SECOND_ROLES:
+            key, slot = (_prefix(path.parent, root) + m["base"], _SECOND_ROLES[role]), "second"
+        else:
+            loose.append(path)
+            continue
+        groups.setdefault(key, {"first": [], "second": []})[slot].append(path)
+
+    found: list[tuple[str, Path, Path]] = []
+    for (name, _family), slots in sorted(groups.items()):
+        first, second = slots["first"], slots["second"]
+        if len(first) > 1 or len(second) > 1:
+            files = ", ".join(p.name for p in first + second)
+            raise PairingError(f"ambiguous pair {name!r}: {files} (rename them or list the pair in pairs.csv)",
+                               first[0].parent)
+        if first and second:
+            found.append((name, first[0], second[0]))
+        else:
+            loose.extend(first + second)
+    for name, file_a, file_b in found:
+        add(name, file_a, file_b, f"{file_a.parent}", 1)
+
+    if not clips:
+        if not bvh_files:
+            raise PairingError("no .bvh files in the capture folder", root)
+        shown = ", ".join(str(p.relative_to(root)) for p in sorted(loose)[:3])
+        more = f" and {len(loose) - 3} more" if len(loose) > 3 else ""
+        raise PairingError(
+            f"no pairs among {len(bvh_files)} .bvh files ({shown}{more}): name them <name>_A.bvh and "
+            "<name>_B.bvh, list them in pairs.csv, or give --pair A.bvh B.bvh", root)
+    for path in sorted(loose):
+        warn(f"{path}: no partner file (expected <name>_A.bvh with <name>_B.bvh, _a/_b or _1/_2)")
+    # Stable sort: manifests, then the suffix convention, then explicit pairs.
+    return [clip for _rank, clip in sorted(clips, key=lambda rc: rc[0])]

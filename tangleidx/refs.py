@@ -1,0 +1,192 @@
+"""Frame references (REF) for queries: parse the text, find the frame, describe it.
+
+In: a REF string and an opened :class:`~tangleidx.index.Index`. Out: a :class:`Query` holding
+the query TangleTable (1 frame), a label (the REF as given) and where the frame comes from.
+
+REF forms (the text is split at its LAST ``:`` or ``@``, whichever comes later, so clip names
+may contain ``:``, ``@`` and ``/``; frame numbers and seconds never do):
+
+* ``CLIP:FRAME``: frame ``FRAME`` (0-based, numbered as in the clip's BVH files) of the indexed
+  clip ``CLIP``; it must be an indexed frame (with ``--stride K`` those are 0, K, 2K, ...): the
+  error lists the nearest indexed frames.
+* ``CLIP@SECONDS``: the indexed frame of ``CLIP`` nearest to that time (ties: the earlier).
+* ``A.bvh,B.bvh:FRAME`` (or ``A.bvh,B.bvh@SECONDS``): a pair of files that need not be in the
+  index; both are loaded, mapped onto the canonical body (automatically, or with a skeleton
+  map) and that frame is described with the index's threshold. The text before the separator
+  is read as a pair when it is not the name of an indexed clip and it splits at a ``,`` into
+  two paths ending in ``.bvh`` (any case); paths are relative to the current directory.
+
+Every problem is a :class:`~tangleidx.errors.ReferenceError_` with one line that quotes the
+REF: malformed (shows the expected forms), unknown clip (nearest names and a few known ones),
+frame or time out of range (gives the range), not an indexed frame (the nearest ones).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PairingError, ReferenceError_
+from .tanglelist import TangleTable
+
+FORMS = "expected CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (e.g. hug:12, hug@0.4)"
+_WHOLE = re.compile(r"^[+-]?\d+$")
+FRAME_TIME_RTOL = 1e-6   # relative difference of two frame times still taken as equal
+
+
+@dataclass(frozen=True)
+class ParsedRef:
+    """The syntax of a REF: ``target`` (clip name or ``(file_a, file_b)``), then ``frame`` or ``seconds``."""
+
+    text: str
+    target: str | tuple[str, str]
+    frame: int | None = None
+    seconds: float | None = None
+
+
+@dataclass(frozen=True)
+class Query:
+    """A resolved REF.
+
+    ``table``: TangleTable of 1 frame; ``label``: the REF text; ``clip``: the indexed clip's
+    name, or None for a pair of files; ``frame``: frame number in the files (0-based);
+    ``time``: seconds; ``row``: the index row, or None for a pair of files.
+    """
+
+    table: TangleTable
+    label: str
+    clip: str | None
+    frame: int
+    time: float
+    row: int | None
+
+
+def _bad(text: str, what: str) -> ReferenceError_:
+    return ReferenceError_(f"REF {text!r}: {what}")
+
+
+def _split_pair(target: str) -> tuple[str, str] | None:
+    """``A.bvh,B.bvh`` -> (A.bvh, B.bvh) at the first comma that leaves two .bvh paths."""
+    for m in re.finditer(",", target):
+        a, b = target[: m.start()].strip(), target[m.end():].strip()
+        if a.lower().endswith(".bvh") and b.lower().endswith(".bvh") and len(a) > 4 and len(b) > 4:
+            return a, b
+    return None
+
+
+def parse_ref(text: str, clip_names=()) -> ParsedRef:
+    """Parse REF syntax. ``clip_names``: known clips, which win over the pair form."""
+    text = str(text).strip()
+    cut = max(text.rfind(":"), text.rfind("@"))
+    if not text or cut < 0:
+        raise _bad(text, FORMS)
+    target, sep, value = text[:cut].strip(), text[cut], text[cut + 1:].strip()
+    if not target:
+        raise _bad(text, f"no clip name before {sep!r}; {FORMS}")
+    if not value:
+        raise _bad(text, f"no {'frame number' if sep == ':' else 'time'} after {sep!r}; {FORMS}")
+    parsed_target: str | tuple[str, str] = target
+    if target not in set(clip_names):
+        pair = _split_pair(target)
+        if pair is not None:
+            parsed_target = pair
+    if sep == ":":
+        if not _WHOLE.match(value):
+            raise _bad(text, f"frame {value!r} is not a whole number (for a time in seconds write "
+                             f"{target}@SECONDS); {FORMS}")
+        return ParsedRef(text, parsed_target, frame=int(value))
+    try:
+        seconds = float(value)
+    except ValueError:
+        seconds = math.nan
+    if not math.isfinite(seconds):
+        raise _bad(text, f"time {value!r} is not a number of seconds; {FORMS}")
+    return ParsedRef(text, parsed_target, seconds=seconds)
+
+
+def _unknown_clip(text: str, clip: str, index) -> ReferenceError_:
+    names = [c.name for c in index.clips]
+    close = difflib.get_close_matches(clip, names, n=3, cutoff=0.6)
+    hint = f"did you mean {', '.join(close)}? " if close else ""
+    shown = ", ".join(names[:6]) + (f", ... ({len(names)} clips)" if len(names) > 6 else "")
+    return _bad(text, f"no clip {clip!r} in {index.path} ({hint}clips: {shown or 'none'})")
+
+
+def _nearby(frames: np.ndarray, frame: int) -> str:
+    k = int(np.searchsorted(frames, frame))
+    near = sorted({int(frames[i]) for i in (k - 1, k) if 0 <= i < len(frames)})
+    return ", ".join(str(f) for f in near)
+
+
+def _indexed_query(index, parsed: ParsedRef) -> Query:
+    text, clip = parsed.text, parsed.target
+    try:
+        c = index.clip(clip)
+    except ReferenceError_:
+        raise _unknown_clip(text, clip, index) from None
+    frames = index.frame_number[c.first_row:c.first_row + c.n_indexed]
+    if c.n_indexed == 0:
+        raise _bad(text, f"clip {clip!r} has no indexed frames")
+    if parsed.frame is not None:
+        f = parsed.frame
+        if not 0 <= f < c.n_frames:
+            raise _bad(text, f"frame {f} is out of range: clip {clip!r} has frames 0..{c.n_frames - 1}")
+        k = int(np.searchsorted(frames, f))
+        if k == len(frames) or frames[k] != f:
+            raise _bad(text, f"frame {f} of clip {clip!r} is not indexed (stride {index.params.stride}); "
+                             f"nearest indexed frames: {_nearby(frames, f)}")
+        row = c.first_row + k
+    else:
+        s = parsed.seconds
+        half = 0.5 * c.frame_time
+        if s < -half or s > c.duration + half:
+            raise _bad(text, f"{s:g} s is out of range: clip {clip!r} lasts 0..{c.duration:.6g} s")
+        row = index.row_at_seconds(clip, s)
+    return Query(table=index.table.take([row]), label=text, clip=c.name,
+                 frame=int(index.frame_number[row]), time=float(index.frame_time(row)), row=row)
+
+
+def _files_query(index, parsed: ParsedRef, skeleton_map) -> Query:
+    text = parsed.text
+    paths = [Path(p).expanduser() for p in parsed.target]
+    for p in paths:
+        if not p.is_file():
+            raise _bad(text, f"file {str(p)!r} not found")
+    from .descriptor import describe
+    from .skeleton import load_character
+
+    a, b = (load_character(p, skeleton_map) for p in paths)
+    if not math.isclose(a.frame_time, b.frame_time, rel_tol=FRAME_TIME_RTOL):
+        raise PairingError(f"frame times differ: {a.frame_time:g} s in {paths[0]} and "
+                           f"{b.frame_time:g} s in {paths[1]}", paths[1])
+    n = min(len(a.positions), len(b.positions))
+    if parsed.frame is not None:
+        f = parsed.frame
+        if not 0 <= f < n:
+            raise _bad(text, f"frame {f} is out of range: the pair has frames 0..{n - 1}")
+    else:
+        s = parsed.seconds
+        duration = (n - 1) * a.frame_time
+        if s < -0.5 * a.frame_time or s > duration + 0.5 * a.frame_time:
+            raise _bad(text, f"{s:g} s is out of range: the pair lasts 0..{duration:.6g} s")
+        f = int(min(max(math.floor(s / a.frame_time + 0.5 - 1e-9), 0), n - 1))
+    table = describe(a.positions[f:f + 1], b.positions[f:f + 1], threshold=index.params.threshold)
+    return Query(table=table, label=text, clip=None, frame=f, time=f * a.frame_time, row=None)
+
+
+def resolve_ref(index, text: str, skeleton_map: dict[str, str] | str | Path | None = None) -> Query:
+    """The :class:`Query` for REF ``text`` against ``index`` (see the module docstring).
+
+    ``skeleton_map``: canonical -> file joint names, or a TOML/JSON map file (as for
+    :func:`tangleidx.skeleton.load_character`); used for ``A.bvh,B.bvh`` refs only.
+    Raises ReferenceError_ (bad REF), or BVHError / SkeletonError / PairingError for the files.
+    """
+    parsed = parse_ref(text, clip_names=[c.name for c in index.clips])
+    if isinstance(parsed.target, tuple):
+        return _files_query(index, parsed, skeleton_map)
+    return _indexed_query(index, parsed)
