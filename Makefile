@@ -19,7 +19,8 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/tangleidx build sample_bvh -o $(INDEX)
 	$(BIN)/tangleidx info $(INDEX)
-	$(BIN)/tangleidx query $(INDEX) headlock:40 -k 8 --swap
+	$(BIN)/tangleidx query $(INDEX) headlock:60 -k 5 --exclude-clip
+	$(BIN)/tangleidx query $(INDEX) headlock:60 -k 5 --exclude-clip --swap
 
 test: $(STAMP) clean-cache
 	$(BIN)/python -m pytest -q
