@@ -139,9 +139,10 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
             raise PairingError(f"{message}; --strict refuses to skip it")
         warn_line(f"{message}; skipped")
 
-    if not index_path.parent.is_dir():
-        raise CLIError(f"{index_path}: cannot write the index: folder {index_path.parent} does not exist")
+    if index_path.parent.exists() and not index_path.parent.is_dir():
+        raise CLIError(f"{index_path}: cannot write the index: {index_path.parent} is not a folder")
     sources = find_pairs(capture_dir, explicit_pairs=pairs, warn=pairing_warn)
+    index_path.parent.mkdir(parents=True, exist_ok=True)   # like `mkdir -p`, once there is work to do
     previous = _existing_params(index_path)
     if stride is None:
         stride = previous.stride if previous is not None else 1

@@ -266,7 +266,7 @@ def _stage_key(sha_a: str, sha_b: str, params) -> str:
 
 
 def _write_stage(folder: Path, key: str, table, meta: dict[str, Any]) -> None:
-    folder.mkdir(exist_ok=True)
+    folder.mkdir(parents=True, exist_ok=True)
     final = folder / f"{key}.npz"
     tmp = folder / f".{key}.{os.getpid()}.tmp"
     try:

@@ -333,9 +333,15 @@ def test_bad_option_values(good_index):
         assert result.exit_code == 2 and "Traceback" not in result.stderr
 
 
-def test_output_folder_missing(good, tmp_path):
+def test_output_folder_missing_is_created(good, tmp_path):
     result = run(["build", good, "-o", tmp_path / "no" / "such" / "idx.h5", "--quiet"])
-    assert_one_error(result, "idx.h5", f"folder {tmp_path / 'no' / 'such'} does not exist")
+    assert result.exit_code == 0 and (tmp_path / "no" / "such" / "idx.h5").is_file()
+
+
+def test_output_folder_is_a_file(good, tmp_path):
+    (tmp_path / "plain").write_text("x")
+    result = run(["build", good, "-o", tmp_path / "plain" / "idx.h5", "--quiet"])
+    assert_one_error(result, "idx.h5", "is not a folder")
 
 
 def test_output_is_not_an_index(good, tmp_path):
