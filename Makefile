@@ -20,7 +20,8 @@ demo: $(STAMP)
 	$(BIN)/tangleidx build sample_bvh -o $(INDEX)
 	$(BIN)/tangleidx info $(INDEX)
 	$(BIN)/tangleidx query $(INDEX) headlock:60 -k 5 --exclude-clip
-	$(BIN)/tangleidx query $(INDEX) headlock:60 -k 5 --exclude-clip --swap
+	$(BIN)/tangleidx query $(INDEX) headlock_swapped:50 -k 3 --exclude-clip
+	$(BIN)/tangleidx query $(INDEX) headlock_swapped:50 -k 3 --exclude-clip --swap
 
 test: $(STAMP) clean-cache
 	$(BIN)/python -m pytest -q
