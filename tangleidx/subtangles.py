@@ -91,10 +91,18 @@ def minimal_subtangles_kernel(matrix, m, n, threshold, out):
     contains no minimal block found so far. For the current corner (i0, j0), ``stair[i1]`` is
     the smallest j1 of a found minimal block inside rows i0..i1 and columns from j0: every
     block (i0, i1, j0, j1 >= stair[i1]) contains one, so the scan over j1 stops there. Blocks
-    whose sum of |entries| is within the threshold cannot qualify and skip the exact sum.
+    whose positive and negative parts both stay within the threshold cannot qualify.
     """
     size_m, size_n = matrix.shape
     return minimal_subtangles_into(matrix, m, n, threshold, out, new_workspace(size_m, size_n))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _bound(posprefix, negprefix, i0, i1, j0, j1):
+    """max(positive part, negative part) of rows i0..i1-1 x columns j0..j1-1."""
+    pos = posprefix[i1, j1] - posprefix[i0, j1] - posprefix[i1, j0] + posprefix[i0, j0]
+    neg = negprefix[i1, j1] - negprefix[i0, j1] - negprefix[i1, j0] + negprefix[i0, j0]
+    return max(pos, neg)
 
 
 @njit(cache=True, nogil=True)
@@ -117,24 +125,24 @@ def _any_block_exceeds(prefix, m, n, threshold, scratch):
 def new_workspace(size_m, size_n):
     """Scratch arrays for :func:`minimal_subtangles_into` on matrices up to size_m x size_n."""
     return (np.zeros((size_m + 1, size_n + 1)), np.zeros((size_m + 1, size_n + 1)),
+            np.zeros((size_m + 1, size_n + 1)),
             np.zeros((size_m + 1, size_n + 1, size_m), dtype=np.int64), np.zeros(size_m, dtype=np.int64))
 
 
 @njit(cache=True, nogil=True)
 def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
     """:func:`minimal_subtangles_kernel` with caller-owned scratch arrays (no allocation)."""
-    prefix, absprefix, best, stair = workspace
+    prefix, posprefix, negprefix, best, stair = workspace
     for i in range(m + 1):
-        prefix[i, 0] = 0.0
-        absprefix[i, 0] = 0.0
+        prefix[i, 0] = posprefix[i, 0] = negprefix[i, 0] = 0.0
     for j in range(n + 1):
-        prefix[0, j] = 0.0
-        absprefix[0, j] = 0.0
+        prefix[0, j] = posprefix[0, j] = negprefix[0, j] = 0.0
     for i in range(m):
         for j in range(n):
             v = matrix[i, j]
             prefix[i + 1, j + 1] = v + prefix[i, j + 1] + prefix[i + 1, j] - prefix[i, j]
-            absprefix[i + 1, j + 1] = abs(v) + absprefix[i, j + 1] + absprefix[i + 1, j] - absprefix[i, j]
+            posprefix[i + 1, j + 1] = max(v, 0.0) + posprefix[i, j + 1] + posprefix[i + 1, j] - posprefix[i, j]
+            negprefix[i + 1, j + 1] = max(-v, 0.0) + negprefix[i, j + 1] + negprefix[i + 1, j] - negprefix[i, j]
     if not _any_block_exceeds(prefix, m, n, threshold, stair):
         return 0
     # best[i0, j0, i1]: smallest j1 of a minimal block with rows in i0..i1 and first column >= j0
@@ -149,12 +157,17 @@ def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
         for j0 in range(n - 1, -1, -1):
             for i1 in range(m):
                 stair[i1] = min(best[i0 + 1, j0, i1], best[i0, j0 + 1, i1])
+            # |block sum| <= max(its positive part, its negative part), and both only grow with
+            # the block: skip the corner, a row range, or a block whose bound stays within.
+            if _bound(posprefix, negprefix, i0, m, j0, n) <= threshold:
+                for i1 in range(m):
+                    best[i0, j0, i1] = stair[i1]
+                continue
             for i1 in range(i0, m):
-                if absprefix[i1 + 1, n] - absprefix[i0, n] <= threshold:
+                if _bound(posprefix, negprefix, i0, i1 + 1, j0, n) <= threshold:
                     continue
                 for j1 in range(j0, stair[i1]):
-                    mass = absprefix[i1 + 1, j1 + 1] - absprefix[i0, j1 + 1] - absprefix[i1 + 1, j0] + absprefix[i0, j0]
-                    if mass <= threshold:
+                    if _bound(posprefix, negprefix, i0, i1 + 1, j0, j1 + 1) <= threshold:
                         continue
                     s = prefix[i1 + 1, j1 + 1] - prefix[i0, j1 + 1] - prefix[i1 + 1, j0] + prefix[i0, j0]
                     if abs(s) <= threshold:
