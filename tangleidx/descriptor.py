@@ -82,7 +82,12 @@ def path_pair_bound(segment_gli_matrix: np.ndarray) -> np.ndarray:
 @njit(cache=True, nogil=True)
 def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sign, path_joint,
                     path_length, threshold, counts, kinds, twists, glis):
-    """Gather each candidate path pair's matrix and strands, find and untangle its subtangles."""
+    """Gather each candidate path pair's matrix and strands, find and untangle its subtangles.
+
+    Elements go one after another into the flat kinds/twists/glis buffers, ``counts[k]`` per
+    candidate. Returns the number written, or -1 if the buffers might overflow (the caller
+    retries with bigger ones) and -2 if one tangle has more subtangles than MAX_SUBTANGLES.
+    """
     size = path_segment.shape[1]
     matrix = np.zeros((size, size))
     cum_a = np.zeros(size + 1)
@@ -91,7 +96,10 @@ def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_s
     joints_b = np.zeros((size + 1, 3))
     subs = np.zeros((MAX_SUBTANGLES, 5))
     workspace = new_workspace(size, size)
+    used = 0
     for k in range(frame.shape[0]):
+        if used + MAX_ELEMENTS > kinds.shape[0]:
+            return -1
         f, pa, pb = frame[k], path_a[k], path_b[k]
         m, n = path_length[pa], path_length[pb]
         for i in range(m):
@@ -109,28 +117,34 @@ def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_s
                 cum[v + 1] = cum[v] + np.sqrt(d)
         c = minimal_subtangles_into(matrix, m, n, threshold, subs, workspace)
         if c < 0:
-            counts[k] = -1
-            continue
+            return -2
         c = merge_into_regions(subs, c, matrix, threshold)
-        counts[k] = untangle_kernel(subs, c, matrix, m, n, cum_a[: m + 1], cum_b[: n + 1],
-                                    joints_a[: m + 1], joints_b[: n + 1], kinds[k], twists[k], glis[k])
+        e = untangle_kernel(subs, c, matrix, m, n, cum_a[: m + 1], cum_b[: n + 1],
+                            joints_a[: m + 1], joints_b[: n + 1], kinds[used:used + MAX_ELEMENTS],
+                            twists[used:used + MAX_ELEMENTS], glis[used:used + MAX_ELEMENTS])
+        counts[k] = e
+        used += e
+    return used
 
 
 def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float):
     g = segment_matrix(pos_a, pos_b)
     frame, path_a, path_b = np.nonzero(path_pair_bound(g) > threshold)
-    k = len(frame)
-    counts = np.zeros(k, dtype=np.int64)
-    kinds = np.zeros((k, MAX_ELEMENTS), dtype=np.int64)
-    twists = np.zeros((k, MAX_ELEMENTS), dtype=np.int64)
-    glis = np.zeros((k, MAX_ELEMENTS))
-    _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, body.PATH_SEGMENT, body.PATH_SIGN,
-                    body.PATH_JOINT, body.PATH_LENGTH, float(threshold), counts, kinds, twists, glis)
-    if (counts < 0).any():
-        raise RuntimeError("tangle too complex for the fixed subtangle/element buffers")
-    keep = np.arange(MAX_ELEMENTS)[None, :] < counts[:, None]
+    counts = np.zeros(len(frame), dtype=np.int64)
+    capacity = 2 * len(frame) + MAX_ELEMENTS
+    while True:
+        kinds = np.empty(capacity, dtype=np.uint8)
+        twists = np.empty(capacity, dtype=np.uint8)
+        glis = np.empty(capacity)
+        used = _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, body.PATH_SEGMENT, body.PATH_SIGN,
+                               body.PATH_JOINT, body.PATH_LENGTH, float(threshold), counts, kinds, twists, glis)
+        if used != -1:
+            break
+        capacity *= 4
+    if used == -2:
+        raise RuntimeError(f"a tangle has more than {MAX_SUBTANGLES} minimal subtangles")
     return (np.repeat(frame, counts), np.repeat(path_a * body.N_PATHS + path_b, counts),
-            kinds[keep], twists[keep], glis[keep])
+            kinds[:used], twists[:used], glis[:used])
 
 
 def describe(positions_a: np.ndarray, positions_b: np.ndarray, threshold: float = DEFAULT_THRESHOLD,

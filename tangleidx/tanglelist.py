@@ -314,7 +314,7 @@ def untangle(matrix: np.ndarray, threshold: float = 0.5, lengths_a=None, lengths
     jb = np.c_[np.arange(n + 1.0), np.ones((n + 1, 1)), np.zeros((n + 1, 1))] if joints_b is None else np.asarray(joints_b, float)
     subs = np.zeros((MAX_SUBTANGLES, 5))
     count = merge_into_regions(subs, minimal_subtangles_kernel(matrix, m, n, threshold, subs), matrix, threshold)
-    kinds = np.zeros(MAX_ELEMENTS, np.int64); twists = np.zeros(MAX_ELEMENTS, np.int64); glis = np.zeros(MAX_ELEMENTS)
+    kinds = np.zeros(MAX_ELEMENTS, np.uint8); twists = np.zeros(MAX_ELEMENTS, np.uint8); glis = np.zeros(MAX_ELEMENTS)
     k = untangle_kernel(subs, count, matrix, m, n, np.r_[0.0, np.cumsum(la)], np.r_[0.0, np.cumsum(lb)],
                         np.ascontiguousarray(ja), np.ascontiguousarray(jb), kinds, twists, glis)
     return [(KIND_NAMES[kinds[e]], float(glis[e]), TWIST_NAMES[twists[e]]) for e in range(k)]
