@@ -185,11 +185,17 @@ def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
                     break
             for i1 in range(m):
                 best[i0, j0, i1] = stair[i1]
-    # Insertion sort into (i0, i1, j0, j1) order: the order the untangling scans them in.
+    sort_blocks(out, count)   # into (i0, i1, j0, j1) order, the order the untangling scans
+    return count
+
+
+@njit(cache=True, nogil=True)
+def sort_blocks(blocks, count):
+    """Sort rows (i0, i1, j0, j1, gli) of ``blocks[:count]`` by (i0, i1, j0, j1), in place."""
     for a in range(1, count):
         b = a
-        while b > 0 and (out[b - 1, 0], out[b - 1, 1], out[b - 1, 2], out[b - 1, 3]) > (out[b, 0], out[b, 1], out[b, 2], out[b, 3]):
+        while b > 0 and (blocks[b - 1, 0], blocks[b - 1, 1], blocks[b - 1, 2], blocks[b - 1, 3]) > \
+                (blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3]):
             for c in range(5):
-                out[b - 1, c], out[b, c] = out[b, c], out[b - 1, c]
+                blocks[b - 1, c], blocks[b, c] = blocks[b, c], blocks[b - 1, c]
             b -= 1
-    return count

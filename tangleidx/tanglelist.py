@@ -49,6 +49,7 @@ import numpy as np
 from numba import njit
 
 from . import body
+from .subtangles import minimal_subtangles_kernel, sort_blocks
 
 KIND_NAMES: tuple[str, ...] = ("AB", "BA", "AA", "BB")
 TWIST_NAMES: tuple[str, ...] = ("H", "V", "N")
@@ -188,13 +189,7 @@ def merge_into_regions(subs, count, matrix, threshold):
             subs[kept, c] = subs[a, c]
         subs[kept, 4] = total
         kept += 1
-    # Merged boxes can leave the scan order; restore (i0, i1, j0, j1) order.
-    for a in range(1, kept):
-        b = a
-        while b > 0 and (subs[b - 1, 0], subs[b - 1, 1], subs[b - 1, 2], subs[b - 1, 3]) > (subs[b, 0], subs[b, 1], subs[b, 2], subs[b, 3]):
-            for c in range(5):
-                subs[b - 1, c], subs[b, c] = subs[b, c], subs[b - 1, c]
-            b -= 1
+    sort_blocks(subs, kept)   # merged boxes can leave the scan order
     return kept
 
 
@@ -304,7 +299,6 @@ def untangle(matrix: np.ndarray, threshold: float = 0.5, lengths_a=None, lengths
     ``joints_a`` (m+1, 3) / ``joints_b`` (n+1, 3) the joints along them; they only break ties
     between twists (unit lengths and a straight line of joints when omitted).
     """
-    from .subtangles import minimal_subtangles_kernel
 
     matrix = np.ascontiguousarray(matrix, dtype=np.float64)
     m, n = matrix.shape
