@@ -76,6 +76,7 @@ import numpy as np
 
 from . import body
 from .errors import BVHError, IndexError_, InputError, PairingError, TangleIdxError
+from .index import replaced_atomically
 
 CHUNK = 2048                  # frames per describe call (fixed: results do not depend on jobs)
 SMALL_CLIP_CHUNKS = 2         # clips of at most this many chunks are described by the worker that loads them
@@ -267,22 +268,10 @@ def _stage_key(sha_a: str, sha_b: str, params) -> str:
 
 def _write_stage(folder: Path, key: str, table, meta: dict[str, Any]) -> None:
     folder.mkdir(parents=True, exist_ok=True)
-    final = folder / f"{key}.npz"
-    tmp = folder / f".{key}.{os.getpid()}.tmp"
-    try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, offsets=table.offsets, path_pair=table.path_pair, kind=table.kind,
-                     twist=table.twist, gli=table.gli, mass=table.mass,
-                     meta=np.array(json.dumps(meta, sort_keys=True)))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, final)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
+    with replaced_atomically(folder / f"{key}.npz") as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, offsets=table.offsets, path_pair=table.path_pair, kind=table.kind,
+                 twist=table.twist, gli=table.gli, mass=table.mass,
+                 meta=np.array(json.dumps(meta, sort_keys=True)))
 
 
 def _read_stage(folder: Path, key: str):

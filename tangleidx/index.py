@@ -24,9 +24,10 @@ import json
 import os
 import re
 import secrets
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -255,6 +256,26 @@ def temp_name(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
 
 
+@contextmanager
+def replaced_atomically(path: Path) -> Iterator[Path]:
+    """Write to the yielded temporary path; on success it is synced and replaces ``path``.
+
+    On any exception (Ctrl-C included) the temporary file is removed and ``path`` is left
+    exactly as it was, so a reader never sees a half-written file.
+    """
+    path = Path(path)
+    tmp = temp_name(path)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+
+
 def stale_temp_files(path: Path) -> list[Path]:
     """Temporary files left beside ``path`` by writers that were killed."""
     path = Path(path)
@@ -284,21 +305,8 @@ def write_index(path: str | os.PathLike, clips: Sequence[ClipRecord], table: Tan
 
     path = Path(path)
     clips, frame_number = _check_write_input(list(clips), table, frame_number, params)
-    tmp = temp_name(path)
-    try:
-        with h5py.File(tmp, "w") as f:
-            _write_contents(f, clips, table, frame_number, params,
-                            tangleidx_version or __version__)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
-    _fsync_dir(path.parent)
+    with replaced_atomically(path) as tmp, h5py.File(tmp, "w") as f:
+        _write_contents(f, clips, table, frame_number, params, tangleidx_version or __version__)
     return path
 
 
