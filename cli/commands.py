@@ -189,6 +189,7 @@ def _stdin_refs():
     "  tangleidx query samples.h5 headlock:40",
     "  tangleidx query samples.h5 headlock@1.5 -k 3 --swap --exclude-clip",
     "  tangleidx query samples.h5 mine_A.bvh,mine_B.bvh:12 --format json",
+    "  tangleidx query samples.h5 headlock:40 -k 5 --render pictures/",
     "  printf 'hug:10\\npiggyback:30\\n' | tangleidx query samples.h5 - --format tsv",
     "  tangleidx query samples.h5 - --format json < refs.txt | jq -r '.clip'",
     "",
@@ -218,8 +219,12 @@ def _stdin_refs():
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
 @click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
               help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+@click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
+              help="Also draw each REF and its results (needs matplotlib): a contact sheet "
+                   "DIR/query-<ref>.png and one DIR/query-<ref>-<rank>.png per result ('<ref>' with "
+                   "characters other than letters, digits and . _ @ - turned into _).")
 @click.pass_context
-def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map):
+def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -229,6 +234,10 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     from tangleidx.refs import resolve_ref
     from tangleidx.search import search
 
+    if render_dir is not None:
+        from tangleidx.render import picture_folder, require_matplotlib
+        require_matplotlib()
+        picture_folder(render_dir)
     index = _open(index_path)
     batch = ref == "-"
     refs = _stdin_refs() if batch else [(None, ref)]
@@ -265,6 +274,18 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
         if not records:
             note_line(f"{q.label}: no result with similarity >= {min_similarity:g}")
             status = max(status, EXIT_NOTHING)
+        if render_dir is not None:
+            from tangleidx.render import render_query_results
+            try:
+                pictures = render_query_results(index, q, hits, render_dir, skeleton_map=skeleton_map)
+            except TangleIdxError as exc:
+                if not batch:
+                    raise
+                click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
+                status = EXIT_BAD
+                continue
+            note_line(f"wrote {pictures[0]} and {len(pictures) - 1} result picture"
+                      f"{'s' if len(pictures) != 2 else ''}")
     if batch and seen == 0:
         raise CLIError("no REF on stdin (expected one REF per line)")
     ctx.exit(status)

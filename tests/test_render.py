@@ -1,0 +1,590 @@
+"""Tests of tangleidx.render and the `render` / `timeline` commands and `query --render`.
+
+The geometry of the auto view is checked on hand-made segments with known answers; the
+pictures are drawn from the sample clips and read back (size, not blank, where the tangle
+colour is); the headlock test checks what the renderer drew (its segment list and the
+matplotlib artists) against tangleidx.descriptor.tangled_segments.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+import matplotlib.image as mpimg  # noqa: E402
+from click.testing import CliRunner  # noqa: E402
+from hypothesis import given, settings, strategies as st  # noqa: E402
+from matplotlib.colors import to_hex, to_rgb  # noqa: E402
+
+from tangleidx import body, render  # noqa: E402
+from tangleidx.descriptor import describe, tangled_segments  # noqa: E402
+from tangleidx.errors import InputError  # noqa: E402
+from tangleidx.index import open_index  # noqa: E402
+from tangleidx.skeleton import load_character  # noqa: E402
+from tangleidx.tanglelist import TangleTable  # noqa: E402
+from tangleidx_cli.main import main  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+RIGHT_ARM = {"r_clavicle", "r_upper_arm", "r_forearm", "r_hand"}
+NECK_HEAD = {"lower_neck", "neck", "head"}
+# A pixel "is" a colour when each RGB channel is within this of it: antialiasing blends the
+# edges of lines with the white background, and the cores of thick lines keep the exact colour.
+COLOUR_TOL = 0.06
+
+
+def run(args, input=None):
+    result = CliRunner().invoke(main, [str(a) for a in args], input=input)
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    assert "Traceback" not in result.stderr
+    return result
+
+
+def one_error_line(result) -> str:
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("tangleidx: error: ")
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def samples_dir(tmp_path_factory) -> Path:
+    folder = REPO / "sample_bvh"
+    if len(list(folder.glob("headlock_[AB].bvh"))) == 2 and len(list(folder.glob("apart_[AB].bvh"))) == 2:
+        return folder
+    from tangleidx.samples import generate
+    out = tmp_path_factory.mktemp("sample_bvh")
+    generate(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def index_path(samples_dir, tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("index") / "samples.h5"
+    result = run(["build", samples_dir, "-o", path, "-q"])
+    assert result.exit_code == 0, result.stderr
+    return path
+
+
+@pytest.fixture(scope="module")
+def index(index_path):
+    idx = open_index(index_path)
+    yield idx
+    idx.close()
+
+
+def frame(samples_dir, clip, f):
+    a = load_character(samples_dir / f"{clip}_A.bvh").positions[f]
+    b = load_character(samples_dir / f"{clip}_B.bvh").positions[f]
+    return a, b
+
+
+def axes3d(size=(400, 400)):
+    fig = render._figure(size)
+    return fig, render._add_3d(fig, [0, 0, 1, 1])
+
+
+def colour_pixels(img: np.ndarray, colour: str) -> int:
+    rgb = np.asarray(to_rgb(colour))
+    return int((np.abs(img[..., :3] - rgb) < COLOUR_TOL).all(axis=-1).sum())
+
+
+def read_png(path: Path) -> np.ndarray:
+    assert path.read_bytes()[:8] == render.MAGIC["png"]
+    return mpimg.imread(path)
+
+
+def assert_not_blank(img: np.ndarray, min_ink: int) -> None:
+    rgb = img[..., :3]
+    # the background is white; anything darker than 0.9 in some channel is ink
+    ink = int((rgb < 0.9).any(axis=-1).sum())
+    assert ink > min_ink, ink
+    assert float(rgb.var()) > 1e-3     # a blank or single-colour picture has variance ~0
+
+
+# ----------------------------------------------------------------------------- small helpers
+
+def test_output_format_by_extension():
+    assert render.output_format("a.png") == "png"
+    assert render.output_format("a.SVG") == "svg"
+    assert render.output_format("dir/a.pdf") == "pdf"
+    assert render.output_format("picture") == "png"
+    with pytest.raises(InputError, match=r"^x\.jpg: unsupported picture format '\.jpg'"):
+        render.output_format("x.jpg")
+
+
+def test_parse_size():
+    assert render.parse_size("800x600") == (800, 600)
+    assert render.parse_size(" 64X10000 ") == (64, 10000)
+    for bad in ("800", "800x", "10x10", "axb", "800x600x3", "-800x600"):
+        with pytest.raises(InputError):
+            render.parse_size(bad)
+
+
+def test_safe_name():
+    assert render.safe_name("headlock:40") == "headlock_40"
+    assert render.safe_name("hug@1.5") == "hug@1.5"
+    assert render.safe_name("../a/A.bvh,b/B.bvh:3") == "_a_A.bvh_b_B.bvh_3"
+    assert render.safe_name("x" * 300) == "x" * 120
+
+
+# ------------------------------------------------------------------------------- geometry
+
+def seg(p0, p1):
+    return np.array([[p0, p1]], dtype=float)
+
+
+def test_view_overlap_parallel_segments():
+    a = seg((0, 0, 0), (1, 0, 0))
+    b = seg((0, 0, 0.5), (1, 0, 0.5))      # 0.5 above a
+    dirs = np.array([[0, 0, 1.0], [0, 1.0, 0], [1.0, 0, 0]])
+    ov = render.view_overlap(a, b, dirs, radius=0.05)
+    # from above the two project onto the same line: every sample overlaps; from the side
+    # and from the end they stay 0.5 apart, far more than the radius
+    np.testing.assert_array_equal(ov, [1.0, 0.0, 0.0])
+
+
+def test_view_overlap_crossing_segments_counts_samples_near_the_crossing():
+    a = seg((0, 0, 0), (1, 0, 0))
+    b = seg((0.5, -0.5, 0), (0.5, 0.5, 0))  # crosses a at its middle
+    ov = render.view_overlap(a, b, np.array([[0, 0, 1.0]]), radius=0.1, samples=12)
+    # samples at k/11: within 0.1 of the crossing are k = 5, 6 on each: 4 of 24
+    assert ov[0] == pytest.approx(4 / 24, abs=1e-12)   # exact count; float division only
+    # weights: b twice as heavy -> (2 + 2*2) / (12 + 2*12)
+    ov_w = render.view_overlap(a, b, np.array([[0, 0, 1.0]]), radius=0.1, weights_a=[1.0], weights_b=[2.0],
+                               samples=12)
+    assert ov_w[0] == pytest.approx(6 / 36, abs=1e-12)
+
+
+def test_view_overlap_rejects_bad_weights():
+    with pytest.raises(InputError):
+        render.view_overlap(seg((0, 0, 0), (1, 0, 0)), seg((0, 1, 0), (1, 1, 0)), np.array([[0, 0, 1.0]]),
+                            radius=0.1, weights_a=[-1.0])
+
+
+def test_up_rotation_is_proper_and_finds_up(samples_dir):
+    a, b = frame(samples_dir, "apart", 10)          # Y-up files
+    rot = render.up_rotation(a, b)
+    np.testing.assert_array_equal(rot, [[1, 0, 0], [0, 0, -1], [0, 1, 0]])
+    # the same scene stored Z-up (x, -z, y) is already in plot coordinates
+    za, zb = a @ rot.T, b @ rot.T
+    np.testing.assert_array_equal(render.up_rotation(za, zb), np.eye(3))
+    for r in (rot, render.up_rotation(-a, -b)):     # upside down: up is -Y
+        assert np.linalg.det(r) == pytest.approx(1.0, abs=1e-12)   # a rotation, no mirror
+
+
+def test_drawing_does_not_depend_on_the_files_up_axis(samples_dir):
+    a, b = frame(samples_dir, "headlock", 40)
+    t = tangled_segments(a, b)
+    rot = render.up_rotation(a, b)
+    _, ax1 = axes3d()
+    _, ax2 = axes3d()
+    d1 = render.draw_pair(ax1, a, b, t, view="auto")
+    d2 = render.draw_pair(ax2, a @ rot.T, b @ rot.T, t, view="auto")    # the scene stored Z-up
+    assert [(d.color, d.width) for d in d1] == [(d.color, d.width) for d in d2]
+    np.testing.assert_allclose([d.start for d in d1], [d.start for d in d2], atol=1e-9)  # float rounding
+    assert (ax1.tangleidx_view.elev, ax1.tangleidx_view.azim) == (ax2.tangleidx_view.elev, ax2.tangleidx_view.azim)
+
+
+def rest_pose(shift):
+    """A crude standing figure (22, 3), Y up, about 1.7 high, at ``shift``."""
+    p = {
+        "pelvis": (0, 1.0, 0), "spine": (0, 1.15, 0), "chest": (0, 1.35, 0), "neck": (0, 1.5, 0),
+        "head": (0, 1.58, 0), "head_end": (0, 1.75, 0),
+        "l_shoulder": (0.18, 1.45, 0), "l_elbow": (0.45, 1.45, 0), "l_wrist": (0.7, 1.45, 0), "l_hand_end": (0.8, 1.45, 0),
+        "r_shoulder": (-0.18, 1.45, 0), "r_elbow": (-0.45, 1.45, 0), "r_wrist": (-0.7, 1.45, 0), "r_hand_end": (-0.8, 1.45, 0),
+        "l_hip": (0.1, 0.95, 0), "l_knee": (0.1, 0.5, 0), "l_ankle": (0.1, 0.08, 0), "l_foot_end": (0.1, 0.0, 0.15),
+        "r_hip": (-0.1, 0.95, 0), "r_knee": (-0.1, 0.5, 0), "r_ankle": (-0.1, 0.08, 0), "r_foot_end": (-0.1, 0.0, 0.15),
+    }
+    return np.array([p[j] for j in body.JOINTS], dtype=float) + np.asarray(shift, dtype=float)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-180, 180), st.floats(0.3, 3.0), st.integers(0, 2**32 - 1))
+def test_auto_view_overlaps_no_more_than_the_named_views(angle, distance, seed):
+    rng = np.random.default_rng(seed)
+    a = rest_pose((0, 0, 0)) + rng.normal(0, 0.05, (22, 3))
+    turn = np.radians(angle)
+    b = rest_pose((distance * np.cos(turn), 0, distance * np.sin(turn))) + rng.normal(0, 0.05, (22, 3))
+    tangles = [(0, np.array([10, 11, 12]), np.array([2, 3, 4]), 1.0)]    # A's right arm, B's neck
+    auto = render.choose_view(a, b, tangles, "auto")
+    front = render.choose_view(a, b, tangles, "front")
+    assert auto.overlap <= front.overlap + 1e-12                 # front is a candidate, at no penalty
+    for name in ("side",):
+        other = render.choose_view(a, b, tangles, name)
+        angle_from_front = math.acos(np.clip(render.camera_direction(other.elev, other.azim)
+                                             @ render.camera_direction(front.elev, front.azim), -1, 1))
+        # a candidate too, but its tie-break penalty may let a slightly worse one nearer the front win
+        assert auto.overlap <= other.overlap + render.AUTO_TIE_WEIGHT * angle_from_front + 1e-12
+
+
+def test_named_views_of_a_pair_side_by_side():
+    a, b = rest_pose((0, 0, 0)), rest_pose((2.0, 0, 0))   # B 2 to A's left (+X), both face +Z
+    rot = render.up_rotation(a, b)
+    views = {v: render.choose_view(a, b, None, v) for v in ("front", "side", "top")}
+    # front looks along A's facing direction: file +Z is plot -Y, so the camera sits at azimuth 270
+    assert (views["front"].elev, views["front"].azim) == (render.VIEW_ELEVATION, pytest.approx(270.0))
+    assert views["side"].azim == pytest.approx(0.0, abs=1e-9)          # 90 degrees on, along the pelvis line
+    assert views["top"].elev == 90.0
+    assert views["front"].overlap == 0.0                             # side by side: nothing overlaps
+    assert rot.shape == (3, 3)
+
+
+# --------------------------------------------------------------------------- what is drawn
+
+def test_headlock_frame_draws_the_tangled_segments_in_the_tangle_colour(samples_dir):
+    a, b = frame(samples_dir, "headlock", 40)
+    tangles = tangled_segments(a, b)
+    assert tangles, "headlock frame 40 must be tangled"
+    fig, ax = axes3d()
+    drawn = render.draw_pair(ax, a, b, tangles, view="front")
+    assert len(drawn) == 2 * body.N_SEGMENTS
+    expect = {"A": {body.SEGMENT_NAMES[s] for _, sa, _, _ in tangles for s in sa},
+              "B": {body.SEGMENT_NAMES[s] for _, _, sb, _ in tangles for s in sb}}
+    for char, base in (("A", render.COLOR_A), ("B", render.COLOR_B)):
+        mine = [d for d in drawn if d.character == char]
+        in_tangle = {d.name for d in mine if d.color == render.COLOR_TANGLE}
+        assert in_tangle == expect[char]
+        assert all(d.tangled == (d.color == render.COLOR_TANGLE) for d in mine)
+        assert all(d.color == base for d in mine if not d.tangled)
+        assert all(d.width > render.WIDTH_PLAIN for d in mine if d.tangled)
+    names_a = {d.name for d in drawn if d.character == "A" and d.tangled}
+    names_b = {d.name for d in drawn if d.character == "B" and d.tangled}
+    assert {"r_upper_arm", "r_forearm", "r_hand"} <= names_a      # the arm round the neck ...
+    assert {"neck", "head", "lower_neck"} <= names_b              # ... and the neck it goes round
+    widest_a = sorted((d for d in drawn if d.character == "A"), key=lambda d: -d.width)[:3]
+    widest_b = sorted((d for d in drawn if d.character == "B"), key=lambda d: -d.width)[:3]
+    assert {d.name for d in widest_a} <= RIGHT_ARM
+    assert {d.name for d in widest_b} <= NECK_HEAD
+    assert max(d.width for d in drawn if d.character == "A") == pytest.approx(render.WIDTH_TANGLE_MAX)
+    # the artists on the axes are exactly these: colour, width, end points
+    artists = ax.tangleidx_artists
+    assert [x[0] for x in artists] == drawn
+    for d, line, core in artists:
+        assert to_hex(line.get_color()) == d.color.lower()
+        assert line.get_linewidth() == pytest.approx(d.width)
+        xs, ys, zs = line.get_data_3d()
+        np.testing.assert_allclose(np.array([xs, ys, zs]).T, [d.start, d.end], atol=1e-12)
+        assert (core is not None) == d.tangled
+        if core is not None:
+            assert to_hex(core.get_color()) == (render.COLOR_A if d.character == "A" else render.COLOR_B).lower()
+    assert len(ax.lines) == 2 * body.N_SEGMENTS + sum(d.tangled for d in drawn)
+
+
+def test_swapped_headlock_marks_the_other_roles(samples_dir):
+    a, b = frame(samples_dir, "headlock_swapped", 40)
+    _, ax = axes3d()
+    drawn = render.draw_pair(ax, a, b, tangled_segments(a, b), view="front")
+    widest_a = sorted((d for d in drawn if d.character == "A"), key=lambda d: -d.width)[:3]
+    widest_b = sorted((d for d in drawn if d.character == "B"), key=lambda d: -d.width)[:3]
+    assert {d.name for d in widest_a} <= NECK_HEAD       # B holds A's neck here
+    assert {d.name for d in widest_b} <= RIGHT_ARM
+
+
+def test_apart_frame_has_no_tangle_coloured_segment(samples_dir):
+    a, b = frame(samples_dir, "apart", 30)
+    tangles = tangled_segments(a, b)
+    assert tangles == []
+    _, ax = axes3d()
+    drawn = render.draw_pair(ax, a, b, tangles, view="auto")
+    assert not any(d.tangled or d.color == render.COLOR_TANGLE for d in drawn)
+    assert {d.color for d in drawn if d.character == "A"} == {render.COLOR_A}
+    assert {d.color for d in drawn if d.character == "B"} == {render.COLOR_B}
+    assert {d.width for d in drawn} == {render.WIDTH_PLAIN}
+    assert len(ax.lines) == 2 * body.N_SEGMENTS
+    assert ax.tangleidx_view.overlap == 0.0      # 2 m apart: some view shows them apart
+
+
+def test_draw_pair_validates_input(samples_dir):
+    a, b = frame(samples_dir, "apart", 0)
+    _, ax = axes3d()
+    with pytest.raises(InputError, match="position_a must have shape"):
+        render.draw_pair(ax, a[:20], b)
+    bad = b.copy(); bad[3, 1] = np.nan
+    with pytest.raises(InputError, match="NaN"):
+        render.draw_pair(ax, a, bad)
+    with pytest.raises(InputError, match="view 'diagonal'"):
+        render.draw_pair(ax, a, b, view="diagonal")
+    with pytest.raises(InputError, match="segment indices"):
+        render.draw_pair(ax, a, b, [(0, np.array([25]), np.array([1]), 1.0)])
+
+
+# ------------------------------------------------------------------------------- captions
+
+def test_caption_truncates_heaviest_first():
+    # 15 path pairs on one frame; path pair p has 6 elements of GLI (p + 1) / 10 each
+    pp = np.repeat(np.arange(15), 6)
+    gli = (pp + 1) / 10.0
+    table = TangleTable.from_elements(1, np.zeros(len(pp), np.int64), pp, np.zeros_like(pp),
+                                      np.zeros_like(pp), gli)
+    lines = render.caption_lines(table, 0, max_lines=12, max_items=4)
+    assert len(lines) == 1 + 12 + 1
+    assert lines[0].startswith("15 tangled path pairs, |GLI| mass 72.00")   # 6 * (0.1 + ... + 1.5)
+    assert lines[1].startswith(f"A:{body.PATH_NAMES[1]}")                    # pair 14 = path 1 x path 4
+    assert lines[1].rstrip().endswith("AB +1.50 H, +2 more")
+    assert lines[1].count("AB +1.50 H") == 4
+    assert lines[-1] == "... and 3 more path pairs"
+    assert render.caption_lines(TangleTable.empty(1), 0) == ["no tangles"]
+
+
+def test_caption_matches_the_frame(samples_dir):
+    a, b = frame(samples_dir, "headlock", 40)
+    table = describe(a[None], b[None])
+    lines = render.caption_lines(table, 0, max_lines=200, max_items=50)
+    n_pairs = len(np.unique(table.path_pair))
+    assert len(lines) == 1 + n_pairs
+    assert sum(line.count(" H") + line.count(" V") + line.count(" N") for line in lines[1:]) == table.n_elements
+
+
+# ------------------------------------------------------------------------------ pictures
+
+def test_posture_png_default_size_not_blank_and_marked(samples_dir, tmp_path):
+    a, b = frame(samples_dir, "headlock", 40)
+    table = describe(a[None], b[None])
+    fig, _ = render.posture_figure(a, b, table, tangled_segments(a, b), title="headlock 40")
+    img = read_png(render.save_figure(fig, tmp_path / "h.png"))
+    assert img.shape == (1000, 1000, 4)
+    assert_not_blank(img, 20000)
+    assert colour_pixels(img, render.COLOR_TANGLE) > 3000
+    assert colour_pixels(img, render.COLOR_A) > 100     # untangled bones and the cores of tangled ones
+    assert colour_pixels(img, render.COLOR_B) > 100
+
+
+def test_apart_png_has_no_tangle_colour(samples_dir, tmp_path):
+    a, b = frame(samples_dir, "apart", 30)
+    fig, _ = render.posture_figure(a, b, describe(a[None], b[None]), [], size=(500, 400))
+    img = read_png(render.save_figure(fig, tmp_path / "apart.png"))
+    assert img.shape == (400, 500, 4)
+    assert_not_blank(img, 2000)
+    assert colour_pixels(img, render.COLOR_TANGLE) == 0
+    assert colour_pixels(img, render.COLOR_A) > 200 and colour_pixels(img, render.COLOR_B) > 200
+
+
+def test_svg_and_pdf_outputs(samples_dir, tmp_path):
+    a, b = frame(samples_dir, "hug", 60)
+    t = tangled_segments(a, b)
+    for ext in ("svg", "pdf"):
+        fig, _ = render.posture_figure(a, b, describe(a[None], b[None]), t, size=(400, 400))
+        path = render.save_figure(fig, tmp_path / f"hug.{ext}")
+        data = path.read_bytes()
+        assert data.startswith(render.MAGIC[ext])
+        assert len(data) > 5000
+    assert b"<svg" in (tmp_path / "hug.svg").read_bytes()[:2000]
+    assert (tmp_path / "hug.pdf").read_bytes().rstrip().endswith(b"%%EOF")
+
+
+def test_save_figure_refuses_bad_extension_and_missing_folder(tmp_path):
+    fig = render._figure((100, 100))
+    with pytest.raises(InputError, match="unsupported picture format '.gif'"):
+        render.save_figure(fig, tmp_path / "x.gif")
+    with pytest.raises(InputError, match="folder .* does not exist"):
+        render.save_figure(fig, tmp_path / "nope" / "x.png")
+
+
+def test_timeline_rows_colours_and_threshold(tmp_path):
+    t = np.arange(30) / 30.0
+    mass = np.zeros((30, 100))
+    mass[5:20, 7] = 0.8
+    mass[10:12, 42] = 0.2
+    mass[25:, 99] = np.linspace(0.1, 1.5, 5)
+    fig, rows = render.timeline_figure(mass, t, threshold=0.5, title="synthetic")
+    np.testing.assert_array_equal(rows, [7, 42, 99])
+    labels = [x.get_text() for x in fig.axes[0].get_yticklabels()]
+    assert labels == [f"A:{body.PATH_NAMES[p // 10]} x B:{body.PATH_NAMES[p % 10]}" for p in (7, 42, 99)]
+    img = read_png(render.save_figure(fig, tmp_path / "t.png"))
+    assert img.shape == (max(360, 22 * 3 + 150), 1200, 4)
+    assert_not_blank(img, 5000)
+    cmap, norm = render.timeline_colormap(0.5, 1.5)
+    below, above = np.array(cmap(norm(0.5 - 1e-6))[:3]), np.array(cmap(norm(0.5 + 1e-6))[:3])
+    near_below = np.array(cmap(norm(0.5 - 0.02))[:3])
+    # a jump at the threshold (grey -> yellow) far larger than a step of 0.02 below it
+    assert np.abs(below - above).max() > 0.3
+    assert np.abs(below - near_below).max() < 0.05
+    assert below.max() - below.min() < 0.1      # grey below the threshold: channels nearly equal
+
+
+def test_timeline_validates_input():
+    with pytest.raises(InputError, match="mass must have shape"):
+        render.timeline_figure(np.zeros((3, 10)), np.arange(3.0))
+    with pytest.raises(InputError, match="times must increase"):
+        render.timeline_figure(np.zeros((3, 100)), np.array([0.0, 0.0, 1.0]))
+    with pytest.raises(InputError, match="3 entries for 2 frames"):
+        render.timeline_figure(np.zeros((2, 100)), np.arange(3.0))
+
+
+def test_contact_sheet_grid(samples_dir, tmp_path):
+    a, b = frame(samples_dir, "headlock", 40)
+    t = tangled_segments(a, b)
+    panels = [render.Panel(a, b, f"panel {i}", t) for i in range(5)]
+    fig, drawn = render.contact_sheet(panels, title="five", panel_size=(300, 320))
+    assert len(drawn) == 5 and all(len(d) == 42 for d in drawn)
+    img = read_png(render.save_figure(fig, tmp_path / "sheet.png"))
+    assert img.shape == (2 * 320 + 40, 3 * 300, 4)     # 5 panels: 2 rows of 3
+    assert_not_blank(img, 10000)
+
+
+# ---------------------------------------------------------------------------------- CLI
+
+def test_cli_render_png_default_size(index_path, tmp_path):
+    out = tmp_path / "h.png"
+    result = run(["render", index_path, "headlock:40", "-o", out])
+    assert result.exit_code == 0, result.stderr
+    assert result.stdout == ""
+    assert f"wrote {out}" in result.stderr
+    img = read_png(out)
+    assert img.shape == (1000, 1000, 4)
+    assert colour_pixels(img, render.COLOR_TANGLE) > 3000
+
+
+def test_cli_render_views_sizes_and_formats(index_path, tmp_path):
+    for view, ext in (("front", "svg"), ("top", "pdf"), ("side", "png")):
+        out = tmp_path / f"p.{ext}"
+        result = run(["render", index_path, "piggyback@1.0", "-o", out, "--view", view, "--size", "320x240"])
+        assert result.exit_code == 0, result.stderr
+        assert out.read_bytes().startswith(render.MAGIC[ext])
+    assert mpimg.imread(tmp_path / "p.png").shape == (240, 320, 4)
+
+
+def test_cli_render_file_pair_ref(index_path, samples_dir, tmp_path):
+    out = tmp_path / "pair.png"
+    ref = f"{samples_dir / 'headlock_A.bvh'},{samples_dir / 'headlock_B.bvh'}:40"
+    result = run(["render", index_path, ref, "-o", out, "--size", "400x400"])
+    assert result.exit_code == 0, result.stderr
+    a, b = frame(samples_dir, "headlock", 40)
+    n = len({s for _, sa, _, _ in tangled_segments(a, b) for s in sa}) + \
+        len({s for _, _, sb, _ in tangled_segments(a, b) for s in sb})
+    assert f"({n} of 42 segments in a tangle)" in result.stderr
+    assert read_png(out).shape == (400, 400, 4)
+
+
+def test_cli_render_errors_are_one_line(index_path, tmp_path):
+    cases = [
+        (["render", index_path, "nosuchclip:3", "-o", tmp_path / "x.png"], "no clip 'nosuchclip'"),
+        (["render", index_path, "headlock:9999", "-o", tmp_path / "x.png"], "out of range"),
+        (["render", index_path, "headlock", "-o", tmp_path / "x.png"], "expected CLIP:FRAME"),
+        (["render", index_path, "headlock:40", "-o", tmp_path / "missing" / "x.png"], "does not exist"),
+        (["render", index_path, "headlock:40", "-o", tmp_path / "x.bmp"], "unsupported picture format '.bmp'"),
+        (["render", tmp_path / "no.h5", "headlock:40", "-o", tmp_path / "x.png"], "no such index file"),
+        (["timeline", index_path, "nosuchclip", "-o", tmp_path / "x.png"], "no clip named 'nosuchclip'"),
+        (["timeline", index_path, "hug", "-o", tmp_path / "missing" / "t.png"], "does not exist"),
+        (["timeline", index_path, "hug", "-o", tmp_path / "t.tiff"], "unsupported picture format"),
+    ]
+    for args, text in cases:
+        result = run(args)
+        assert result.exit_code == 2, (args, result.stderr)
+        assert text in one_error_line(result), (args, result.stderr)
+    assert not list(tmp_path.iterdir())
+
+
+def test_cli_render_bad_size_is_a_usage_error(index_path, tmp_path):
+    result = run(["render", index_path, "headlock:40", "-o", tmp_path / "x.png", "--size", "big"])
+    assert result.exit_code == 2
+    assert "WIDTHxHEIGHT" in result.stderr
+
+
+def test_cli_without_matplotlib(index_path, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)     # `import matplotlib` now fails
+    for args in (["render", index_path, "headlock:40", "-o", tmp_path / "x.png"],
+                 ["timeline", index_path, "headlock", "-o", tmp_path / "t.png"],
+                 ["query", index_path, "headlock:40", "-k", "2", "--render", tmp_path / "q"]):
+        result = run(args)
+        assert result.exit_code == 2
+        line = one_error_line(result)
+        assert line.endswith("pip install 'tangleidx[viz]'")
+        assert result.stdout == ""
+    assert not list(tmp_path.iterdir())
+
+
+def test_cli_timeline(index_path, index, tmp_path):
+    out = tmp_path / "t.png"
+    result = run(["timeline", index_path, "headlock", "-o", out])
+    assert result.exit_code == 0, result.stderr
+    c = index.clip("headlock")
+    n_rows = int((index.mass_columns[:, c.first_row:c.first_row + c.n_indexed] > 0).any(axis=1).sum())
+    assert n_rows > 0
+    assert f"({n_rows} path pairs tangled in some frame)" in result.stderr
+    img = read_png(out)
+    assert img.shape == (max(360, 22 * n_rows + 150), 1200, 4)
+    assert_not_blank(img, 20000)
+    # above-threshold cells are yellow to red: plenty of strongly red-dominant pixels
+    rgb = img[..., :3]
+    assert int(((rgb[..., 0] - rgb[..., 2]) > 0.4).sum()) > 10000
+
+
+def test_cli_timeline_untangled_clip_and_vector_formats(index_path, tmp_path):
+    result = run(["timeline", index_path, "apart", "-o", tmp_path / "a.png", "--size", "600x300"])
+    assert result.exit_code == 0, result.stderr
+    assert "(0 path pairs tangled in some frame)" in result.stderr
+    assert read_png(tmp_path / "a.png").shape == (300, 600, 4)
+    for ext in ("svg", "pdf"):
+        out = tmp_path / f"t.{ext}"
+        assert run(["timeline", index_path, "hug", "-o", out]).exit_code == 0
+        assert out.read_bytes().startswith(render.MAGIC[ext])
+    first = (tmp_path / "t.svg").read_bytes()
+    assert run(["timeline", index_path, "hug", "-o", tmp_path / "t.svg"]).exit_code == 0
+    assert (tmp_path / "t.svg").read_bytes() == first          # no date, fixed ids: same bytes
+
+
+def test_cli_query_render(index_path, tmp_path):
+    folder = tmp_path / "pics"                                  # created by --render
+    result = run(["query", index_path, "headlock:40", "-k", "3", "--exclude-clip", "--format", "json",
+                  "--render", folder])
+    assert result.exit_code == 0, result.stderr
+    assert len(result.stdout.splitlines()) == 3                 # stdout stays the results only
+    names = sorted(p.name for p in folder.iterdir())
+    assert names == ["query-headlock_40-01.png", "query-headlock_40-02.png", "query-headlock_40-03.png",
+                     "query-headlock_40.png"]
+    sheet = read_png(folder / "query-headlock_40.png")
+    assert sheet.shape == (render.PANEL_SIZE[1] + 40, 4 * render.PANEL_SIZE[0], 4)   # 4 panels in a row
+    assert_not_blank(sheet, 20000)
+    assert colour_pixels(sheet, render.COLOR_TANGLE) > 2000
+    for p in names[:3]:
+        img = read_png(folder / p)
+        assert img.shape == (1000, 1000, 4)
+        assert_not_blank(img, 20000)
+
+
+def test_cli_query_render_batch_and_bad_folder(index_path, tmp_path):
+    folder = tmp_path / "batch"
+    result = run(["query", index_path, "-", "-k", "1", "--render", folder], input="hug:60\napart@1.0\n")
+    assert result.exit_code == 0, result.stderr
+    assert sorted(p.name for p in folder.iterdir()) == ["query-apart@1.0-01.png", "query-apart@1.0.png",
+                                                        "query-hug_60-01.png", "query-hug_60.png"]
+    result = run(["query", index_path, "hug:60", "--render", tmp_path / "no" / "such"])
+    assert result.exit_code == 2
+    assert "does not exist" in one_error_line(result)
+    assert result.stdout == ""                                  # refused before any search
+
+
+@pytest.fixture()
+def one_clip_index(samples_dir, tmp_path):
+    """An index of a copy of the headlock clip, so the copy can be moved or changed."""
+    folder = tmp_path / "capture"
+    folder.mkdir()
+    for side in "AB":
+        shutil.copy(samples_dir / f"headlock_{side}.bvh", folder / f"headlock_{side}.bvh")
+    path = tmp_path / "one.h5"
+    assert run(["build", folder, "-o", path, "-q"]).exit_code == 0
+    return path, folder
+
+
+def test_cli_render_when_source_files_moved_or_changed(one_clip_index, tmp_path):
+    path, folder = one_clip_index
+    (folder / "headlock_B.bvh").rename(tmp_path / "elsewhere.bvh")
+    result = run(["render", path, "headlock:40", "-o", tmp_path / "x.png"])
+    assert result.exit_code == 2
+    line = one_error_line(result)
+    assert str(folder / "headlock_B.bvh") in line and "file not found" in line
+    text = (tmp_path / "elsewhere.bvh").read_text()
+    (folder / "headlock_B.bvh").write_text(text + "\n")          # one byte more: another sha256
+    result = run(["render", path, "headlock:40", "-o", tmp_path / "x.png"])
+    assert result.exit_code == 2
+    assert "contents changed since the index was built" in one_error_line(result)
+    assert not (tmp_path / "x.png").exists()
