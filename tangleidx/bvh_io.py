@@ -7,15 +7,22 @@ joint) and the frame matrix ``(F, C)`` float64 (degrees for rotation channels, f
 for position channels) with the frame time in seconds. :func:`write_bvh` is the inverse and
 writes deterministic text.
 
-Parsing: the HIERARCHY block is read by the small tokenizer in this module, not by the
-``bvh`` PyPI package, because that package keeps no line numbers, accepts unbalanced braces
-and malformed CHANNELS silently, and tokenizes character by character in Python. The
-MOTION block (the bulk of the bytes) is validated and converted with numpy in a few
-vectorised passes: a byte-class check (non-numeric characters), a per-line value count
-from token starts, one float conversion of all tokens, and a finiteness check. Every
-problem raises :class:`~tangleidx.errors.BVHError` with a one-line message
-``path: what is wrong`` that names the offending line where there is one. The ``bvh``
-package is only used by the tests, to confirm that files written here load there too.
+Parsing: the HIERARCHY block (the text before the MOTION line) is handed to the ``bvh``
+PyPI package, and the joint tree comes from its parse: ``bvh.Bvh`` nests the statements by
+their braces into ``BvhNode``s (``ROOT``/``JOINT``/``End Site`` nodes whose children hold the
+``OFFSET`` and ``CHANNELS`` values in file order); walking that tree depth first gives the
+joint order, parents, offsets, channel lists and frame columns. The package keeps no line
+numbers, reads one statement per line only, and accepts or crashes on malformed input
+(unbalanced braces, unknown keywords, wrong CHANNELS counts or names, non-numeric OFFSETs,
+a missing or second ROOT, an empty hierarchy, duplicate joint names), so a small validation
+pass here tokenizes the block first, reports each of those on its line, and gives the
+package the statements one per line (braces on the name line, ``} }``, a statement spread
+over lines all read the same). The package is fed only the hierarchy because it tokenizes
+character by character in Python. The MOTION block (the bulk of the bytes) is validated and
+converted with numpy in a few vectorised passes: a byte-class check (non-numeric
+characters), a per-line value count from token starts, one float conversion of all tokens,
+and a finiteness check. Every problem raises :class:`~tangleidx.errors.BVHError` with a
+one-line message ``path: what is wrong`` that names the offending line where there is one.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Union
 
+import bvh as _bvh_pkg
 import numpy as np
 
 from .errors import BVHError, InputError
@@ -259,157 +267,150 @@ def _tokens(text: str):
             yield tok, lineno
 
 
-class _Node:
-    __slots__ = ("name", "parent", "line", "offset", "channels", "start", "end_site", "index")
+class _Block:
+    """An open ``{`` block during validation: what it is, for messages, and what it holds."""
 
-    def __init__(self, name, parent, line, end_site):
-        self.name, self.parent, self.line, self.end_site = name, parent, line, end_site
-        self.offset = None
-        self.channels = None
-        self.start = 0
-        self.index = -1
+    __slots__ = ("name", "what", "line", "end_site", "has_offset", "has_channels")
+
+    def __init__(self, name: str, line: int, parent: "_Block | None" = None):
+        self.name, self.line, self.end_site = name, line, parent is not None
+        self.what = f"End Site of {parent.name!r}" if parent is not None else f"joint {name!r}"
+        self.has_offset = self.has_channels = False
 
 
-def _parse_hierarchy(raw: bytes, path, has_motion: bool) -> Skeleton:
+def _check_hierarchy(raw: bytes, path, has_motion: bool) -> str:
+    """Validate the HIERARCHY block; return its statements one per line for the ``bvh`` package.
+
+    Tokens are read with their line numbers so each problem is reported on its line. The
+    returned text holds one statement per line (``ROOT name``, ``JOINT name``, ``End Site``,
+    ``{``, ``}``, ``OFFSET x y z``, ``CHANNELS n c1 .. cn``), the line-oriented layout the
+    package expects, whatever the layout of the file (brace on the name line, ``} }``, ...).
+    """
     toks = list(_tokens(_decode(raw)))
-    pos = 0
     n_tok = len(toks)
 
     def err(msg):
         return BVHError(msg, path)
 
-    def eof_error(stack):
+    def eof_error():
         if stack:
-            node = stack[-1]
-            what = "End Site" if node.end_site else f"joint {node.name!r}"
+            b = stack[-1]
+            what = "End Site" if b.end_site else b.what
             return err(f"truncated: file ends inside the HIERARCHY ({what} opened on line "
-                       f"{node.line} is not closed)")
+                       f"{b.line} is not closed)")
         return err("truncated: file ends inside the HIERARCHY")
 
     if n_tok == 0 or toks[0][0] != "HIERARCHY":
         found = f"{toks[0][0]!r} on line {toks[0][1]}" if toks else "nothing"
         raise err(f"not a BVH file: expected HIERARCHY, found {found}")
-    pos = 1
-    if pos >= n_tok:
+    if n_tok == 1:
         if has_motion:
             raise err("empty hierarchy: no ROOT joint before MOTION")
         raise err("truncated: file ends after HIERARCHY (no ROOT joint, no MOTION)")
-    if toks[pos][0] != "ROOT":
-        raise err(f"empty hierarchy: expected ROOT on line {toks[pos][1]}, found {toks[pos][0]!r}")
+    if toks[1][0] != "ROOT":
+        raise err(f"empty hierarchy: expected ROOT on line {toks[1][1]}, found {toks[1][0]!r}")
 
-    nodes: list[_Node] = []
-    stack: list[_Node] = []
-    column = 0
+    stack: list[_Block] = []
+    out: list[str] = []
+    joint_lines: list[tuple[str, int]] = []   # real joints (name, line), for the duplicate check
 
-    def read_name(pos, keyword_line):
+    def open_joint(keyword: str, pos: int, line: int) -> int:
         parts = []
         while pos < n_tok and toks[pos][0] != "{":
-            if toks[pos][0] in _KEYWORDS or toks[pos][1] != keyword_line:
+            if toks[pos][0] in _KEYWORDS or toks[pos][1] != line:
                 break
             parts.append(toks[pos][0])
             pos += 1
         if pos >= n_tok:
-            raise eof_error(stack)
+            raise eof_error()
         if toks[pos][0] != "{":
             raise err(f"line {toks[pos][1]}: expected '{{' after the joint name, "
                       f"found {toks[pos][0]!r}")
         if not parts:
-            raise err(f"line {keyword_line}: joint without a name")
-        return " ".join(parts), pos + 1
+            raise err(f"line {line}: joint without a name")
+        name = " ".join(parts)
+        joint_lines.append((name, line))
+        stack.append(_Block(name, line))
+        out.extend((f"{keyword} {name}", "{"))
+        return pos + 1
 
-    def read_numbers(pos, count, what, line):
-        vals = []
-        for k in range(count):
-            if pos + k >= n_tok:
-                raise eof_error(stack)
-            tok, tline = toks[pos + k]
-            try:
-                v = float(tok)
-            except ValueError:
-                raise err(f"line {tline}: {what} needs {count} numbers, found {tok!r}") from None
-            if not np.isfinite(v):
-                raise err(f"line {tline}: {what} value {tok!r} is not finite")
-            vals.append(v)
-        return vals, pos + count
-
-    # ROOT
-    root_line = toks[pos][1]
-    name, pos = read_name(pos + 1, root_line)
-    root = _Node(name, None, root_line, False)
-    nodes.append(root)
-    stack.append(root)
+    pos = open_joint("ROOT", 2, toks[1][1])
     while stack:
         if pos >= n_tok:
-            raise eof_error(stack)
+            raise eof_error()
         tok, line = toks[pos]
-        node = stack[-1]
+        block = stack[-1]
         if tok == "OFFSET":
-            if node.offset is not None:
-                raise err(f"line {line}: second OFFSET in {_what(node)}")
-            node.offset, pos = read_numbers(pos + 1, 3, "OFFSET", line)
+            if block.has_offset:
+                raise err(f"line {line}: second OFFSET in {block.what}")
+            for k in range(pos + 1, pos + 4):
+                if k >= n_tok:
+                    raise eof_error()
+                vtok, vline = toks[k]
+                try:
+                    v = float(vtok)
+                except ValueError:
+                    raise err(f"line {vline}: OFFSET needs 3 numbers, found {vtok!r}") from None
+                if not np.isfinite(v):
+                    raise err(f"line {vline}: OFFSET value {vtok!r} is not finite")
+            out.append(" ".join(t for t, _ in toks[pos:pos + 4]))
+            block.has_offset = True
+            pos += 4
         elif tok == "CHANNELS":
-            if node.channels is not None:
-                raise err(f"line {line}: second CHANNELS in {_what(node)}")
+            if block.has_channels:
+                raise err(f"line {line}: second CHANNELS in {block.what}")
             if pos + 1 >= n_tok:
-                raise eof_error(stack)
+                raise eof_error()
             count_tok = toks[pos + 1][0]
             if not count_tok.isdigit():
                 raise err(f"line {line}: CHANNELS needs a channel count, found {count_tok!r}")
             count = int(count_tok)
             if count > 6:
                 raise err(f"line {line}: CHANNELS {count}: a joint has at most 6 channels")
-            if node.end_site and count:
+            if block.end_site and count:
                 raise err(f"line {line}: an End Site cannot have channels")
-            chans = []
-            pos += 2
+            seen = set()
             for k in range(count):
-                if pos >= n_tok:
-                    raise eof_error(stack)
-                ctok, cline = toks[pos]
+                if pos + 2 + k >= n_tok:
+                    raise eof_error()
+                ctok, cline = toks[pos + 2 + k]
                 canon = _CHANNEL_LOOKUP.get(ctok.lower())
                 if canon is None:
                     if ctok in _KEYWORDS:
                         raise err(f"line {line}: CHANNELS {count} lists only {k} channel names")
                     raise err(f"line {cline}: unknown channel {ctok!r} (expected one of "
                               f"{', '.join(CHANNEL_NAMES)})")
-                if canon in chans:
-                    raise err(f"line {cline}: channel {canon} listed twice for {_what(node)}")
-                chans.append(canon)
-                pos += 1
-            node.channels = tuple(chans)
-            node.start = column
-            column += count
+                if canon in seen:
+                    raise err(f"line {cline}: channel {canon} listed twice for {block.what}")
+                seen.add(canon)
+            out.append(" ".join(t for t, _ in toks[pos:pos + 2 + count]))
+            block.has_channels = True
+            pos += 2 + count
         elif tok == "JOINT":
-            if node.end_site:
+            if block.end_site:
                 raise err(f"line {line}: JOINT inside an End Site")
-            name, pos = read_name(pos + 1, line)
-            child = _Node(name, node, line, False)
-            nodes.append(child)
-            stack.append(child)
+            pos = open_joint("JOINT", pos + 1, line)
         elif tok == "End":
             if pos + 2 >= n_tok:
-                raise eof_error(stack)
+                raise eof_error()
             if toks[pos + 1][0].lower() != "site" or toks[pos + 2][0] != "{":
                 raise err(f"line {line}: expected 'End Site {{', found "
                           f"{' '.join(t for t, _ in toks[pos:pos + 3])!r}")
-            if node.end_site:
+            if block.end_site:
                 raise err(f"line {line}: End Site inside an End Site")
-            child = _Node(node.name + END_SITE_SUFFIX, node, line, True)
-            nodes.append(child)
-            stack.append(child)
+            stack.append(_Block("End Site", line, parent=block))
+            out.extend(("End Site", "{"))
             pos += 3
         elif tok == "}":
-            if node.offset is None:
-                raise err(f"line {line}: {_what(node)} (line {node.line}) has no OFFSET")
-            if node.channels is None:
-                node.channels = ()
-                node.start = column
+            if not block.has_offset:
+                raise err(f"line {line}: {block.what} (line {block.line}) has no OFFSET")
             stack.pop()
+            out.append("}")
             pos += 1
         elif tok == "ROOT":
             raise err(f"line {line}: ROOT inside a joint (unclosed '{{'?)")
         else:
-            raise err(f"line {line}: unexpected {tok!r} in {_what(node)}")
+            raise err(f"line {line}: unexpected {tok!r} in {block.what}")
     if pos < n_tok:
         tok, line = toks[pos]
         if tok == "ROOT":
@@ -417,37 +418,67 @@ def _parse_hierarchy(raw: bytes, path, has_motion: bool) -> Skeleton:
         raise err(f"line {line}: unexpected {tok!r} after the hierarchy")
     if not has_motion:
         raise err("truncated: no MOTION section after the HIERARCHY")
+    seen_names: set[str] = set()
+    for name, line in joint_lines:
+        if name in seen_names:
+            raise err(f"line {line}: joint name {name!r} is used twice")
+        seen_names.add(name)
+    return "\n".join(out) + "\n"
 
-    # Unique names: End Site names may collide with real joints or with each other.
+
+def _parse_hierarchy(raw: bytes, path, has_motion: bool) -> Skeleton:
+    """The :class:`Skeleton` of a HIERARCHY block: validated here, tree built by ``bvh.Bvh``."""
+    tree = _bvh_pkg.Bvh(_check_hierarchy(raw, path, has_motion))
+    root = next(tree.root.filter("ROOT"))
     names: list[str] = []
-    taken = {n.name for n in nodes if not n.end_site}
-    if len(taken) != sum(not n.end_site for n in nodes):
-        seen = set()
-        for n in nodes:
-            if not n.end_site:
-                if n.name in seen:
-                    raise err(f"line {n.line}: joint name {n.name!r} is used twice")
-                seen.add(n.name)
-    for k, n in enumerate(nodes):
-        n.index = k
-        name = n.name
-        if n.end_site:
-            base, suffix = name, 2
-            while name in taken:
-                name = f"{base}{suffix}"
-                suffix += 1
-            taken.add(name)
-        names.append(name)
-    parents = np.array([-1 if n.parent is None else n.parent.index for n in nodes], dtype=np.intp)
-    return Skeleton(names=names, parents=parents,
-                    offsets=np.array([n.offset for n in nodes], dtype=np.float64),
-                    channels=[n.channels for n in nodes],
-                    channel_start=np.array([n.start for n in nodes], dtype=np.intp),
-                    end_site=np.array([n.end_site for n in nodes], dtype=bool))
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[tuple[str, ...] | None] = []
+    starts: list[int] = []
+    end_site: list[bool] = []
+    column = 0
 
+    def add(node, parent: int) -> int:
+        is_end = node.value[0] == "End"
+        # End Sites are named after their parent; made unique below
+        names.append(names[parent] + END_SITE_SUFFIX if is_end else " ".join(node.value[1:]))
+        parents.append(parent)
+        offsets.append([float(v) for v in node["OFFSET"]])
+        channels.append(None)
+        starts.append(0)
+        end_site.append(is_end)
+        return len(names) - 1
 
-def _what(node: _Node) -> str:
-    return f"End Site of {node.parent.name!r}" if node.end_site else f"joint {node.name!r}"
+    # Walk the package's tree depth first, children in file order, so joints get file order
+    # and CHANNELS get their frame columns in the order they appear in the file.
+    stack = [(add(root, -1), iter(root))]
+    while stack:
+        j, children = stack[-1]
+        child = next(children, None)
+        if child is None:                  # block closed; a joint without CHANNELS has none
+            if channels[j] is None:
+                channels[j], starts[j] = (), column
+            stack.pop()
+        elif child.value[0] == "CHANNELS":
+            channels[j], starts[j] = tuple(child.value[2:]), column
+            column += len(channels[j])
+        elif child.value[0] in ("JOINT", "End"):
+            k = add(child, j)
+            stack.append((k, iter(child)))
+
+    # Unique names: an End Site's name may collide with a real joint or another End Site.
+    taken = {nm for nm, e in zip(names, end_site) if not e}
+    for j in np.flatnonzero(end_site):
+        base, name, suffix = names[j], names[j], 2
+        while name in taken:
+            name = f"{base}{suffix}"
+            suffix += 1
+        taken.add(name)
+        names[j] = name
+    return Skeleton(names=names, parents=np.array(parents, dtype=np.intp),
+                    offsets=np.array(offsets, dtype=np.float64), channels=channels,
+                    channel_start=np.array(starts, dtype=np.intp),
+                    end_site=np.array(end_site, dtype=bool))
 
 
 def _parse_motion(rest: bytes, motion_line: int, n_channels: int, path):

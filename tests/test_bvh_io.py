@@ -453,6 +453,95 @@ def test_missing_file(tmp_path):
         read_bvh(tmp_path)
 
 
+# Checks the bvh package does not make (it accepts these silently or crashes on them), so the
+# validation pass in bvh_io reports them, each on its line.
+@pytest.mark.parametrize("mutate, fragments", [
+    (lambda s: s.replace("ROOT Hips", "JOINT Hips"), ["empty hierarchy", "ROOT on line 2", "'JOINT'"]),
+    (lambda s: s.replace("JOINT Leg", "ROOT Leg"), ["line 15", "ROOT inside a joint"]),
+    (lambda s: s.replace("}\nMOTION", "MOTION"),
+     ["truncated", "joint 'Hips' opened on line 2 is not closed"]),
+    (lambda s: s.replace("JOINT Leg\n  {\n", "JOINT Leg\n"),
+     ["line 16", "expected '{' after the joint name", "'OFFSET'"]),
+    (lambda s: s.replace("JOINT Leg", "JOINT"), ["line 15", "joint without a name"]),
+    (lambda s: s.replace("End Site\n    {\n      OFFSET 0 1", "End Sight\n    {\n      OFFSET 0 1"),
+     ["line 10", "expected 'End Site {'"]),
+    (lambda s: s.replace("OFFSET 0 2.5 0", "OFFSET 0 2.5 0\n    OFFSET 0 0 0"),
+     ["line 9", "second OFFSET in joint 'Chest'"]),
+    (lambda s: s.replace("CHANNELS 3 Zrotation Yrotation Xrotation",
+                         "CHANNELS 3 Zrotation Yrotation Xrotation\n    CHANNELS 1 Xrotation"),
+     ["line 19", "second CHANNELS in joint 'Leg'"]),
+    (lambda s: s.replace("CHANNELS 3 Yrotation", "CHANNELS 7 Yrotation"), ["line 9", "at most 6 channels"]),
+    (lambda s: s.replace("      OFFSET 0 1 0", "      OFFSET 0 1 0\n      JOINT X"),
+     ["line 13", "JOINT inside an End Site"]),
+    (lambda s: s.replace("      OFFSET 0 1 0", "      OFFSET 0 1 0\n      End Site {"),
+     ["line 13", "End Site inside an End Site"]),
+    (lambda s: s.replace("OFFSET 0 2.5 0", "OFFSET 0 2.5 0\n    SCALE 2"),
+     ["line 9", "unexpected 'SCALE' in joint 'Chest'"]),
+    (lambda s: s.replace("      OFFSET 0 -4 0.5", "      OFFSET 0 -4 0.5\n      Frame Time: 1"),
+     ["line 22", "unexpected 'Frame' in End Site of 'Leg'"]),
+    (lambda s: s.replace("      OFFSET 0 1 0\n", ""), ["line 12", "End Site of 'Chest' (line 10) has no OFFSET"]),
+    (lambda s: s.replace("OFFSET 0 2.5 0", "OFFSET 0 2.5"), ["line 9", "OFFSET needs 3 numbers", "'CHANNELS'"]),
+])
+def test_hierarchy_validation_errors(mutate, fragments):
+    msg = _err(mutate(SMALL))
+    for frag in fragments:
+        assert frag in msg, (frag, msg)
+
+
+def test_hierarchy_layout_does_not_matter():
+    """Braces on name lines, several statements on a line or one statement over several lines
+    give the same skeleton: the validation pass hands the package one statement per line."""
+    a = parse_bvh(SMALL).skeleton
+    squeezed = SMALL[: SMALL.index("MOTION")].replace("\n{", " {").replace("}\n", "} ")
+    squeezed = squeezed.replace("\n", " ") + "\n" + SMALL[SMALL.index("MOTION"):]
+    spread = SMALL.replace("OFFSET 1 -1 0", "OFFSET 1\n -1\n0").replace(
+        "CHANNELS 3 Yrotation Xrotation Zrotation", "CHANNELS\n3 Yrotation\nXrotation Zrotation")
+    for text in (squeezed, spread):
+        b = parse_bvh(text).skeleton
+        assert b.names == a.names and b.channels == a.channels
+        np.testing.assert_array_equal(b.parents, a.parents)
+        np.testing.assert_array_equal(b.offsets, a.offsets)
+        np.testing.assert_array_equal(b.channel_start, a.channel_start)
+        np.testing.assert_array_equal(b.end_site, a.end_site)
+
+
+def test_the_package_reads_only_the_hierarchy(monkeypatch):
+    import tangleidx.bvh_io as mod
+
+    seen = []
+    real = mod._bvh_pkg.Bvh
+
+    def spy(text):
+        seen.append(text)
+        return real(text)
+
+    monkeypatch.setattr(mod._bvh_pkg, "Bvh", spy)
+    mo = parse_bvh(SMALL)
+    assert len(seen) == 1 and "MOTION" not in seen[0] and "-90.5" not in seen[0]
+    assert mo.skeleton.names == ["Hips", "Chest", "Chest_End", "Leg", "Leg_End"]
+
+
+@settings(max_examples=40, deadline=None)
+@given(random_motions())
+def test_skeleton_agrees_with_the_package_accessors(mo):
+    """What parse_bvh returns matches the bvh package's own per-joint look-ups on the same text."""
+    if mo is None:
+        return
+    text = format_bvh(mo)
+    sk = parse_bvh(text).skeleton
+    ref = bvh_pkg.Bvh(text)
+    real = [j for j in range(sk.n_joints) if not sk.end_site[j]]
+    assert ref.get_joints_names() == [sk.names[j] for j in real]
+    for j in real:
+        name = sk.names[j]
+        assert tuple(ref.joint_channels(name)) == sk.channels[j]
+        # '%.6f' text read back by float() in both readers: the same double
+        assert ref.joint_offset(name) == tuple(sk.offsets[j])
+        p = ref.joint_parent_index(name)
+        assert (p if p < 0 else real[p]) == sk.parents[j]
+        assert ref.get_joint_channels_index(name) == sk.channel_start[j]
+
+
 # ---------------------------------------------------------------------------------------
 # The bad-input corpus
 
