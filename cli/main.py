@@ -1,4 +1,4 @@
-"""Entry point of the `tangleidx` command: build, query, show, info, verify.
+"""Entry point of the `tangleidx` command: build, query, show, info, verify, render, timeline, graph, synth.
 
 In: command-line arguments (and REFs on stdin for ``query INDEX -``). Out: results on stdout;
 progress bars, warnings and errors on stderr; the exit status 0 (success), 1 (ran but found
@@ -15,7 +15,7 @@ import sys
 
 import click
 
-from . import commands
+from . import commands, graph_commands, viz_commands
 
 EXIT_OK, EXIT_NOTHING, EXIT_BAD, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -70,7 +70,7 @@ def main() -> None:
     """
 
 
-for _command in commands.COMMANDS:
+for _command in (*commands.COMMANDS, *viz_commands.COMMANDS, *graph_commands.COMMANDS):
     main.add_command(_command)
 
 
