@@ -70,13 +70,14 @@ def segment_gli(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) 
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _triangle_kernel(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc):
+def _triangle_terms(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc):
+    """(numerator, denominator) of Van Oosterom & Strackee's tan(omega / 2); (0, 1) if degenerate."""
     det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
     if det == 0.0:
-        return 0.0
+        return 0.0, 1.0
     den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (ax * cx + ay * cy + az * cz) * lb \
         + (bx * cx + by * cy + bz * cz) * la
-    return 2.0 * np.arctan2(det, den)
+    return det, den
 
 
 @njit(cache=True, nogil=True)
@@ -96,9 +97,11 @@ def _segment_matrix_kernel(pos_a, pos_b, start, end, out):
                 lb = np.sqrt(bx * bx + by * by + bz * bz)
                 lc = np.sqrt(cx * cx + cy * cy + cz * cz)
                 ld = np.sqrt(dx * dx + dy * dy + dz * dz)
-                omega = (_triangle_kernel(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc)
-                         + _triangle_kernel(ax, ay, az, cx, cy, cz, dx, dy, dz, la, lc, ld))
-                out[f, i, j] = -omega * _INV_4PI
+                y1, x1 = _triangle_terms(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc)
+                y2, x2 = _triangle_terms(ax, ay, az, cx, cy, cz, dx, dy, dz, la, lc, ld)
+                # omega / 2 = atan2(y1, x1) + atan2(y2, x2), added as angles in one atan2: exact
+                # because |omega| <= 2 pi for two segments, so the sum stays within (-pi, pi].
+                out[f, i, j] = -2.0 * np.arctan2(y1 * x2 + x1 * y2, x1 * x2 - y1 * y2) * _INV_4PI
 
 
 def validate_positions(positions: np.ndarray, name: str = "positions") -> np.ndarray:
