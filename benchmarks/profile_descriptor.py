@@ -1,0 +1,139 @@
+"""Where ``tangleidx.describe`` spends its time, stage by stage, at numba level.
+
+In: joint positions (F, 22, 3) of A and B. Out: seconds (best of repeats) of each stage:
+
+1. ``segment_matrix`` -- the (F, 21, 21) GLI matrix (compiled, two atan2 per segment pair);
+2. ``path_pair_bound`` -- the per-path-pair bound that skips untangled path pairs;
+3. gathering each surviving path pair's m x n matrix and strand geometry;
+4. ``minimal_subtangles_into`` -- the minimal-subtangle search (prefix sums, Kadane
+   prefilter, staircase scan);
+5. ``merge_into_regions`` -- merging overlapping subtangles into twist regions;
+6. ``untangle_kernel`` -- the untangling into TangleList elements;
+7. assembly -- the numpy around the kernels (np.nonzero, masks, np.repeat,
+   TangleTable.from_elements): the rest of describe's wall time.
+
+Stages 3-6 are timed with a copy of the loop of ``tangleidx.descriptor._untangle_batch``
+(the same calls to the library's compiled kernels) that stops after stage s; each stage's
+cost is the difference of successive cut-offs. The copy's element count is checked against
+describe's, so it does the same work.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numba import njit
+
+from tangleidx import body
+from tangleidx.subtangles import minimal_subtangles_into, new_workspace
+from tangleidx.tanglelist import MAX_ELEMENTS, MAX_SUBTANGLES, merge_into_regions, untangle_kernel
+
+
+@njit(cache=True, nogil=True)
+def _staged_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sign, path_joint,
+                  path_length, threshold, stage, n_subs, n_regions):
+    """_untangle_batch's loop, stopping after ``stage`` (0 gather, 1 subtangles, 2 merge,
+    3 untangle); returns the number of elements when stage == 3."""
+    size = path_segment.shape[1]
+    matrix = np.zeros((size, size))
+    cum_a = np.zeros(size + 1)
+    cum_b = np.zeros(size + 1)
+    joints_a = np.zeros((size + 1, 3))
+    joints_b = np.zeros((size + 1, 3))
+    subs = np.zeros((MAX_SUBTANGLES, 5))
+    workspace = new_workspace(size, size)
+    kinds = np.zeros(MAX_ELEMENTS, np.uint8)
+    twists = np.zeros(MAX_ELEMENTS, np.uint8)
+    glis = np.zeros(MAX_ELEMENTS)
+    total = 0
+    for k in range(frame.shape[0]):
+        f, pa, pb = frame[k], path_a[k], path_b[k]
+        m, n = path_length[pa], path_length[pb]
+        for i in range(m):
+            for j in range(n):
+                matrix[i, j] = path_sign[pa, i] * path_sign[pb, j] * g[f, path_segment[pa, i], path_segment[pb, j]]
+        for joints, cum, pos, p, length in ((joints_a, cum_a, pos_a, pa, m), (joints_b, cum_b, pos_b, pb, n)):
+            for v in range(length + 1):
+                for c in range(3):
+                    joints[v, c] = pos[f, path_joint[p, v], c]
+            cum[0] = 0.0
+            for v in range(length):
+                d = 0.0
+                for c in range(3):
+                    d += (joints[v + 1, c] - joints[v, c]) ** 2
+                cum[v + 1] = cum[v] + np.sqrt(d)
+        if stage == 0:
+            total += int(matrix[0, 0] > 10.0)     # keep the gather from being optimised away
+            continue
+        c = minimal_subtangles_into(matrix, m, n, threshold, subs, workspace)
+        if c < 0:
+            return -2
+        n_subs[k] = c
+        if stage == 1:
+            continue
+        c = merge_into_regions(subs, c, matrix, threshold)
+        n_regions[k] = c
+        if stage == 2:
+            continue
+        total += untangle_kernel(subs, c, matrix, m, n, cum_a[: m + 1], cum_b[: n + 1],
+                                 joints_a[: m + 1], joints_b[: n + 1], kinds, twists, glis)
+    return total
+
+
+STAGES = ("GLI matrix (segment_matrix)", "bound (path_pair_bound)", "gather path-pair matrices",
+          "minimal subtangles", "merge into regions", "untangle", "assembly (numpy, TangleTable)")
+
+
+def profile_describe(pos_a: np.ndarray, pos_b: np.ndarray, repeats: int = 3, threshold: float = 0.5):
+    """(stage seconds dict, total describe seconds, facts dict) for one batch of frames."""
+    import tangleidx
+    from tangleidx.descriptor import path_pair_bound
+    from tangleidx.gli import segment_matrix
+
+    pos_a = np.ascontiguousarray(pos_a, dtype=np.float64)
+    pos_b = np.ascontiguousarray(pos_b, dtype=np.float64)
+    F = len(pos_a)
+
+    g = segment_matrix(pos_a, pos_b)
+    frame, pa, pb = np.nonzero(path_pair_bound(g) > threshold)
+    n_subs = np.zeros(len(frame), np.int64)
+    n_regions = np.zeros(len(frame), np.int64)
+    args = (g, pos_a, pos_b, frame, pa, pb, body.PATH_SEGMENT, body.PATH_SIGN, body.PATH_JOINT,
+            body.PATH_LENGTH, float(threshold))
+    _staged_batch(*args, 3, n_subs, n_regions)        # compile
+    runs = {
+        "describe": lambda: tangleidx.describe(pos_a, pos_b, threshold),
+        "matrix": lambda: segment_matrix(pos_a, pos_b),
+        "bound": lambda: path_pair_bound(g),
+        **{f"cut{s}": (lambda s=s: _staged_batch(*args, s, n_subs, n_regions)) for s in range(4)},
+    }
+    # Interleaved repeats, the minimum of each: load from other processes on the machine
+    # then disturbs every stage alike instead of whichever ran at a bad moment.
+    best = dict.fromkeys(runs, float("inf"))
+    for _ in range(repeats):
+        for key, fn in runs.items():
+            t0 = time.perf_counter()
+            fn()
+            best[key] = min(best[key], time.perf_counter() - t0)
+    table = runs["describe"]()
+    t_total, t_g, t_b = best["describe"], best["matrix"], best["bound"]
+    cut = [best[f"cut{s}"] for s in range(4)]
+    elements = _staged_batch(*args, 3, n_subs, n_regions)
+    if elements != table.n_elements:
+        raise RuntimeError(f"staged copy made {elements} elements, describe {table.n_elements}: "
+                           "the copy no longer matches tangleidx.descriptor._untangle_batch")
+    stages = {
+        STAGES[0]: t_g, STAGES[1]: t_b, STAGES[2]: cut[0], STAGES[3]: cut[1] - cut[0],
+        STAGES[4]: cut[2] - cut[1], STAGES[5]: cut[3] - cut[2],
+    }
+    stages[STAGES[6]] = max(0.0, t_total - sum(stages.values()))
+    facts = {
+        "frames": F,
+        "candidates per frame": len(frame) / F,
+        "candidates with a subtangle": float((n_subs > 0).mean()) if len(frame) else 0.0,
+        "minimal subtangles per candidate": float(n_subs.mean()) if len(frame) else 0.0,
+        "regions per candidate": float(n_regions.mean()) if len(frame) else 0.0,
+        "elements per frame": table.n_elements / F,
+    }
+    return stages, t_total, facts
