@@ -39,25 +39,10 @@ def json_hits(result):
     return [json.loads(line) for line in result.stdout.splitlines()]
 
 
-@pytest.fixture(scope="session")
-def samples_dir(tmp_path_factory) -> Path:
-    """The committed sample_bvh/ folder, or a freshly generated copy when it is still empty."""
-    folder = REPO / "sample_bvh"
-    if len(list(folder.glob("*.bvh"))) >= 2 * len(SAMPLE_CLIPS):
-        return folder
-    from tangleidx.samples import generate
-    out = tmp_path_factory.mktemp("sample_bvh")
-    generate(out)
-    return out
 
 
-@pytest.fixture(scope="session")
-def sample_index(samples_dir, tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("index") / "samples.h5"
-    result = run(["build", samples_dir, "-o", path])
-    assert result.exit_code == 0, result.stderr
-    assert "Traceback" not in result.stderr
-    return path
+
+
 
 
 @pytest.fixture(scope="session")

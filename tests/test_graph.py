@@ -48,30 +48,16 @@ def one_line_error(result) -> str:
 
 # ------------------------------------------------------------------------------ fixtures
 
-@pytest.fixture(scope="session")
-def graph_samples_dir(tmp_path_factory) -> Path:
-    """The committed sample_bvh/ folder, or a freshly generated copy when it is incomplete."""
-    folder = REPO / "sample_bvh"
-    if len(list(folder.glob("*.bvh"))) >= 2 * N_SAMPLE_CLIPS:
-        return folder
-    from tangleidx.samples import generate
-    out = tmp_path_factory.mktemp("graph_samples")
-    generate(out)
-    return out
+
+
+
+
 
 
 @pytest.fixture(scope="session")
-def graph_index(graph_samples_dir, tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("graph_index") / "samples.h5"
-    result = run(["build", graph_samples_dir, "-o", path, "-q"])
-    assert result.exit_code == 0, result.stderr
-    return path
-
-
-@pytest.fixture(scope="session")
-def sample_graph(graph_index, tmp_path_factory):
+def sample_graph(sample_index, tmp_path_factory):
     """(MotionGraph with default parameters, its JSON path, the index) - built by the library."""
-    index = open_index(graph_index).load()
+    index = open_index(sample_index).load()
     g = G.build_graph(index)
     path = tmp_path_factory.mktemp("graph") / "samples_graph.json"
     G.write_graph(g, path)
@@ -411,10 +397,10 @@ def test_graphml_with_the_standard_library(sample_graph):
 
 # ------------------------------------------------------------------------------ CLI
 
-def test_cli_graph(graph_index, sample_graph, tmp_path):
+def test_cli_graph(sample_index, sample_graph, tmp_path):
     g, _, _ = sample_graph
     out = tmp_path / "g.json"
-    result = run(["graph", graph_index, "-o", out])
+    result = run(["graph", sample_index, "-o", out])
     assert result.exit_code == 0, result.stderr
     data = json.loads(out.read_text())
     assert data["graph"]["stats"] == json.loads(json.dumps(g.stats))   # same index, same graph
@@ -422,7 +408,7 @@ def test_cli_graph(graph_index, sample_graph, tmp_path):
     c = g.stats["component"]
     assert f"kept component  {c['nodes']} nodes, {c['edges']} edges" in result.stdout
     assert "headlock        headlock_b" in result.stdout
-    js = run(["graph", graph_index, "-o", tmp_path / "h.json", "--format", "json", "--min-similarity", "0.9"])
+    js = run(["graph", sample_index, "-o", tmp_path / "h.json", "--format", "json", "--min-similarity", "0.9"])
     assert js.exit_code == 0
     rec = json.loads(js.stdout)
     assert rec["params"]["min_similarity"] == 0.9
@@ -431,30 +417,30 @@ def test_cli_graph(graph_index, sample_graph, tmp_path):
 
 @pytest.mark.parametrize("args", [["--min-similarity", "1.5"], ["--max-pose-distance", "-1"],
                                   ["--min-clip-gap", "0"], ["--blend", "0"]])
-def test_cli_graph_bad_options(graph_index, tmp_path, args):
-    result = run(["graph", graph_index, "-o", tmp_path / "g.json", *args])
+def test_cli_graph_bad_options(sample_index, tmp_path, args):
+    result = run(["graph", sample_index, "-o", tmp_path / "g.json", *args])
     assert result.exit_code == 2
     assert not (tmp_path / "g.json").exists()
 
 
-def test_cli_graph_without_a_cycle(graph_index, tmp_path):
-    line = one_line_error(run(["graph", graph_index, "-o", tmp_path / "g.json", "--max-pose-distance", "0"]))
+def test_cli_graph_without_a_cycle(sample_index, tmp_path):
+    line = one_line_error(run(["graph", sample_index, "-o", tmp_path / "g.json", "--max-pose-distance", "0"]))
     assert "no transition makes a cycle" in line
 
 
-def test_cli_graph_bad_index_and_folder(tmp_path, graph_index):
+def test_cli_graph_bad_index_and_folder(tmp_path, sample_index):
     bad = tmp_path / "x.h5"
     bad.write_text("not an index")
     assert "not an HDF5 file" in one_line_error(run(["graph", bad, "-o", tmp_path / "g.json"]))
-    assert "does not exist" in one_line_error(run(["graph", graph_index, "-o", tmp_path / "no" / "g.json"]))
+    assert "does not exist" in one_line_error(run(["graph", sample_index, "-o", tmp_path / "no" / "g.json"]))
 
 
-def test_cli_graph_moved_or_changed_source(graph_samples_dir, tmp_path):
+def test_cli_graph_moved_or_changed_source(samples_dir, tmp_path):
     cap = tmp_path / "cap"
     cap.mkdir()
     for clip in ("headlock", "headlock_b"):
         for r in "AB":
-            shutil.copy(graph_samples_dir / f"{clip}_{r}.bvh", cap)
+            shutil.copy(samples_dir / f"{clip}_{r}.bvh", cap)
     idx = tmp_path / "i.h5"
     assert run(["build", cap, "-o", idx, "-q"]).exit_code == 0
     (cap / "headlock_b_A.bvh").rename(tmp_path / "elsewhere.bvh")
@@ -499,12 +485,12 @@ def test_read_graph_rejects_bad_files(sample_graph, tmp_path):
         assert what in msg and str(f) in msg and "\n" not in msg
 
 
-def test_cli_synth_bad_graph_file(graph_index, sample_graph, tmp_path):
+def test_cli_synth_bad_graph_file(sample_index, sample_graph, tmp_path):
     _, path, _ = sample_graph
     for what, text in bad_graphs(json.loads(path.read_text())).items():
         f = tmp_path / "bad.json"
         f.write_text(text)
-        line = one_line_error(run(["synth", graph_index, f, "--seconds", "2", "-o", tmp_path / "out"]))
+        line = one_line_error(run(["synth", sample_index, f, "--seconds", "2", "-o", tmp_path / "out"]))
         assert what in line and "bad.json" in line
-    line = one_line_error(run(["synth", graph_index, tmp_path / "none.json", "--seconds", "2", "-o", tmp_path / "o"]))
+    line = one_line_error(run(["synth", sample_index, tmp_path / "none.json", "--seconds", "2", "-o", tmp_path / "o"]))
     assert "no such graph file" in line

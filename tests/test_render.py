@@ -54,28 +54,15 @@ def one_error_line(result) -> str:
     return lines[0]
 
 
-@pytest.fixture(scope="module")
-def samples_dir(tmp_path_factory) -> Path:
-    folder = REPO / "sample_bvh"
-    if len(list(folder.glob("headlock_[AB].bvh"))) == 2 and len(list(folder.glob("apart_[AB].bvh"))) == 2:
-        return folder
-    from tangleidx.samples import generate
-    out = tmp_path_factory.mktemp("sample_bvh")
-    generate(out)
-    return out
+
+
+
+
 
 
 @pytest.fixture(scope="module")
-def index_path(samples_dir, tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("index") / "samples.h5"
-    result = run(["build", samples_dir, "-o", path, "-q"])
-    assert result.exit_code == 0, result.stderr
-    return path
-
-
-@pytest.fixture(scope="module")
-def index(index_path):
-    idx = open_index(index_path)
+def index(sample_index):
+    idx = open_index(sample_index)
     yield idx
     idx.close()
 
@@ -432,9 +419,9 @@ def test_contact_sheet_grid(samples_dir, tmp_path):
 
 # ---------------------------------------------------------------------------------- CLI
 
-def test_cli_render_png_default_size(index_path, tmp_path):
+def test_cli_render_png_default_size(sample_index, tmp_path):
     out = tmp_path / "h.png"
-    result = run(["render", index_path, "headlock:40", "-o", out])
+    result = run(["render", sample_index, "headlock:40", "-o", out])
     assert result.exit_code == 0, result.stderr
     assert result.stdout == ""
     assert f"wrote {out}" in result.stderr
@@ -443,19 +430,19 @@ def test_cli_render_png_default_size(index_path, tmp_path):
     assert colour_pixels(img, render.COLOR_TANGLE) > 3000
 
 
-def test_cli_render_views_sizes_and_formats(index_path, tmp_path):
+def test_cli_render_views_sizes_and_formats(sample_index, tmp_path):
     for view, ext in (("front", "svg"), ("top", "pdf"), ("side", "png")):
         out = tmp_path / f"p.{ext}"
-        result = run(["render", index_path, "piggyback@1.0", "-o", out, "--view", view, "--size", "320x240"])
+        result = run(["render", sample_index, "piggyback@1.0", "-o", out, "--view", view, "--size", "320x240"])
         assert result.exit_code == 0, result.stderr
         assert out.read_bytes().startswith(render.MAGIC[ext])
     assert mpimg.imread(tmp_path / "p.png").shape == (240, 320, 4)
 
 
-def test_cli_render_file_pair_ref(index_path, samples_dir, tmp_path):
+def test_cli_render_file_pair_ref(sample_index, samples_dir, tmp_path):
     out = tmp_path / "pair.png"
     ref = f"{samples_dir / 'headlock_A.bvh'},{samples_dir / 'headlock_B.bvh'}:40"
-    result = run(["render", index_path, ref, "-o", out, "--size", "400x400"])
+    result = run(["render", sample_index, ref, "-o", out, "--size", "400x400"])
     assert result.exit_code == 0, result.stderr
     a, b = frame(samples_dir, "headlock", 40)
     n = len({s for _, sa, _, _ in tangled_segments(a, b) for s in sa}) + \
@@ -464,17 +451,17 @@ def test_cli_render_file_pair_ref(index_path, samples_dir, tmp_path):
     assert read_png(out).shape == (400, 400, 4)
 
 
-def test_cli_render_errors_are_one_line(index_path, tmp_path):
+def test_cli_render_errors_are_one_line(sample_index, tmp_path):
     cases = [
-        (["render", index_path, "nosuchclip:3", "-o", tmp_path / "x.png"], "no clip 'nosuchclip'"),
-        (["render", index_path, "headlock:9999", "-o", tmp_path / "x.png"], "out of range"),
-        (["render", index_path, "headlock", "-o", tmp_path / "x.png"], "expected CLIP:FRAME"),
-        (["render", index_path, "headlock:40", "-o", tmp_path / "missing" / "x.png"], "does not exist"),
-        (["render", index_path, "headlock:40", "-o", tmp_path / "x.bmp"], "unsupported picture format '.bmp'"),
+        (["render", sample_index, "nosuchclip:3", "-o", tmp_path / "x.png"], "no clip 'nosuchclip'"),
+        (["render", sample_index, "headlock:9999", "-o", tmp_path / "x.png"], "out of range"),
+        (["render", sample_index, "headlock", "-o", tmp_path / "x.png"], "expected CLIP:FRAME"),
+        (["render", sample_index, "headlock:40", "-o", tmp_path / "missing" / "x.png"], "does not exist"),
+        (["render", sample_index, "headlock:40", "-o", tmp_path / "x.bmp"], "unsupported picture format '.bmp'"),
         (["render", tmp_path / "no.h5", "headlock:40", "-o", tmp_path / "x.png"], "no such index file"),
-        (["timeline", index_path, "nosuchclip", "-o", tmp_path / "x.png"], "no clip named 'nosuchclip'"),
-        (["timeline", index_path, "hug", "-o", tmp_path / "missing" / "t.png"], "does not exist"),
-        (["timeline", index_path, "hug", "-o", tmp_path / "t.tiff"], "unsupported picture format"),
+        (["timeline", sample_index, "nosuchclip", "-o", tmp_path / "x.png"], "no clip named 'nosuchclip'"),
+        (["timeline", sample_index, "hug", "-o", tmp_path / "missing" / "t.png"], "does not exist"),
+        (["timeline", sample_index, "hug", "-o", tmp_path / "t.tiff"], "unsupported picture format"),
     ]
     for args, text in cases:
         result = run(args)
@@ -483,17 +470,17 @@ def test_cli_render_errors_are_one_line(index_path, tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-def test_cli_render_bad_size_is_a_usage_error(index_path, tmp_path):
-    result = run(["render", index_path, "headlock:40", "-o", tmp_path / "x.png", "--size", "big"])
+def test_cli_render_bad_size_is_a_usage_error(sample_index, tmp_path):
+    result = run(["render", sample_index, "headlock:40", "-o", tmp_path / "x.png", "--size", "big"])
     assert result.exit_code == 2
     assert "WIDTHxHEIGHT" in result.stderr
 
 
-def test_cli_without_matplotlib(index_path, tmp_path, monkeypatch):
+def test_cli_without_matplotlib(sample_index, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib", None)     # `import matplotlib` now fails
-    for args in (["render", index_path, "headlock:40", "-o", tmp_path / "x.png"],
-                 ["timeline", index_path, "headlock", "-o", tmp_path / "t.png"],
-                 ["query", index_path, "headlock:40", "-k", "2", "--render", tmp_path / "q"]):
+    for args in (["render", sample_index, "headlock:40", "-o", tmp_path / "x.png"],
+                 ["timeline", sample_index, "headlock", "-o", tmp_path / "t.png"],
+                 ["query", sample_index, "headlock:40", "-k", "2", "--render", tmp_path / "q"]):
         result = run(args)
         assert result.exit_code == 2
         line = one_error_line(result)
@@ -502,9 +489,9 @@ def test_cli_without_matplotlib(index_path, tmp_path, monkeypatch):
     assert not list(tmp_path.iterdir())
 
 
-def test_cli_timeline(index_path, index, tmp_path):
+def test_cli_timeline(sample_index, index, tmp_path):
     out = tmp_path / "t.png"
-    result = run(["timeline", index_path, "headlock", "-o", out])
+    result = run(["timeline", sample_index, "headlock", "-o", out])
     assert result.exit_code == 0, result.stderr
     c = index.clip("headlock")
     n_rows = int((index.mass_columns[:, c.first_row:c.first_row + c.n_indexed] > 0).any(axis=1).sum())
@@ -518,23 +505,23 @@ def test_cli_timeline(index_path, index, tmp_path):
     assert int(((rgb[..., 0] - rgb[..., 2]) > 0.4).sum()) > 10000
 
 
-def test_cli_timeline_untangled_clip_and_vector_formats(index_path, tmp_path):
-    result = run(["timeline", index_path, "apart", "-o", tmp_path / "a.png", "--size", "600x300"])
+def test_cli_timeline_untangled_clip_and_vector_formats(sample_index, tmp_path):
+    result = run(["timeline", sample_index, "apart", "-o", tmp_path / "a.png", "--size", "600x300"])
     assert result.exit_code == 0, result.stderr
     assert "(0 path pairs tangled in some frame)" in result.stderr
     assert read_png(tmp_path / "a.png").shape == (300, 600, 4)
     for ext in ("svg", "pdf"):
         out = tmp_path / f"t.{ext}"
-        assert run(["timeline", index_path, "hug", "-o", out]).exit_code == 0
+        assert run(["timeline", sample_index, "hug", "-o", out]).exit_code == 0
         assert out.read_bytes().startswith(render.MAGIC[ext])
     first = (tmp_path / "t.svg").read_bytes()
-    assert run(["timeline", index_path, "hug", "-o", tmp_path / "t.svg"]).exit_code == 0
+    assert run(["timeline", sample_index, "hug", "-o", tmp_path / "t.svg"]).exit_code == 0
     assert (tmp_path / "t.svg").read_bytes() == first          # no date, fixed ids: same bytes
 
 
-def test_cli_query_render(index_path, tmp_path):
+def test_cli_query_render(sample_index, tmp_path):
     folder = tmp_path / "pics"                                  # created by --render
-    result = run(["query", index_path, "headlock:40", "-k", "3", "--exclude-clip", "--format", "json",
+    result = run(["query", sample_index, "headlock:40", "-k", "3", "--exclude-clip", "--format", "json",
                   "--render", folder])
     assert result.exit_code == 0, result.stderr
     assert len(result.stdout.splitlines()) == 3                 # stdout stays the results only
@@ -551,13 +538,13 @@ def test_cli_query_render(index_path, tmp_path):
         assert_not_blank(img, 20000)
 
 
-def test_cli_query_render_batch_and_bad_folder(index_path, tmp_path):
+def test_cli_query_render_batch_and_bad_folder(sample_index, tmp_path):
     folder = tmp_path / "batch"
-    result = run(["query", index_path, "-", "-k", "1", "--render", folder], input="hug:60\napart@1.0\n")
+    result = run(["query", sample_index, "-", "-k", "1", "--render", folder], input="hug:60\napart@1.0\n")
     assert result.exit_code == 0, result.stderr
     assert sorted(p.name for p in folder.iterdir()) == ["query-apart@1.0-01.png", "query-apart@1.0.png",
                                                         "query-hug_60-01.png", "query-hug_60.png"]
-    result = run(["query", index_path, "hug:60", "--render", tmp_path / "no" / "such"])
+    result = run(["query", sample_index, "hug:60", "--render", tmp_path / "no" / "such"])
     assert result.exit_code == 2
     assert "does not exist" in one_error_line(result)
     assert result.stdout == ""                                  # refused before any search

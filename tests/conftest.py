@@ -1,0 +1,27 @@
+"""Fixtures shared by the test modules: the committed samples and one index built from them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def samples_dir() -> Path:
+    """The committed sample_bvh/ (test_samples.py checks it equals the generator's output)."""
+    return REPO / "sample_bvh"
+
+
+@pytest.fixture(scope="session")
+def sample_index(samples_dir, tmp_path_factory) -> Path:
+    """sample_bvh/ indexed once per test session through the real CLI."""
+    from tangleidx_cli.main import main
+
+    path = tmp_path_factory.mktemp("index") / "samples.h5"
+    result = CliRunner().invoke(main, ["build", str(samples_dir), "-o", str(path), "-q"])
+    assert result.exit_code == 0, result.output
+    return path
