@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_graph import graph_index, graph_samples_dir, one_line_error, run, sample_graph  # noqa: E402,F401
+from test_graph import one_line_error, run, sample_graph  # noqa: E402,F401
 
 from tangleidx import synth as Y  # noqa: E402
 from tangleidx.bvh_io import read_bvh  # noqa: E402
@@ -28,13 +28,13 @@ SECONDS = 8.0
 
 
 @pytest.fixture(scope="session")
-def synth_runs(graph_index, sample_graph, tmp_path_factory):
+def synth_runs(sample_index, sample_graph, tmp_path_factory):
     """For each seed in SEEDS: (output folder, walk record, index of the output)."""
     _, graph_path, _ = sample_graph
     out = {}
     for seed in SEEDS:
         folder = tmp_path_factory.mktemp(f"synth{seed}")
-        result = run(["synth", graph_index, graph_path, "--seconds", SECONDS, "--seed", seed, "-o", folder])
+        result = run(["synth", sample_index, graph_path, "--seconds", SECONDS, "--seed", seed, "-o", folder])
         assert result.exit_code == 0, result.stderr
         built = run(["build", folder, "-o", folder.parent / f"{folder.name}.h5", "-q"])
         assert built.exit_code == 0, built.stderr
@@ -101,11 +101,11 @@ def test_walk_follows_edges(sample_graph, seed, n):
 
 # ------------------------------------------------------------------------------ files
 
-def test_same_seed_same_bytes_other_seed_other_bytes(graph_index, sample_graph, synth_runs, tmp_path):
+def test_same_seed_same_bytes_other_seed_other_bytes(sample_index, sample_graph, synth_runs, tmp_path):
     _, graph_path, _ = sample_graph
     folder0 = synth_runs[0][0]
     again = tmp_path / "again"
-    result = run(["synth", graph_index, graph_path, "--seconds", SECONDS, "--seed", 0, "-o", again])
+    result = run(["synth", sample_index, graph_path, "--seconds", SECONDS, "--seed", 0, "-o", again])
     assert result.exit_code == 0
     for name in ("synth_A.bvh", "synth_B.bvh"):
         assert (again / name).read_bytes() == (folder0 / name).read_bytes()
@@ -113,7 +113,7 @@ def test_same_seed_same_bytes_other_seed_other_bytes(graph_index, sample_graph, 
     assert synth_runs[1][1]["walk"] != synth_runs[0][1]["walk"]
 
 
-def test_length_and_round_trip(graph_index, sample_graph, tmp_path):
+def test_length_and_round_trip(sample_index, sample_graph, tmp_path):
     g, _, index = sample_graph
     s = Y.synthesize(index, g, 3.3, seed=5)
     ft = g.clips[0]["frame_time"]
@@ -222,13 +222,13 @@ def test_no_jumps(synth_runs, sample_graph):
 
 
 @pytest.fixture(scope="module")
-def piggyback_graph(graph_samples_dir, tmp_path_factory):
+def piggyback_graph(samples_dir, tmp_path_factory):
     """A graph of the piggyback clip alone: its transitions jump a metre or more back along the walk."""
     from tangleidx.graph import build_graph
 
     cap = tmp_path_factory.mktemp("piggyback")
     for r in "AB":
-        (cap / f"piggyback_{r}.bvh").write_bytes((graph_samples_dir / f"piggyback_{r}.bvh").read_bytes())
+        (cap / f"piggyback_{r}.bvh").write_bytes((samples_dir / f"piggyback_{r}.bvh").read_bytes())
     assert run(["build", cap, "-o", cap / "p.h5", "-q"]).exit_code == 0
     index = open_index(cap / "p.h5").load()
     return build_graph(index), index
@@ -271,34 +271,34 @@ def test_placement_continues_the_previous_segment(piggyback_graph):
 
 # ------------------------------------------------------------------------------ bad input
 
-def test_blend_longer_than_the_graph(graph_index, sample_graph, tmp_path):
+def test_blend_longer_than_the_graph(sample_index, sample_graph, tmp_path):
     _, graph_path, _ = sample_graph
-    line = one_line_error(run(["synth", graph_index, graph_path, "--seconds", 2, "-o", tmp_path, "--blend", 0.5]))
+    line = one_line_error(run(["synth", sample_index, graph_path, "--seconds", 2, "-o", tmp_path, "--blend", 0.5]))
     assert "longer than" in line
 
 
-def test_graph_of_another_index(graph_samples_dir, sample_graph, tmp_path):
+def test_graph_of_another_index(samples_dir, sample_graph, tmp_path):
     _, graph_path, _ = sample_graph
     cap = tmp_path / "cap"
     cap.mkdir()
     for r in "AB":
-        (cap / f"apart_{r}.bvh").write_bytes((graph_samples_dir / f"apart_{r}.bvh").read_bytes())
+        (cap / f"apart_{r}.bvh").write_bytes((samples_dir / f"apart_{r}.bvh").read_bytes())
     assert run(["build", cap, "-o", tmp_path / "o.h5", "-q"]).exit_code == 0
     line = one_line_error(run(["synth", tmp_path / "o.h5", graph_path, "--seconds", 2, "-o", tmp_path / "x"]))
     assert "not in this index" in line
 
 
 @pytest.mark.parametrize("args", [["--seconds", "0"], ["--seconds", "-1"], ["--seed", "-3"]])
-def test_bad_options(graph_index, sample_graph, tmp_path, args):
+def test_bad_options(sample_index, sample_graph, tmp_path, args):
     _, graph_path, _ = sample_graph
-    full = ["synth", graph_index, graph_path, "-o", tmp_path / "x", *args]
+    full = ["synth", sample_index, graph_path, "-o", tmp_path / "x", *args]
     if "--seconds" not in args:
         full += ["--seconds", "1"]
     assert run(full).exit_code == 2
     assert not (tmp_path / "x").exists()
 
 
-def test_index_with_a_stride(graph_samples_dir, tmp_path):
+def test_index_with_a_stride(samples_dir, tmp_path):
     """An index of every 2nd frame: transitions fall on indexed (even) frames, synth plays all frames."""
     from tangleidx.graph import read_graph
 
@@ -306,7 +306,7 @@ def test_index_with_a_stride(graph_samples_dir, tmp_path):
     cap.mkdir()
     for clip in ("headlock", "headlock_b"):
         for r in "AB":
-            (cap / f"{clip}_{r}.bvh").write_bytes((graph_samples_dir / f"{clip}_{r}.bvh").read_bytes())
+            (cap / f"{clip}_{r}.bvh").write_bytes((samples_dir / f"{clip}_{r}.bvh").read_bytes())
     assert run(["build", cap, "-o", tmp_path / "s2.h5", "--stride", 2, "-q"]).exit_code == 0
     assert run(["graph", tmp_path / "s2.h5", "-o", tmp_path / "g2.json"]).exit_code == 0
     g = read_graph(tmp_path / "g2.json")
