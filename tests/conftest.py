@@ -25,3 +25,16 @@ def sample_index(samples_dir, tmp_path_factory) -> Path:
     result = CliRunner().invoke(main, ["build", str(samples_dir), "-o", str(path), "-q"])
     assert result.exit_code == 0, result.output
     return path
+
+
+@pytest.fixture(scope="session")
+def sample_graph(sample_index, tmp_path_factory):
+    """(MotionGraph with default parameters, its JSON path, the open index) of the samples."""
+    from tangleidx import graph
+    from tangleidx.index import open_index
+
+    index = open_index(sample_index).load()
+    g = graph.build_graph(index)
+    path = tmp_path_factory.mktemp("graph") / "samples_graph.json"
+    graph.write_graph(g, path)
+    return g, path, index

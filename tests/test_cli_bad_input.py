@@ -293,7 +293,7 @@ def test_verify_bad_index(tmp_path, case, make, fragment):
 REF_CASES = [
     ("malformed", "hug", ["REF 'hug'", "expected CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME"]),
     ("unknown-clip", "hugs:3", ["REF 'hugs:3'", "no clip 'hugs'", "did you mean hug", "clips: headlock, hug"]),
-    ("frame-out-of-range", "hug:99", ["REF 'hug:99'", f"frame 99 is out of range", f"0..{N_FRAMES - 1}"]),
+    ("frame-out-of-range", "hug:99", ["REF 'hug:99'", "frame 99 is out of range", f"0..{N_FRAMES - 1}"]),
     ("negative-frame", "hug:-2", ["REF 'hug:-2'", "out of range"]),
     ("non-numeric-frame", "hug:ten", ["REF 'hug:ten'", "frame 'ten' is not a whole number"]),
     ("seconds-out-of-range", "hug@30", ["REF 'hug@30'", "30 s is out of range"]),

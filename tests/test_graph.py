@@ -21,7 +21,6 @@ from hypothesis import strategies as st
 from tangleidx import graph as G
 from tangleidx.distance import similarities
 from tangleidx.errors import InputError
-from tangleidx.index import open_index
 from tangleidx_cli.graph_commands import GRAPH_DEFAULTS
 from tangleidx_cli.main import main
 
@@ -52,16 +51,6 @@ def one_line_error(result) -> str:
 
 
 
-
-
-@pytest.fixture(scope="session")
-def sample_graph(sample_index, tmp_path_factory):
-    """(MotionGraph with default parameters, its JSON path, the index) - built by the library."""
-    index = open_index(sample_index).load()
-    g = G.build_graph(index)
-    path = tmp_path_factory.mktemp("graph") / "samples_graph.json"
-    G.write_graph(g, path)
-    return g, path, index
 
 
 @pytest.fixture(scope="session")
