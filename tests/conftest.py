@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -19,11 +18,11 @@ def samples_dir() -> Path:
 @pytest.fixture(scope="session")
 def sample_index(samples_dir, tmp_path_factory) -> Path:
     """sample_bvh/ indexed once per test session through the real CLI."""
-    from tangleidx_cli.main import main
+    from clitools import run
 
     path = tmp_path_factory.mktemp("index") / "samples.h5"
-    result = CliRunner().invoke(main, ["build", str(samples_dir), "-o", str(path), "-q"])
-    assert result.exit_code == 0, result.output
+    result = run(["build", samples_dir, "-o", path, "-q"])
+    assert result.exit_code == 0, result.stderr
     return path
 
 

@@ -13,11 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from tangleidx import body, format_frame
 from tangleidx.index import open_index
-from tangleidx_cli.main import main
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
@@ -26,13 +24,7 @@ SAMPLE_CLIPS = {"apart", "handshake", "headlock", "headlock_b", "front_headlock"
                 "piggyback", "walk_assist", "hug"}
 
 
-def run(args, input=None):
-    """Invoke the CLI in-process; fail on any exception other than a clean exit."""
-    result = CliRunner().invoke(main, [str(a) for a in args], input=input)
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        raise result.exception
-    assert "Traceback" not in result.stderr
-    return result
+from clitools import run  # noqa: E402
 
 
 def json_hits(result):

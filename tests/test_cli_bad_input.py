@@ -14,31 +14,19 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from tangleidx.bvh_io import Motion, Skeleton, read_bvh, write_bvh
 from tangleidx.index import open_index
-from tangleidx_cli.main import main
 
 REPO = Path(__file__).resolve().parents[1]
 N_FRAMES = 12          # short clips keep the builds fast
 
 
-def run(args, input=None):
-    result = CliRunner().invoke(main, [str(a) for a in args], input=input)
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        raise result.exception
-    assert "Traceback" not in result.stderr and "Traceback" not in result.stdout
-    return result
+from clitools import one_line_error, run  # noqa: E402
 
 
 def assert_one_error(result, *fragments, code=2):
-    lines = result.stderr.splitlines()
-    assert result.exit_code == code, result.stderr
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("tangleidx: error: ")
-    for fragment in fragments:
-        assert fragment in lines[0], lines[0]
+    one_line_error(result, *fragments, code=code)
 
 
 def _short(motion: Motion, n: int = N_FRAMES) -> Motion:

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -22,27 +21,14 @@ from tangleidx import graph as G
 from tangleidx.distance import similarities
 from tangleidx.errors import InputError
 from tangleidx_cli.graph_commands import GRAPH_DEFAULTS
-from tangleidx_cli.main import main
 
 REPO = Path(__file__).resolve().parents[1]
 N_SAMPLE_CLIPS = 9
 
 
-def run(args, input=None):
-    """Invoke the CLI in-process; fail on any exception other than a clean exit."""
-    result = CliRunner().invoke(main, [str(a) for a in args], input=input)
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        raise result.exception
-    assert "Traceback" not in result.stderr
-    return result
+from clitools import one_line_error, run  # noqa: E402
 
 
-def one_line_error(result) -> str:
-    assert result.exit_code == 2, (result.stdout, result.stderr)
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("tangleidx: error: ") or lines[0].startswith("Error: "), lines[0]
-    return lines[0]
 
 
 # ------------------------------------------------------------------------------ fixtures

@@ -19,7 +19,6 @@ import pytest
 pytest.importorskip("matplotlib")
 
 import matplotlib.image as mpimg  # noqa: E402
-from click.testing import CliRunner  # noqa: E402
 from hypothesis import given, settings, strategies as st  # noqa: E402
 from matplotlib.colors import to_hex, to_rgb  # noqa: E402
 
@@ -29,7 +28,6 @@ from tangleidx.errors import InputError  # noqa: E402
 from tangleidx.index import open_index  # noqa: E402
 from tangleidx.skeleton import load_character  # noqa: E402
 from tangleidx.tanglelist import TangleTable  # noqa: E402
-from tangleidx_cli.main import main  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 RIGHT_ARM = {"r_clavicle", "r_upper_arm", "r_forearm", "r_hand"}
@@ -39,19 +37,9 @@ NECK_HEAD = {"lower_neck", "neck", "head"}
 COLOUR_TOL = 0.06
 
 
-def run(args, input=None):
-    result = CliRunner().invoke(main, [str(a) for a in args], input=input)
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        raise result.exception
-    assert "Traceback" not in result.stderr
-    return result
+from clitools import one_line_error, run  # noqa: E402
 
 
-def one_error_line(result) -> str:
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("tangleidx: error: ")
-    return lines[0]
 
 
 
@@ -466,7 +454,7 @@ def test_cli_render_errors_are_one_line(sample_index, tmp_path):
     for args, text in cases:
         result = run(args)
         assert result.exit_code == 2, (args, result.stderr)
-        assert text in one_error_line(result), (args, result.stderr)
+        assert text in one_line_error(result), (args, result.stderr)
     assert not list(tmp_path.iterdir())
 
 
@@ -483,7 +471,7 @@ def test_cli_without_matplotlib(sample_index, tmp_path, monkeypatch):
                  ["query", sample_index, "headlock:40", "-k", "2", "--render", tmp_path / "q"]):
         result = run(args)
         assert result.exit_code == 2
-        line = one_error_line(result)
+        line = one_line_error(result)
         assert line.endswith("pip install 'tangleidx[viz]'")
         assert result.stdout == ""
     assert not list(tmp_path.iterdir())
@@ -546,7 +534,7 @@ def test_cli_query_render_batch_and_bad_folder(sample_index, tmp_path):
                                                         "query-hug_60-01.png", "query-hug_60.png"]
     result = run(["query", sample_index, "hug:60", "--render", tmp_path / "no" / "such"])
     assert result.exit_code == 2
-    assert "does not exist" in one_error_line(result)
+    assert "does not exist" in one_line_error(result)
     assert result.stdout == ""                                  # refused before any search
 
 
@@ -567,11 +555,11 @@ def test_cli_render_when_source_files_moved_or_changed(one_clip_index, tmp_path)
     (folder / "headlock_B.bvh").rename(tmp_path / "elsewhere.bvh")
     result = run(["render", path, "headlock:40", "-o", tmp_path / "x.png"])
     assert result.exit_code == 2
-    line = one_error_line(result)
+    line = one_line_error(result)
     assert str(folder / "headlock_B.bvh") in line and "file not found" in line
     text = (tmp_path / "elsewhere.bvh").read_text()
     (folder / "headlock_B.bvh").write_text(text + "\n")          # one byte more: another sha256
     result = run(["render", path, "headlock:40", "-o", tmp_path / "x.png"])
     assert result.exit_code == 2
-    assert "contents changed since the index was built" in one_error_line(result)
+    assert "contents changed since the index was built" in one_line_error(result)
     assert not (tmp_path / "x.png").exists()

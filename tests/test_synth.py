@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_graph import one_line_error, run  # noqa: E402
+from clitools import one_line_error, run  # noqa: E402
 
 from tangleidx import synth as Y  # noqa: E402
 from tangleidx.bvh_io import read_bvh  # noqa: E402
