@@ -298,20 +298,15 @@ def run(quick: bool, results: dict) -> list[Table]:
     tables.append(prof)
 
     # What-ifs, measured (benchmarks/prototypes.py).
-    from prototypes import one_atan2_gain, subtangle_redundancy
+    from prototypes import subtangle_redundancy
     log("descriptor: what-ifs")
-    gain = one_atan2_gain(pa, pb, repeats=rep_prof)
     red = subtangle_redundancy(pa[:50 if quick else 200], pb[:50 if quick else 200])
     what = Table("Descriptor what-ifs (benchmarks/prototypes.py), same frames",
                  ["change", "measured", "effect"])
-    what.add("GLI matrix with one atan2 per segment pair (angle addition)"
-             + (" -- already the library's formula" if gain["max_abs_diff"] == 0.0 else ""),
-             f"{gain['library'] / len(pa) * 1e6:.1f} -> {gain['one atan2'] / len(pa) * 1e6:.1f} us/frame",
-             f"{gain['library'] / gain['one atan2']:.2f}x on that stage, largest difference {gain['max_abs_diff']:.1e}")
     what.add("cache minimal subtangles per frame by (A sub-chain, B sub-chain)",
              f"{red['per_frame']:.0f} found per frame, {red['distinct_per_frame']:.0f} distinct "
              f"({red['frames']} frames)",
              f"the search repeats each one {red['redundancy']:.1f}x on average across path pairs")
-    res["whatif"] = {"one_atan2": gain, "redundancy": red}
+    res["whatif"] = {"redundancy": red}
     tables.append(what)
     return tables

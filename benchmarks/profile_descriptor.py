@@ -12,8 +12,8 @@ In: joint positions (F, 22, 3) of A and B. Out: seconds (best of repeats) of eac
 7. assembly -- the numpy around the kernels (np.nonzero, masks, np.repeat,
    TangleTable.from_elements): the rest of describe's wall time.
 
-Stages 3-6 are timed with a copy of the loop of ``tangleidx.descriptor._untangle_batch``
-(the same calls to the library's compiled kernels) that stops after stage s; each stage's
+Stages 3-6 are timed with the loop of ``tangleidx.descriptor._untangle_batch`` rebuilt from
+the library's own compiled pieces (gather_path_pair and the kernels) that stops after stage s; each stage's
 cost is the difference of successive cut-offs. The copy's element count is checked against
 describe's, so it does the same work.
 """
@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from tangleidx import body
+from tangleidx.descriptor import gather_path_pair, new_strand_buffers
 from tangleidx.subtangles import minimal_subtangles_into, new_workspace
 from tangleidx.tanglelist import MAX_ELEMENTS, MAX_SUBTANGLES, merge_into_regions, untangle_kernel
 
@@ -36,11 +37,7 @@ def _staged_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sig
     """_untangle_batch's loop, stopping after ``stage`` (0 gather, 1 subtangles, 2 merge,
     3 untangle); returns the number of elements when stage == 3."""
     size = path_segment.shape[1]
-    matrix = np.zeros((size, size))
-    cum_a = np.zeros(size + 1)
-    cum_b = np.zeros(size + 1)
-    joints_a = np.zeros((size + 1, 3))
-    joints_b = np.zeros((size + 1, 3))
+    matrix, cum_a, cum_b, joints_a, joints_b = new_strand_buffers(size)
     subs = np.zeros((MAX_SUBTANGLES, 5))
     workspace = new_workspace(size, size)
     kinds = np.zeros(MAX_ELEMENTS, np.uint8)
@@ -50,19 +47,8 @@ def _staged_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sig
     for k in range(frame.shape[0]):
         f, pa, pb = frame[k], path_a[k], path_b[k]
         m, n = path_length[pa], path_length[pb]
-        for i in range(m):
-            for j in range(n):
-                matrix[i, j] = path_sign[pa, i] * path_sign[pb, j] * g[f, path_segment[pa, i], path_segment[pb, j]]
-        for joints, cum, pos, p, length in ((joints_a, cum_a, pos_a, pa, m), (joints_b, cum_b, pos_b, pb, n)):
-            for v in range(length + 1):
-                for c in range(3):
-                    joints[v, c] = pos[f, path_joint[p, v], c]
-            cum[0] = 0.0
-            for v in range(length):
-                d = 0.0
-                for c in range(3):
-                    d += (joints[v + 1, c] - joints[v, c]) ** 2
-                cum[v + 1] = cum[v] + np.sqrt(d)
+        gather_path_pair(g, pos_a, pos_b, f, pa, pb, path_segment, path_sign, path_joint, path_length,
+                         matrix, cum_a, cum_b, joints_a, joints_b)
         if stage == 0:
             total += int(matrix[0, 0] > 10.0)     # keep the gather from being optimised away
             continue

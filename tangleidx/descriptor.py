@@ -76,6 +76,34 @@ def path_pair_bound(segment_gli_matrix: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True, nogil=True)
+def new_strand_buffers(size):
+    """(matrix, cum_a, cum_b, joints_a, joints_b) scratch for :func:`gather_path_pair`."""
+    return (np.zeros((size, size)), np.zeros(size + 1), np.zeros(size + 1),
+            np.zeros((size + 1, 3)), np.zeros((size + 1, 3)))
+
+
+@njit(cache=True, nogil=True)
+def gather_path_pair(g, pos_a, pos_b, f, pa, pb, path_segment, path_sign, path_joint, path_length,
+                     matrix, cum_a, cum_b, joints_a, joints_b):
+    """Frame f's m x n matrix of path pair (pa, pb), with each path's sign, into ``matrix``;
+    the joints along both strands and their cumulative lengths into the other buffers."""
+    m, n = path_length[pa], path_length[pb]
+    for i in range(m):
+        for j in range(n):
+            matrix[i, j] = path_sign[pa, i] * path_sign[pb, j] * g[f, path_segment[pa, i], path_segment[pb, j]]
+    for joints, cum, pos, p, length in ((joints_a, cum_a, pos_a, pa, m), (joints_b, cum_b, pos_b, pb, n)):
+        for v in range(length + 1):
+            for c in range(3):
+                joints[v, c] = pos[f, path_joint[p, v], c]
+        cum[0] = 0.0
+        for v in range(length):
+            d = 0.0
+            for c in range(3):
+                d += (joints[v + 1, c] - joints[v, c]) ** 2
+            cum[v + 1] = cum[v] + np.sqrt(d)
+
+
 # Cached on disk like every kernel. numba's cache of a caller does not notice edits to callees
 # in other modules: after editing subtangles.py or tanglelist.py, `make clean-cache` (the
 # test target does it) — an installed release is safe, its files change together.
@@ -89,11 +117,7 @@ def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_s
     retries with bigger ones) and -2 if one tangle has more subtangles than MAX_SUBTANGLES.
     """
     size = path_segment.shape[1]
-    matrix = np.zeros((size, size))
-    cum_a = np.zeros(size + 1)
-    cum_b = np.zeros(size + 1)
-    joints_a = np.zeros((size + 1, 3))
-    joints_b = np.zeros((size + 1, 3))
+    matrix, cum_a, cum_b, joints_a, joints_b = new_strand_buffers(size)
     subs = np.zeros((MAX_SUBTANGLES, 5))
     workspace = new_workspace(size, size)
     used = 0
@@ -102,19 +126,8 @@ def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_s
             return -1
         f, pa, pb = frame[k], path_a[k], path_b[k]
         m, n = path_length[pa], path_length[pb]
-        for i in range(m):
-            for j in range(n):
-                matrix[i, j] = path_sign[pa, i] * path_sign[pb, j] * g[f, path_segment[pa, i], path_segment[pb, j]]
-        for joints, cum, pos, p, length in ((joints_a, cum_a, pos_a, pa, m), (joints_b, cum_b, pos_b, pb, n)):
-            for v in range(length + 1):
-                for c in range(3):
-                    joints[v, c] = pos[f, path_joint[p, v], c]
-            cum[0] = 0.0
-            for v in range(length):
-                d = 0.0
-                for c in range(3):
-                    d += (joints[v + 1, c] - joints[v, c]) ** 2
-                cum[v + 1] = cum[v] + np.sqrt(d)
+        gather_path_pair(g, pos_a, pos_b, f, pa, pb, path_segment, path_sign, path_joint, path_length,
+                         matrix, cum_a, cum_b, joints_a, joints_b)
         c = minimal_subtangles_into(matrix, m, n, threshold, subs, workspace)
         if c < 0:
             return -2
