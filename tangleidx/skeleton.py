@@ -206,27 +206,19 @@ def detect_mapping(skeleton: Skeleton, path: PathLike | None = None,
         if j is not None:
             f[canonical] = j
 
-    for s in ("l", "r"):
-        # legs: knee first, the hip among its ancestors, the ankle among its descendants
-        need(f"{s}_knee", lambda: everything)
-        if f"{s}_knee" in f:
-            need(f"{s}_hip", lambda: sk.ancestors(f[f"{s}_knee"]))
-            need(f"{s}_ankle", lambda: sk.descendants(f[f"{s}_knee"]))
-        elif f"{s}_ankle" not in f:
-            need(f"{s}_ankle", lambda: everything)
-        if f"{s}_ankle" in f:
-            need(f"{s}_foot_end", lambda: sk.descendants(f[f"{s}_ankle"]),
-                 lambda: r.farthest(f[f"{s}_ankle"]))
-        # arms likewise around the elbow
-        need(f"{s}_elbow", lambda: everything)
-        if f"{s}_elbow" in f:
-            need(f"{s}_shoulder", lambda: sk.ancestors(f[f"{s}_elbow"]))
-            need(f"{s}_wrist", lambda: sk.descendants(f[f"{s}_elbow"]))
-        elif f"{s}_wrist" not in f:
-            need(f"{s}_wrist", lambda: everything)
-        if f"{s}_wrist" in f:
-            need(f"{s}_hand_end", lambda: sk.descendants(f[f"{s}_wrist"]),
-                 lambda: r.farthest(f[f"{s}_wrist"]))
+    # Each limb from its middle joint (knee, elbow): the upper joint among its ancestors, the
+    # lower one among its descendants, the end beyond the lower one (or its farthest point).
+    limbs = (("knee", "hip", "ankle", "foot_end"), ("elbow", "shoulder", "wrist", "hand_end"))
+    for side in ("l", "r"):
+        for middle, upper, lower, end in ((f"{side}_{j}" for j in limb) for limb in limbs):
+            need(middle, lambda: everything)
+            if middle in f:
+                need(upper, lambda: sk.ancestors(f[middle]))
+                need(lower, lambda: sk.descendants(f[middle]))
+            elif lower not in f:
+                need(lower, lambda: everything)
+            if lower in f:
+                need(end, lambda: sk.descendants(f[lower]), lambda: r.farthest(f[lower]))
 
     hips = [f[k] for k in ("l_hip", "r_hip") if k in f]
     need("pelvis", lambda: [j for j in everything if all(r.is_ancestor(j, h) for h in hips)],
