@@ -2,18 +2,18 @@
 
 In: joint positions (F, 22, 3) of A and B. Out: seconds (best of repeats) of each stage:
 
-1. ``segment_matrix`` -- the (F, 21, 21) GLI matrix (compiled, two atan2 per segment pair);
+1. ``segment_matrix`` -- the (F, 21, 21) GLI matrix (compiled, one atan2 per segment pair);
 2. ``path_pair_bound`` -- the per-path-pair bound that skips untangled path pairs;
-3. gathering each surviving path pair's m x n matrix and strand geometry;
-4. ``minimal_subtangles_into`` -- the minimal-subtangle search (prefix sums, Kadane
-   prefilter, staircase scan);
+3. gathering each surviving path pair's m x n matrix (and each frame's strand lengths);
+4. ``minimal_subtangles_into`` -- the minimal-subtangle search (prefix sums, row-range
+   bounds, Kadane test per row range, capped scan);
 5. ``merge_into_regions`` -- merging overlapping subtangles into twist regions;
-6. ``untangle_kernel`` -- the untangling into TangleList elements;
+6. ``untangle_into`` -- the untangling into TangleList elements;
 7. assembly -- the numpy around the kernels (np.nonzero, masks, np.repeat,
    TangleTable.from_elements): the rest of describe's wall time.
 
 Stages 3-6 are timed with the loop of ``tangleidx.descriptor._untangle_batch`` rebuilt from
-the library's own compiled pieces (gather_path_pair and the kernels) that stops after stage s; each stage's
+the library's own compiled pieces (gather_matrix, strand_lengths, untangle_one) that stops after stage s; each stage's
 cost is the difference of successive cut-offs. The copy's element count is checked against
 describe's, so it does the same work.
 """
@@ -26,9 +26,8 @@ import numpy as np
 from numba import njit
 
 from tangleidx import body
-from tangleidx.descriptor import gather_path_pair, new_strand_buffers
-from tangleidx.subtangles import minimal_subtangles_into, new_workspace
-from tangleidx.tanglelist import MAX_ELEMENTS, MAX_SUBTANGLES, merge_into_regions, untangle_kernel
+from tangleidx.descriptor import gather_matrix, new_batch_workspace, strand_lengths, untangle_one
+from tangleidx.tanglelist import MAX_ELEMENTS
 
 
 @njit(cache=True, nogil=True)
@@ -36,34 +35,33 @@ def _staged_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sig
                   path_length, threshold, stage, n_subs, n_regions):
     """_untangle_batch's loop, stopping after ``stage`` (0 gather, 1 subtangles, 2 merge,
     3 untangle); returns the number of elements when stage == 3."""
-    size = path_segment.shape[1]
-    matrix, cum_a, cum_b, joints_a, joints_b = new_strand_buffers(size)
-    subs = np.zeros((MAX_SUBTANGLES, 5))
-    workspace = new_workspace(size, size)
+    workspace = new_batch_workspace(path_length.shape[0], path_segment.shape[1])
+    matrix, cum_a, cum_b = workspace[0], workspace[4], workspace[5]
     kinds = np.zeros(MAX_ELEMENTS, np.uint8)
     twists = np.zeros(MAX_ELEMENTS, np.uint8)
     glis = np.zeros(MAX_ELEMENTS)
     total = 0
+    current = -1
     for k in range(frame.shape[0]):
         f, pa, pb = frame[k], path_a[k], path_b[k]
-        m, n = path_length[pa], path_length[pb]
-        gather_path_pair(g, pos_a, pos_b, f, pa, pb, path_segment, path_sign, path_joint, path_length,
-                         matrix, cum_a, cum_b, joints_a, joints_b)
+        if f != current:
+            strand_lengths(pos_a, f, path_joint, path_length, cum_a)
+            strand_lengths(pos_b, f, path_joint, path_length, cum_b)
+            current = f
+        gather_matrix(g, f, pa, pb, path_segment, path_sign, path_length, matrix)
         if stage == 0:
             total += int(matrix[0, 0] > 10.0)     # keep the gather from being optimised away
             continue
-        c = minimal_subtangles_into(matrix, m, n, threshold, subs, workspace)
+        c = untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, workspace,
+                         kinds, twists, glis, 0, stage)
         if c < 0:
             return -2
-        n_subs[k] = c
         if stage == 1:
-            continue
-        c = merge_into_regions(subs, c, matrix, threshold)
-        n_regions[k] = c
-        if stage == 2:
-            continue
-        total += untangle_kernel(subs, c, matrix, m, n, cum_a[: m + 1], cum_b[: n + 1],
-                                 joints_a[: m + 1], joints_b[: n + 1], kinds, twists, glis)
+            n_subs[k] = c
+        elif stage == 2:
+            n_regions[k] = c
+        else:
+            total += c
     return total
 
 

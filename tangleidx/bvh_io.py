@@ -18,11 +18,17 @@ a missing or second ROOT, an empty hierarchy, duplicate joint names), so a small
 pass here tokenizes the block first, reports each of those on its line, and gives the
 package the statements one per line (braces on the name line, ``} }``, a statement spread
 over lines all read the same). The package is fed only the hierarchy because it tokenizes
-character by character in Python. The MOTION block (the bulk of the bytes) is validated and
-converted with numpy in a few vectorised passes: a byte-class check (non-numeric
-characters), a per-line value count from token starts, one float conversion of all tokens,
-and a finiteness check. Every problem raises :class:`~tangleidx.errors.BVHError` with a
-one-line message ``path: what is wrong`` that names the offending line where there is one.
+character by character in Python. The MOTION block (the bulk of the bytes, and of the
+parse time) is first read by one compiled (numba) pass over its bytes that validates and
+converts at once. It takes only the common case (plain decimal numbers, each converted
+exactly by Clinger's fast path, so the values are bit for bit those of ``np.loadtxt``; the
+reasoning is in the comment before ``_motion_kernel``) and gives up on anything else: a
+bad or unusual token, a wrong count on a line, a Frames: count that disagrees. The block is
+then read by the numpy passes that always read it: a byte-class check (non-numeric
+characters), a per-line value count from token starts, one float conversion of all tokens
+(``np.loadtxt``), and a finiteness check; they alone report errors. Every problem raises
+:class:`~tangleidx.errors.BVHError` with a one-line message ``path: what is wrong`` that
+names the offending line where there is one.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from typing import Union
 
 import bvh as _bvh_pkg
 import numpy as np
+from numba import njit
 
 from .errors import BVHError, InputError
 
@@ -514,9 +521,174 @@ def _parse_motion(rest: bytes, motion_line: int, n_channels: int, path):
     if not np.isfinite(frame_time) or frame_time <= 0:
         raise err(f"line {line}: frame time must be a positive number of seconds, found {ft_tok!r}")
     data = rest[m.end():]
-    first = line_at(m.end())  # file line number of data line 0
     if n_channels == 0:
         raise err("the hierarchy declares no channels")
+    status, values = _motion_fast(data, n_channels, n_header)
+    if status != _FAST_OK:
+        first = line_at(m.end())  # file line number of data line 0
+        values = _motion_numpy(data, first, n_channels, n_header, path)
+    return values, frame_time
+
+
+# The frame rows: a compiled fast path for the common case, numpy for everything else.
+#
+# The fast path exists because the numpy passes (byte classes, token starts, values per line,
+# np.loadtxt, isfinite) cost ~25 us per 96-value frame, a large share of a build; one compiled
+# pass over the bytes that validates and converts at once costs ~3-4 us. It accepts only the
+# plain case and gives up (a status other than _FAST_OK) on anything else; then the numpy path
+# runs on the same bytes exactly as before, so every error message (with its line number) and
+# every rare-but-valid number keeps its old handling. When it accepts, each numpy check would
+# have passed too (only number bytes and whitespace, every value line holds n_channels values,
+# at least one row, finite values, as many rows as Frames: says), so it never hides an error.
+#
+# It is exact: a token [+-]digits[.digits][(e|E)[+-]digits] (at least one mantissa digit) is
+# the integer M of its mantissa digits times 10^E (E = the exponent minus the digits after the
+# point). When M < 2^53 and |E| <= 22, M and 10^|E| are both exact doubles, so M * 10^E or
+# M / 10^-E is one IEEE operation on exact operands: the correctly rounded value of the decimal
+# (Clinger's fast path). np.loadtxt gives that same double, since its parser
+# (PyOS_string_to_double) rounds correctly and reads every such token; rounding to nearest is
+# symmetric, so the sign is applied after and "-0.0" stays -0.0. Tokens outside those bounds
+# (more digits, exponents out of range) give up, and so does a \r not followed by \n
+# (the numpy value count takes it for a space, np.loadtxt rejects it inside a line).
+
+_FAST_OK = 0
+_FAST_BYTE = 1       # a byte other than digits, + - . e E, space, tab, \n, or \r before \n
+_FAST_SYNTAX = 2     # a token that is not a plain decimal number ("1.2.3", "1e", "-", "0x10")
+_FAST_RANGE = 3      # a plain number outside Clinger's fast path (M >= 2^53 or |E| > 22)
+_FAST_COUNT = 4      # a line whose number of values is not n_channels
+_FAST_ROWS = 5       # more or fewer values than the Frames: header asks for (or none)
+
+_TWO53 = 1 << 53
+# 10^0 .. 10^22 are exact doubles; float(int) rounds correctly, so these are the exact values.
+_POW10 = np.array([float(10 ** k) for k in range(23)], dtype=np.float64)
+
+
+@njit(cache=True, nogil=True)
+def _motion_kernel(buf, n_channels, out):
+    """Validate and convert the frame rows in ``buf`` (uint8) into ``out``; return a status.
+
+    ``out`` has room for exactly the values the header asks for. _FAST_OK means: only plain
+    decimal tokens separated by spaces, tabs and line ends (\\n or \\r\\n), every non-blank line
+    holds ``n_channels`` of them, there are exactly ``out.size`` (> 0) and ``out`` holds them,
+    each converted exactly (see the comment above). Anything else returns another status at
+    once (``out`` is then partly written).
+    """
+    n = buf.size
+    cap = out.size
+    i = 0
+    k = 0            # values written
+    on_line = 0      # values on the current line
+    while i < n:
+        c = np.int64(buf[i])
+        if c == 32 or c == 9:                       # space, tab
+            i += 1
+            continue
+        if c == 10 or c == 13:                      # \n, or \r that must be followed by \n
+            if c == 13:
+                if i + 1 >= n or buf[i + 1] != 10:
+                    return _FAST_BYTE
+                i += 1
+            if on_line != 0 and on_line != n_channels:
+                return _FAST_COUNT
+            on_line = 0
+            i += 1
+            continue
+        # a token: [+-] digits [. digits] [(e|E) [+-] digits], at least one mantissa digit
+        neg = False
+        if c == 45 or c == 43:                      # - +
+            neg = c == 45
+            i += 1
+        mant = 0                                    # all mantissa digits as one integer
+        begin = i
+        while i < n:
+            d = np.int64(buf[i]) - 48
+            if d < 0 or d > 9:
+                break
+            mant = mant * 10 + d
+            if mant >= _TWO53:                      # (so mant never overflows)
+                return _FAST_RANGE
+            i += 1
+        n_digits = i - begin
+        point = i
+        if i < n and buf[i] == 46:                  # .
+            i += 1
+            point = i
+            while i < n:
+                d = np.int64(buf[i]) - 48
+                if d < 0 or d > 9:
+                    break
+                mant = mant * 10 + d
+                if mant >= _TWO53:
+                    return _FAST_RANGE
+                i += 1
+        scale = i - point                           # digits after the point
+        if n_digits + scale == 0:
+            return _FAST_SYNTAX
+        exp = 0
+        if i < n and (buf[i] == 101 or buf[i] == 69):   # e E
+            i += 1
+            exp_neg = False
+            if i < n and (buf[i] == 45 or buf[i] == 43):
+                exp_neg = buf[i] == 45
+                i += 1
+            exp_digits = 0
+            while i < n:
+                d = np.int64(buf[i]) - 48
+                if d < 0 or d > 9:
+                    break
+                if exp < 100000:                    # bounded; far outside the range anyway
+                    exp = exp * 10 + d
+                exp_digits += 1
+                i += 1
+            if exp_digits == 0:
+                return _FAST_SYNTAX
+            if exp_neg:
+                exp = -exp
+        if i < n:                                   # the token must end at a separator
+            c = np.int64(buf[i])
+            if not (c == 32 or c == 9 or c == 10 or c == 13):
+                b = c - 48
+                if (0 <= b <= 9) or c == 43 or c == 45 or c == 46 or c == 101 or c == 69:
+                    return _FAST_SYNTAX
+                return _FAST_BYTE
+        exp -= scale
+        if exp < -22 or exp > 22:
+            return _FAST_RANGE
+        if k >= cap:
+            return _FAST_ROWS
+        if exp >= 0:
+            v = np.float64(mant) * _POW10[exp]
+        else:
+            v = np.float64(mant) / _POW10[-exp]
+        out[k] = -v if neg else v
+        k += 1
+        on_line += 1
+    if on_line != 0 and on_line != n_channels:      # last line without a line end
+        return _FAST_COUNT
+    if k != cap or cap == 0:
+        return _FAST_ROWS
+    return _FAST_OK
+
+
+def _motion_fast(data: bytes, n_channels: int, n_header: int):
+    """``(status, values)``: the ``(n_header, n_channels)`` frames if status is _FAST_OK."""
+    # a value takes at least 2 bytes with its separator: a bigger header cannot be met
+    if n_header == 0 or n_header * n_channels > (len(data) + 1) // 2:
+        return _FAST_ROWS, None
+    out = np.empty(n_header * n_channels, dtype=np.float64)
+    status = _motion_kernel(np.frombuffer(data, dtype=np.uint8), n_channels, out)
+    if status != _FAST_OK:
+        return status, None
+    return status, out.reshape(n_header, n_channels)
+
+
+def _motion_numpy(data: bytes, first: int, n_channels: int, n_header: int, path) -> np.ndarray:
+    """The frame rows by numpy passes; raises the one-line BVHError for every problem.
+
+    ``first`` is the file line number of the first line of ``data``.
+    """
+    def err(msg):
+        return BVHError(msg, path)
 
     buf = np.frombuffer(data, dtype=np.uint8)
     if buf.size == 0:
@@ -580,7 +752,7 @@ def _parse_motion(rest: bytes, motion_line: int, n_channels: int, path):
         if n_rows < n_header:
             raise err(f"truncated: 'Frames: {n_header}' but only {n_rows} frame rows follow")
         raise err(f"'Frames: {n_header}' but {n_rows} frame rows follow")
-    return values, frame_time
+    return values
 
 
 def _token_at(data: bytes, at: int) -> str:

@@ -29,7 +29,7 @@ from . import body
 from .gli import segment_matrix, validate_positions
 from .subtangles import DEFAULT_THRESHOLD, minimal_subtangles_into, new_workspace
 from .tanglelist import (KIND_NAMES, MAX_ELEMENTS, MAX_SUBTANGLES, TWIST_NAMES, TangleTable,
-                         merge_into_regions, untangle_kernel)
+                         merge_into_regions, new_untangle_workspace, untangle_into)
 
 
 @njit(cache=True, nogil=True)
@@ -76,32 +76,61 @@ def path_pair_bound(segment_gli_matrix: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, nogil=True)
-def new_strand_buffers(size):
-    """(matrix, cum_a, cum_b, joints_a, joints_b) scratch for :func:`gather_path_pair`."""
-    return (np.zeros((size, size)), np.zeros(size + 1), np.zeros(size + 1),
-            np.zeros((size + 1, 3)), np.zeros((size + 1, 3)))
-
-
-@njit(cache=True, nogil=True)
-def gather_path_pair(g, pos_a, pos_b, f, pa, pb, path_segment, path_sign, path_joint, path_length,
-                     matrix, cum_a, cum_b, joints_a, joints_b):
-    """Frame f's m x n matrix of path pair (pa, pb), with each path's sign, into ``matrix``;
-    the joints along both strands and their cumulative lengths into the other buffers."""
-    m, n = path_length[pa], path_length[pb]
-    for i in range(m):
-        for j in range(n):
-            matrix[i, j] = path_sign[pa, i] * path_sign[pb, j] * g[f, path_segment[pa, i], path_segment[pb, j]]
-    for joints, cum, pos, p, length in ((joints_a, cum_a, pos_a, pa, m), (joints_b, cum_b, pos_b, pb, n)):
-        for v in range(length + 1):
-            for c in range(3):
-                joints[v, c] = pos[f, path_joint[p, v], c]
-        cum[0] = 0.0
-        for v in range(length):
+@njit(cache=True, nogil=True, inline="always")
+def strand_lengths(pos, f, path_joint, path_length, out):
+    """Cumulative segment lengths along every path of one character in frame f:
+    ``out[p, v]`` is the length of path p up to its joint v."""
+    for p in range(path_length.shape[0]):
+        out[p, 0] = 0.0
+        for v in range(path_length[p]):
+            u, w = path_joint[p, v], path_joint[p, v + 1]
             d = 0.0
             for c in range(3):
-                d += (joints[v + 1, c] - joints[v, c]) ** 2
-            cum[v + 1] = cum[v] + np.sqrt(d)
+                d += (pos[f, w, c] - pos[f, u, c]) ** 2
+            out[p, v + 1] = out[p, v] + np.sqrt(d)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def gather_matrix(g, f, pa, pb, path_segment, path_sign, path_length, matrix):
+    """Frame f's m x n matrix of path pair (pa, pb), with each path's direction signs."""
+    m, n = path_length[pa], path_length[pb]
+    for i in range(m):
+        row = path_segment[pa, i]
+        sign = path_sign[pa, i]
+        for j in range(n):
+            matrix[i, j] = sign * path_sign[pb, j] * g[f, row, path_segment[pb, j]]
+
+
+@njit(cache=True, nogil=True)
+def new_batch_workspace(n_paths, size):
+    """Scratch for :func:`untangle_one`: (matrix, subtangles, search workspace, untangle
+    workspace, strand lengths of A, strand lengths of B)."""
+    return (np.zeros((size, size)), np.zeros((MAX_SUBTANGLES, 5)), new_workspace(size, size),
+            new_untangle_workspace(MAX_SUBTANGLES, size),
+            np.zeros((n_paths, size + 1)), np.zeros((n_paths, size + 1)))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, workspace,
+                 kinds, twists, glis, offset, stage):
+    """Minimal subtangles, twist regions and TangleList of path pair (pa, pb) of frame f
+    whose matrix is already in ``workspace[0]`` (strand lengths of frame f in workspace[4:]).
+
+    Writes the elements into kinds/twists/glis from ``offset`` and returns how many (-2 if
+    there are more than MAX_SUBTANGLES minimal subtangles). ``stage`` < 3 stops early (for the profiler): after the search (1) or the
+    merge (2), returning the count of subtangles / regions.
+    """
+    matrix, subs, search_ws, untangle_ws, cum_a, cum_b = workspace
+    m, n = path_length[pa], path_length[pb]
+    c = minimal_subtangles_into(matrix, m, n, threshold, subs, search_ws)
+    if c <= 0 or stage == 1:
+        return -2 if c < 0 else c
+    prefix = search_ws[0]
+    c = merge_into_regions(subs, c, prefix)
+    if stage == 2:
+        return c
+    strands = (cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, path_joint, path_joint)
+    return untangle_into(subs, c, prefix, matrix, strands, kinds, twists, glis, offset, untangle_ws)
 
 
 # Cached on disk like every kernel. numba's cache of a caller does not notice edits to callees
@@ -110,31 +139,31 @@ def gather_path_pair(g, pos_a, pos_b, f, pa, pb, path_segment, path_sign, path_j
 @njit(cache=True, nogil=True)
 def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sign, path_joint,
                     path_length, threshold, counts, kinds, twists, glis):
-    """Gather each candidate path pair's matrix and strands, find and untangle its subtangles.
+    """Gather each candidate path pair's matrix, find and untangle its subtangles.
 
-    Elements go one after another into the flat kinds/twists/glis buffers, ``counts[k]`` per
-    candidate. Returns the number written, or -1 if the buffers might overflow (the caller
-    retries with bigger ones) and -2 if one tangle has more subtangles than MAX_SUBTANGLES.
+    Candidates come sorted by frame (np.nonzero order); each frame's strand lengths are
+    computed once. Elements go one after another into the flat kinds/twists/glis buffers,
+    ``counts[k]`` per candidate. Returns the number written, or -1 if the buffers might
+    overflow (the caller retries with bigger ones) and -2 if one tangle has more
+    subtangles than MAX_SUBTANGLES.
     """
-    size = path_segment.shape[1]
-    matrix, cum_a, cum_b, joints_a, joints_b = new_strand_buffers(size)
-    subs = np.zeros((MAX_SUBTANGLES, 5))
-    workspace = new_workspace(size, size)
+    workspace = new_batch_workspace(path_length.shape[0], path_segment.shape[1])
+    matrix, cum_a, cum_b = workspace[0], workspace[4], workspace[5]
     used = 0
+    current = -1
     for k in range(frame.shape[0]):
         if used + MAX_ELEMENTS > kinds.shape[0]:
             return -1
         f, pa, pb = frame[k], path_a[k], path_b[k]
-        m, n = path_length[pa], path_length[pb]
-        gather_path_pair(g, pos_a, pos_b, f, pa, pb, path_segment, path_sign, path_joint, path_length,
-                         matrix, cum_a, cum_b, joints_a, joints_b)
-        c = minimal_subtangles_into(matrix, m, n, threshold, subs, workspace)
-        if c < 0:
-            return -2
-        c = merge_into_regions(subs, c, matrix, threshold)
-        e = untangle_kernel(subs, c, matrix, m, n, cum_a[: m + 1], cum_b[: n + 1],
-                            joints_a[: m + 1], joints_b[: n + 1], kinds[used:used + MAX_ELEMENTS],
-                            twists[used:used + MAX_ELEMENTS], glis[used:used + MAX_ELEMENTS])
+        if f != current:
+            strand_lengths(pos_a, f, path_joint, path_length, cum_a)
+            strand_lengths(pos_b, f, path_joint, path_length, cum_b)
+            current = f
+        gather_matrix(g, f, pa, pb, path_segment, path_sign, path_length, matrix)
+        e = untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, workspace,
+                         kinds, twists, glis, used, 3)
+        if e < 0:
+            return e          # -1: the buffers are full (the caller grows them), -2: see above
         counts[k] = e
         used += e
     return used
@@ -239,8 +268,9 @@ def tangled_segments(position_a: np.ndarray, position_b: np.ndarray,
         m, n = body.PATH_LENGTH[pa], body.PATH_LENGTH[pb]
         seg_a, seg_b = body.PATH_SEGMENT[pa, :m], body.PATH_SEGMENT[pb, :n]
         matrix = np.ascontiguousarray(g[0][np.ix_(seg_a, seg_b)] * np.outer(body.PATH_SIGN[pa, :m], body.PATH_SIGN[pb, :n]))
-        count = merge_into_regions(subs, minimal_subtangles_into(matrix, m, n, float(threshold), subs,
-                                                                 new_workspace(m, n)), matrix, float(threshold))
+        workspace = new_workspace(m, n)
+        count = merge_into_regions(subs, minimal_subtangles_into(matrix, m, n, float(threshold), subs, workspace),
+                                   workspace[0])
         for i0, i1, j0, j1, gli in subs[:count]:
             found.append((int(pa * body.N_PATHS + pb), seg_a[int(i0):int(i1) + 1].copy(),
                           seg_b[int(j0):int(j1) + 1].copy(), float(gli)))

@@ -21,7 +21,11 @@ between +-1/2 and 0 is the mean of the two limits.
 
 ``segment_gli`` is the numpy version for any leading shape; ``segment_matrix`` (all segments
 of A against all of B, frame by frame) runs the same formula compiled, as the hot loop of
-indexing.
+indexing. Its inner loops run over B's segments, with B's end points laid out as contiguous
+arrays (structure of arrays), so LLVM turns them into SIMD code. numba has no vectorised
+``np.arctan2`` here (it would need Intel's SVML), and one scalar libm call per pair kept the whole
+loop scalar, so the kernel uses its own branch-free double-precision ``_atan2`` (Cephes' rational
+approximation, reduction by selects). It is within 2 ulp of the exact value, where np.arctan2 is within 1.
 """
 
 from __future__ import annotations
@@ -69,39 +73,125 @@ def segment_gli(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) 
     return -omega * _INV_4PI
 
 
+# atan on [0, 0.66] as x + x z P(z) / Q(z), z = x^2: the rational approximation and its
+# coefficients are from Stephen Moshier's public-domain Cephes library (atan.c, double precision),
+# copied here as numbers only. Q's leading coefficient 1 is left out.
+_ATAN_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
+           -1.228866684490136173410e2, -6.485021904942025371773e1)
+_ATAN_Q = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
+           4.853903996359136964868e2, 1.945506571482613964425e2)
+# pi/4 = _PIO4_HI + _PIO4_LO, as two doubles. m * _PIO4_HI is exact for m = 0..4, and m * _PIO4_LO
+# is the low part of m pi/4 to within 1e-32.
+_PIO4_HI = 7.853981633974483e-01
+_PIO4_LO = 3.061616997868383e-17
+_GLI_SCALE = -2.0 * _INV_4PI   # exact (times a power of two): x * _GLI_SCALE == -2.0 * x * _INV_4PI
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+def _atan2(y, x):
+    """Branch-free atan2(y, x) for finite y, x with |y|, |x| < 8e307, within 2 ulp of the exact value.
+
+    With lo = min(|x|, |y|) and hi = max(|x|, |y|), t = lo / hi is in [0, 1]; u = t, or for t > 0.66
+    u = (lo - hi) / (lo + hi) with atan t = pi/4 + atan u. Either way u takes one division (and
+    lo - hi is exact, by Sterbenz' lemma). The angle is m pi/4 + s atan(u): m = 0..4 and s = +-1 are
+    picked with selects, for |y| > |x| (pi/2 - angle) and for x < 0 (pi - angle). The sign of y
+    is then copied on. Signed zeros follow C99 (atan2(+-0, -0) = +-pi). Only the FMA contraction flag
+    is set, which does not change signed-zero or NaN handling. It is not inline='always', so it
+    keeps that flag when LLVM inlines it into a caller that has no fastmath flags.
+    """
+    ax = abs(x)
+    ay = abs(y)
+    swap = ay > ax
+    hi = ay if swap else ax
+    lo = ax if swap else ay
+    big = lo > 0.66 * hi
+    num = lo - hi if big else lo
+    den = lo + hi if big else hi
+    den = den if den != 0.0 else 1.0          # x = y = 0: u = 0
+    u = num / den
+    z = u * u
+    p = (((_ATAN_P[0] * z + _ATAN_P[1]) * z + _ATAN_P[2]) * z + _ATAN_P[3]) * z + _ATAN_P[4]
+    q = ((((z + _ATAN_Q[0]) * z + _ATAN_Q[1]) * z + _ATAN_Q[2]) * z + _ATAN_Q[3]) * z + _ATAN_Q[4]
+    m = 1.0 if big else 0.0
+    s = 1.0
+    if swap:
+        m = 2.0 - m
+        s = -1.0
+    if np.copysign(1.0, x) < 0.0:             # x < 0 or x = -0
+        m = 4.0 - m
+        s = -s
+    t = s * u
+    khi = m * _PIO4_HI
+    hi_sum = khi + t
+    lo_sum = (khi - hi_sum) + t               # exact rounding error of khi + t (|t| < 0.66 < khi, or khi = 0)
+    return np.copysign(hi_sum + (lo_sum + (t * (z * p / q) + m * _PIO4_LO)), y)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _atan2_kernel(y, x, out):
+    """out[k] = _atan2(y[k], x[k]) over 1-D arrays (for tests and checks)."""
+    for k in range(y.shape[0]):
+        out[k] = _atan2(y[k], x[k])
+
+
 @njit(cache=True, nogil=True, inline="always")
-def _triangle_terms(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc):
-    """(numerator, denominator) of Van Oosterom & Strackee's tan(omega / 2); (0, 1) if degenerate."""
-    det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
-    if det == 0.0:
-        return 0.0, 1.0
-    den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (ax * cx + ay * cy + az * cz) * lb \
+def _pair_terms(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z):
+    """(Y, X) with GLI = -atan2(Y, X) / (2 pi) for segments p0->p1 and q0->q1, without branches.
+
+    det and den take the same operations, in the same order, as in ``_triangle_solid_angle``. A triangle
+    whose [a b c] is 0 becomes (0, 1).
+    """
+    ax, ay, az = q0x - p0x, q0y - p0y, q0z - p0z        # r00
+    bx, by, bz = q1x - p0x, q1y - p0y, q1z - p0z        # r01
+    cx, cy, cz = q1x - p1x, q1y - p1y, q1z - p1z        # r11
+    dx, dy, dz = q0x - p1x, q0y - p1y, q0z - p1z        # r10
+    la = np.sqrt(ax * ax + ay * ay + az * az)
+    lb = np.sqrt(bx * bx + by * by + bz * bz)
+    lc = np.sqrt(cx * cx + cy * cy + cz * cz)
+    ld = np.sqrt(dx * dx + dy * dy + dz * dz)
+    det1 = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
+    den1 = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (ax * cx + ay * cy + az * cz) * lb \
         + (bx * cx + by * cy + bz * cz) * la
-    return det, den
+    det2 = ax * (cy * dz - cz * dy) - ay * (cx * dz - cz * dx) + az * (cx * dy - cy * dx)
+    den2 = la * lc * ld + (ax * cx + ay * cy + az * cz) * ld + (ax * dx + ay * dy + az * dz) * lc \
+        + (cx * dx + cy * dy + cz * dz) * la
+    y1 = det1 if det1 != 0.0 else 0.0
+    x1 = den1 if det1 != 0.0 else 1.0
+    y2 = det2 if det2 != 0.0 else 0.0
+    x2 = den2 if det2 != 0.0 else 1.0
+    # omega / 2 = atan2(y1, x1) + atan2(y2, x2), added as angles in one atan2: exact
+    # because |omega| <= 2 pi for two segments, so the sum stays within (-pi, pi].
+    return y1 * x2 + x1 * y2, x1 * x2 - y1 * y2
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _segment_matrix_kernel(pos_a, pos_b, start, end, out):
+    # Frame by frame. B's segment end points are copied into contiguous arrays over j, so the j
+    # loops vectorise (the scalar atan2 blocked that before). There are two passes: the pair terms
+    # into (Y, X) buffers, then the atan2. Shorter dependency chains per pass let the core overlap more
+    # pairs. No fastmath here: det and den round exactly as in the numpy version, which keeps
+    # degenerate pairs at an exact 0. error_model="numpy" takes away the zero-division branch.
+    ns = start.shape[0]
+    q = np.empty((6, ns))
+    q0x, q0y, q0z, q1x, q1y, q1z = q[0], q[1], q[2], q[3], q[4], q[5]
+    ybuf = np.empty((ns, ns))
+    xbuf = np.empty((ns, ns))
     for f in range(pos_a.shape[0]):
-        for i in range(start.shape[0]):
+        for j in range(ns):
+            for k in range(3):
+                q[k, j] = pos_b[f, start[j], k]
+                q[3 + k, j] = pos_b[f, end[j], k]
+        for i in range(ns):
             p0x, p0y, p0z = pos_a[f, start[i], 0], pos_a[f, start[i], 1], pos_a[f, start[i], 2]
             p1x, p1y, p1z = pos_a[f, end[i], 0], pos_a[f, end[i], 1], pos_a[f, end[i], 2]
-            for j in range(start.shape[0]):
-                q0x, q0y, q0z = pos_b[f, start[j], 0], pos_b[f, start[j], 1], pos_b[f, start[j], 2]
-                q1x, q1y, q1z = pos_b[f, end[j], 0], pos_b[f, end[j], 1], pos_b[f, end[j], 2]
-                ax, ay, az = q0x - p0x, q0y - p0y, q0z - p0z        # r00
-                bx, by, bz = q1x - p0x, q1y - p0y, q1z - p0z        # r01
-                cx, cy, cz = q1x - p1x, q1y - p1y, q1z - p1z        # r11
-                dx, dy, dz = q0x - p1x, q0y - p1y, q0z - p1z        # r10
-                la = np.sqrt(ax * ax + ay * ay + az * az)
-                lb = np.sqrt(bx * bx + by * by + bz * bz)
-                lc = np.sqrt(cx * cx + cy * cy + cz * cz)
-                ld = np.sqrt(dx * dx + dy * dy + dz * dz)
-                y1, x1 = _triangle_terms(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc)
-                y2, x2 = _triangle_terms(ax, ay, az, cx, cy, cz, dx, dy, dz, la, lc, ld)
-                # omega / 2 = atan2(y1, x1) + atan2(y2, x2), added as angles in one atan2: exact
-                # because |omega| <= 2 pi for two segments, so the sum stays within (-pi, pi].
-                out[f, i, j] = -2.0 * np.arctan2(y1 * x2 + x1 * y2, x1 * x2 - y1 * y2) * _INV_4PI
+            yi, xi = ybuf[i], xbuf[i]
+            for j in range(ns):
+                yi[j], xi[j] = _pair_terms(p0x, p0y, p0z, p1x, p1y, p1z,
+                                           q0x[j], q0y[j], q0z[j], q1x[j], q1y[j], q1z[j])
+        for i in range(ns):
+            o, yi, xi = out[f, i], ybuf[i], xbuf[i]
+            for j in range(ns):
+                o[j] = _atan2(yi[j], xi[j]) * _GLI_SCALE
 
 
 def validate_positions(positions: np.ndarray, name: str = "positions") -> np.ndarray:

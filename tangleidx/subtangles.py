@@ -84,118 +84,145 @@ def minimal_subtangles_kernel(matrix, m, n, threshold, out):
     """Compiled twin of :func:`minimal_subtangles` on the top-left (m, n) block of ``matrix``.
 
     Writes rows (i0, i1, j0, j1, gli) into ``out`` in (i0, i1, j0, j1) order and returns how
-    many; -1 if ``out`` has too few rows.
-
-    Blocks are visited with i0 and j0 descending and i1, j1 ascending, so every proper
-    sub-block of a block comes before it. A qualifying block is minimal exactly when it
-    contains no minimal block found so far. For the current corner (i0, j0), ``stair[i1]`` is
-    the smallest j1 of a found minimal block inside rows i0..i1 and columns from j0: every
-    block (i0, i1, j0, j1 >= stair[i1]) contains one, so the scan over j1 stops there. Blocks
-    whose positive and negative parts both stay within the threshold cannot qualify.
+    many; -1 if ``out`` has too few rows. See :func:`minimal_subtangles_into` for the method.
     """
     size_m, size_n = matrix.shape
     return minimal_subtangles_into(matrix, m, n, threshold, out, new_workspace(size_m, size_n))
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _bound(posprefix, negprefix, i0, i1, j0, j1):
-    """max(positive part, negative part) of rows i0..i1-1 x columns j0..j1-1."""
-    pos = posprefix[i1, j1] - posprefix[i0, j1] - posprefix[i1, j0] + posprefix[i0, j0]
-    neg = negprefix[i1, j1] - negprefix[i0, j1] - negprefix[i1, j0] + negprefix[i0, j0]
-    return max(pos, neg)
-
-
-@njit(cache=True, nogil=True)
-def _any_block_exceeds(prefix, m, n, threshold, scratch):
-    """Whether some block's |sum| exceeds the threshold: max and min block sums by Kadane's
-    scan over columns for every pair of rows, O(m^2 n) instead of O(m^2 n^2)."""
-    for i0 in range(m):
-        for i1 in range(i0 + 1, m + 1):
-            low = high = 0.0           # extreme prefix sums over columns so far
-            for j in range(1, n + 1):
-                c = prefix[i1, j] - prefix[i0, j]
-                if c - low > threshold or high - c > threshold:
-                    return True
-                low = min(low, c)
-                high = max(high, c)
-    return False
-
-
 @njit(cache=True, nogil=True)
 def new_workspace(size_m, size_n):
-    """Scratch arrays for :func:`minimal_subtangles_into` on matrices up to size_m x size_n."""
-    return (np.zeros((size_m + 1, size_n + 1)), np.zeros((size_m + 1, size_n + 1)),
-            np.zeros((size_m + 1, size_n + 1)),
-            np.zeros((size_m + 1, size_n + 1, size_m), dtype=np.int64), np.zeros(size_m, dtype=np.int64))
+    """Scratch arrays for :func:`minimal_subtangles_into` on matrices up to size_m x size_n:
+    (2-D prefix sums, prefix over rows of each row's positive part, the same of the negative
+    part, the best table, each row range's slot in it, one row range's column prefix sums,
+    and their suffix maxima and minima)."""
+    n_slots = size_m * (size_m + 1) // 2 + 1
+    return (np.zeros((size_m + 1, size_n + 1)), np.zeros(size_m + 1), np.zeros(size_m + 1),
+            np.zeros((n_slots, size_n + 1), dtype=np.int64), np.zeros((size_m + 1, size_m + 1), dtype=np.int64),
+            np.zeros(size_n + 1), np.zeros(size_n + 2), np.zeros(size_n + 2))
 
 
-@njit(cache=True, nogil=True)
-def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
-    """:func:`minimal_subtangles_kernel` with caller-owned scratch arrays (no allocation)."""
-    prefix, posprefix, negprefix, best, stair = workspace
-    for i in range(m + 1):
-        prefix[i, 0] = posprefix[i, 0] = negprefix[i, 0] = 0.0
+@njit(cache=True, nogil=True, inline="always")
+def fill_prefix(matrix, m, n, prefix, posrows, negrows):
+    """2-D prefix sums of the (m, n) matrix (``prefix[i, j]`` = sum of rows < i, columns < j),
+    and prefix sums over rows of each row's positive and negative parts."""
     for j in range(n + 1):
-        prefix[0, j] = posprefix[0, j] = negprefix[0, j] = 0.0
+        prefix[0, j] = 0.0
+    posrows[0] = negrows[0] = 0.0
     for i in range(m):
+        acc = pos = neg = 0.0
+        prefix[i + 1, 0] = 0.0
         for j in range(n):
             v = matrix[i, j]
-            prefix[i + 1, j + 1] = v + prefix[i, j + 1] + prefix[i + 1, j] - prefix[i, j]
-            posprefix[i + 1, j + 1] = max(v, 0.0) + posprefix[i, j + 1] + posprefix[i + 1, j] - posprefix[i, j]
-            negprefix[i + 1, j + 1] = max(-v, 0.0) + negprefix[i, j + 1] + negprefix[i + 1, j] - negprefix[i, j]
-    if not _any_block_exceeds(prefix, m, n, threshold, stair):
-        return 0
-    # best[i0, j0, i1]: smallest j1 of a minimal block with rows in i0..i1 and first column >= j0
-    # (n: none). Only the borders need setting; every inner entry is written before it is read.
-    for i1 in range(m):
-        for j0 in range(n + 1):
-            best[m, j0, i1] = n
-        for i0 in range(m + 1):
-            best[i0, n, i1] = n
+            acc += v
+            prefix[i + 1, j + 1] = prefix[i, j + 1] + acc
+            pos += max(v, 0.0)
+            neg += max(-v, 0.0)
+        posrows[i + 1] = posrows[i] + pos
+        negrows[i + 1] = negrows[i] + neg
+
+
+@njit(cache=True, nogil=True, inline="always")
+def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
+    """:func:`minimal_subtangles_kernel` with caller-owned scratch arrays (no allocation).
+
+    Also leaves the matrix's 2-D prefix sums in ``workspace[0]`` for the later stages.
+
+    Row ranges R = rows i0..i1 are visited shortest first, so both one-row shrinks of R
+    (drop its first or its last row) come before it. ``best[slot[i0, i1], j0]`` is the
+    smallest last column j1 of a qualifying block inside rows i0..i1 whose first column is
+    >= j0 (n: none); row ranges with the same answer share a slot (slot 0: none at all).
+
+    For R and a first column j0 (descending), ``cap`` = the smallest of best of the two
+    shrinks at j0 and best of R at j0 + 1: a block (R, j0..j1) with j1 >= cap contains a
+    qualifying block, so only j1 < cap is scanned, and the first qualifying j1 there is a
+    minimal subtangle (no qualifying proper sub-block exists: those with fewer rows or a
+    later first column end at >= cap, those with an earlier last column do not qualify).
+
+    Three exact tests skip work: a row range whose positive and negative parts both stay
+    within the threshold holds no qualifying block; one with no qualifying column interval
+    of its own (Kadane's scan of its column sums) inherits its shrinks' answer; and a first
+    column j0 from which no interval qualifies (the extremes of the column sums after j0)
+    needs no scan. The conditions are written with ``|`` rather than ``or`` so they compile
+    to selects instead of unpredictable branches.
+    """
+    prefix, posrows, negrows, best, slot, row, high_after, low_after = workspace
+    fill_prefix(matrix, m, n, prefix, posrows, negrows)
+    for j0 in range(n + 1):
+        best[0, j0] = n          # slot 0: "no qualifying block", shared by many row ranges
+    used = 1
     count = 0
-    for i0 in range(m - 1, -1, -1):
-        for j0 in range(n - 1, -1, -1):
-            for i1 in range(m):
-                stair[i1] = min(best[i0 + 1, j0, i1], best[i0, j0 + 1, i1])
-            # |block sum| <= max(its positive part, its negative part), and both only grow with
-            # the block: skip the corner, a row range, or a block whose bound stays within.
-            if _bound(posprefix, negprefix, i0, m, j0, n) <= threshold:
-                for i1 in range(m):
-                    best[i0, j0, i1] = stair[i1]
+    for length in range(m):
+        for i0 in range(m - length):
+            i1 = i0 + length
+            shrunk_first = slot[i0 + 1, i1] if length > 0 else 0
+            shrunk_last = slot[i0, i1 - 1] if length > 0 else 0
+            if max(posrows[i1 + 1] - posrows[i0], negrows[i1 + 1] - negrows[i0]) <= threshold:
+                slot[i0, i1] = 0
                 continue
-            for i1 in range(i0, m):
-                if _bound(posprefix, negprefix, i0, i1 + 1, j0, n) <= threshold:
-                    continue
-                for j1 in range(j0, stair[i1]):
-                    if _bound(posprefix, negprefix, i0, i1 + 1, j0, j1 + 1) <= threshold:
-                        continue
-                    s = prefix[i1 + 1, j1 + 1] - prefix[i0, j1 + 1] - prefix[i1 + 1, j0] + prefix[i0, j0]
-                    if abs(s) <= threshold:
-                        continue
-                    if count >= out.shape[0]:
-                        return -1
-                    out[count, 0] = i0
-                    out[count, 1] = i1
-                    out[count, 2] = j0
-                    out[count, 3] = j1
-                    out[count, 4] = s
-                    count += 1
-                    for later in range(i1, m):
-                        stair[later] = min(stair[later], j1)
-                    break
-            for i1 in range(m):
-                best[i0, j0, i1] = stair[i1]
+            low = high = 0.0            # Kadane: does any column interval of R qualify?
+            hit = False
+            for j in range(n + 1):
+                c = prefix[i1 + 1, j] - prefix[i0, j]
+                row[j] = c
+                hit = hit | (c - low > threshold) | (high - c > threshold)   # | : no branches
+                low = c if c < low else low
+                high = c if c > high else high
+            if not hit:                 # none: R's best is its shrinks' (each a suffix minimum)
+                if shrunk_first == 0 or shrunk_first == shrunk_last:
+                    slot[i0, i1] = shrunk_last
+                elif shrunk_last == 0:
+                    slot[i0, i1] = shrunk_first
+                else:
+                    for j0 in range(n + 1):
+                        best[used, j0] = min(best[shrunk_first, j0], best[shrunk_last, j0])
+                    slot[i0, i1] = used
+                    used += 1
+                continue
+            high_after[n] = low_after[n] = row[n]   # extremes of row[j0 + 1:]: whether any
+            for j in range(n - 1, 0, -1):            # interval starting at j0 qualifies
+                c = row[j]
+                high_after[j] = c if c > high_after[j + 1] else high_after[j + 1]
+                low_after[j] = c if c < low_after[j + 1] else low_after[j + 1]
+            here = used
+            slot[i0, i1] = here
+            used += 1
+            cap = n
+            best[here, n] = n
+            for j0 in range(n - 1, -1, -1):
+                cap = min(cap, best[shrunk_first, j0], best[shrunk_last, j0])
+                base = row[j0]
+                if (high_after[j0 + 1] - base > threshold) | (base - low_after[j0 + 1] > threshold):
+                    for j1 in range(j0, cap):
+                        if abs(row[j1 + 1] - base) > threshold:
+                            if count >= out.shape[0]:
+                                return -1
+                            out[count, 0] = i0
+                            out[count, 1] = i1
+                            out[count, 2] = j0
+                            out[count, 3] = j1
+                            out[count, 4] = row[j1 + 1] - base
+                            count += 1
+                            cap = j1
+                            break
+                best[here, j0] = cap
     sort_blocks(out, count)   # into (i0, i1, j0, j1) order, the order the untangling scans
     return count
 
 
 @njit(cache=True, nogil=True)
+def _block_key(blocks, r):
+    return ((blocks[r, 0] * 64.0 + blocks[r, 1]) * 64.0 + blocks[r, 2]) * 64.0 + blocks[r, 3]
+
+
+@njit(cache=True, nogil=True)
 def sort_blocks(blocks, count):
-    """Sort rows (i0, i1, j0, j1, gli) of ``blocks[:count]`` by (i0, i1, j0, j1), in place."""
+    """Sort rows (i0, i1, j0, j1, gli) of ``blocks[:count]`` by (i0, i1, j0, j1), in place
+    (insertion sort on one exact key: the bounds are small integers)."""
     for a in range(1, count):
+        key = _block_key(blocks, a)
         b = a
-        while b > 0 and (blocks[b - 1, 0], blocks[b - 1, 1], blocks[b - 1, 2], blocks[b - 1, 3]) > \
-                (blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3]):
+        while b > 0 and _block_key(blocks, b - 1) > key:
             for c in range(5):
                 blocks[b - 1, c], blocks[b, c] = blocks[b, c], blocks[b - 1, c]
             b -= 1

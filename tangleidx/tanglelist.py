@@ -49,7 +49,7 @@ import numpy as np
 from numba import njit
 
 from . import body
-from .subtangles import minimal_subtangles_kernel, sort_blocks
+from .subtangles import fill_prefix, minimal_subtangles_into, new_workspace, sort_blocks
 
 KIND_NAMES: tuple[str, ...] = ("AB", "BA", "AA", "BB")
 TWIST_NAMES: tuple[str, ...] = ("H", "V", "N")
@@ -66,8 +66,9 @@ EXTENT_SHARE = 0.1
 
 
 @njit(cache=True, nogil=True)
-def _quantile_position(weights, cum, lo, hi, share):
-    """Where along the strand (cum's unit) rows lo..hi have accumulated ``share`` of their weight.
+def _quantile_position(weights, cum, p, lo, hi, share):
+    """Where along strand p (``cum[p]``'s unit) rows lo..hi have accumulated ``share`` of
+    their weight.
 
     Each segment's weight is spread evenly along it, so the answer moves continuously with
     the weights.
@@ -76,69 +77,78 @@ def _quantile_position(weights, cum, lo, hi, share):
     for i in range(lo, hi + 1):
         total += weights[i]
     if total <= 0.0:
-        return cum[lo] if share < 0.5 else cum[hi + 1]
+        return cum[p, lo] if share < 0.5 else cum[p, hi + 1]
     target = share * total
     acc = 0.0
     for i in range(lo, hi + 1):
         w = weights[i]
         if w > 0.0 and acc + w >= target:
-            return cum[i] + (target - acc) / w * (cum[i + 1] - cum[i])
+            return cum[p, i] + (target - acc) / w * (cum[p, i + 1] - cum[p, i])
         acc += w
-    return cum[hi + 1]
+    return cum[p, hi + 1]
 
 
-@njit(cache=True, nogil=True)
-def region_extents(subs, count, matrix, cum_a, cum_b):
-    """(count, 4): where each region's |GLI| begins and ends along strand a and strand b.
+@njit(cache=True, nogil=True, inline="always")
+def region_extents(subs, count, matrix, cum_a, pa, cum_b, pb, out, rows, cols):
+    """Where each region's |GLI| begins and ends along strand a and strand b, into ``out``.
 
-    Columns: position on a where 10 % of the region's row mass is reached, where 90 % is,
-    and the same two on b (absolute lengths along the strands).
+    ``out[s]``: position on a where 10 % of region s's row mass is reached, where 90 % is,
+    and the same two on b (absolute lengths along the strands, ``cum_a[pa]`` and
+    ``cum_b[pb]`` the cumulative segment lengths). ``rows`` and ``cols`` are scratch of at
+    least the matrix's row and column counts.
     """
-    out = np.zeros((count, 4))
-    rows = np.zeros(matrix.shape[0])
-    cols = np.zeros(matrix.shape[1])
     for s in range(count):
         i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
-        rows[:] = 0.0
-        cols[:] = 0.0
+        for i in range(i0, i1 + 1):
+            rows[i] = 0.0
+        for j in range(j0, j1 + 1):
+            cols[j] = 0.0
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
                 v = abs(matrix[i, j])
                 rows[i] += v
                 cols[j] += v
-        out[s, 0] = _quantile_position(rows, cum_a, i0, i1, EXTENT_SHARE)
-        out[s, 1] = _quantile_position(rows, cum_a, i0, i1, 1.0 - EXTENT_SHARE)
-        out[s, 2] = _quantile_position(cols, cum_b, j0, j1, EXTENT_SHARE)
-        out[s, 3] = _quantile_position(cols, cum_b, j0, j1, 1.0 - EXTENT_SHARE)
-    return out
+        out[s, 0] = _quantile_position(rows, cum_a, pa, i0, i1, EXTENT_SHARE)
+        out[s, 1] = _quantile_position(rows, cum_a, pa, i0, i1, 1.0 - EXTENT_SHARE)
+        out[s, 2] = _quantile_position(cols, cum_b, pb, j0, j1, EXTENT_SHARE)
+        out[s, 3] = _quantile_position(cols, cum_b, pb, j0, j1, 1.0 - EXTENT_SHARE)
 
 
 @njit(cache=True, nogil=True)
-def _pair_key(pair, extent, gli, r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b):
-    """Sort key of twisting ``pair`` of ends to remove a region from window (r0..r1, c0..c1).
+def _distance(pos_p, f, joint_p, p, v, pos_q, joint_q, q, w):
+    """Distance in frame f between joint v of strand p and joint w of strand q."""
+    x, y = joint_p[p, v], joint_q[q, w]
+    return np.sqrt((pos_p[f, x, 0] - pos_q[f, y, 0]) ** 2 + (pos_p[f, x, 1] - pos_q[f, y, 1]) ** 2
+                   + (pos_p[f, x, 2] - pos_q[f, y, 2]) ** 2)
+
+
+@njit(cache=True, nogil=True)
+def _pair_key(pair, extents, s, gli, r0, r1, c0, c1, strands):
+    """Sort key of twisting ``pair`` of ends to remove region s from window (r0..r1, c0..c1).
 
     (free strand between the two ends and where the region's GLI begins, as fractions of
-    each strand's length; -|GLI|; distance between the two ends in space).
+    each strand's length; -|GLI|; distance between the two ends in space). ``strands`` is
+    (cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, joint_a, joint_b): see :func:`untangle_into`.
     """
-    len_a = cum_a[-1] if cum_a[-1] > 0 else 1.0
-    len_b = cum_b[-1] if cum_b[-1] > 0 else 1.0
-    free_as = (extent[0] - cum_a[r0]) / len_a
-    free_ae = (cum_a[r1 + 1] - extent[1]) / len_a
-    free_bs = (extent[2] - cum_b[c0]) / len_b
-    free_be = (cum_b[c1 + 1] - extent[3]) / len_b
+    cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, joint_a, joint_b = strands
+    len_a = cum_a[pa, m] if cum_a[pa, m] > 0 else 1.0
+    len_b = cum_b[pb, n] if cum_b[pb, n] > 0 else 1.0
+    free_as = (extents[s, 0] - cum_a[pa, r0]) / len_a
+    free_ae = (cum_a[pa, r1 + 1] - extents[s, 1]) / len_a
+    free_bs = (extents[s, 2] - cum_b[pb, c0]) / len_b
+    free_be = (cum_b[pb, c1 + 1] - extents[s, 3]) / len_b
     if pair == 0:
-        cost = free_as + free_bs; p = joints_a[r0]; q = joints_b[c0]
+        cost = free_as + free_bs; d = _distance(pos_a, f, joint_a, pa, r0, pos_b, joint_b, pb, c0)
     elif pair == 1:
-        cost = free_ae + free_be; p = joints_a[r1 + 1]; q = joints_b[c1 + 1]
+        cost = free_ae + free_be; d = _distance(pos_a, f, joint_a, pa, r1 + 1, pos_b, joint_b, pb, c1 + 1)
     elif pair == 2:
-        cost = free_as + free_be; p = joints_a[r0]; q = joints_b[c1 + 1]
+        cost = free_as + free_be; d = _distance(pos_a, f, joint_a, pa, r0, pos_b, joint_b, pb, c1 + 1)
     elif pair == 3:
-        cost = free_ae + free_bs; p = joints_a[r1 + 1]; q = joints_b[c0]
+        cost = free_ae + free_bs; d = _distance(pos_a, f, joint_a, pa, r1 + 1, pos_b, joint_b, pb, c0)
     elif pair == 4:
-        cost = free_as + free_ae; p = joints_a[r0]; q = joints_a[r1 + 1]
+        cost = free_as + free_ae; d = _distance(pos_a, f, joint_a, pa, r0, pos_a, joint_a, pa, r1 + 1)
     else:
-        cost = free_bs + free_be; p = joints_b[c0]; q = joints_b[c1 + 1]
-    d = np.sqrt((p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2)
+        cost = free_bs + free_be; d = _distance(pos_b, f, joint_b, pb, c0, pos_b, joint_b, pb, c1 + 1)
     return cost, -abs(gli), d
 
 
@@ -156,40 +166,38 @@ def _less(x, y):
     return x[2] < y[2]
 
 
-@njit(cache=True, nogil=True)
-def merge_into_regions(subs, count, matrix, threshold):
+@njit(cache=True, nogil=True, inline="always")
+def merge_into_regions(subs, count, prefix):
     """Merge overlapping minimal subtangles into twist regions, in place; return their count.
 
-    Blocks that share a cell are merged into their bounding box until no two boxes overlap;
-    a region's GLI is the sum of the matrix over its box. Rows stay in (i0, i1, j0, j1) order.
+    Blocks that share a cell are merged into their bounding box until no two boxes overlap
+    (boxes only grow, so the result does not depend on the order); a region's GLI is the sum
+    of the matrix over its box, from the matrix's 2-D prefix sums ``prefix``
+    (:func:`tangleidx.subtangles.fill_prefix`). Rows end in (i0, i1, j0, j1) order.
     """
-    alive = np.ones(count, dtype=np.bool_)
+    kept = count
     changed = True
     while changed:
         changed = False
-        for a in range(count):
-            if not alive[a]:
-                continue
-            for b in range(a + 1, count):
-                if alive[b] and not (subs[b, 1] < subs[a, 0] or subs[b, 0] > subs[a, 1]
-                                     or subs[b, 3] < subs[a, 2] or subs[b, 2] > subs[a, 3]):
+        a = 0
+        while a < kept:
+            b = a + 1
+            while b < kept:
+                if not (subs[b, 1] < subs[a, 0] or subs[b, 0] > subs[a, 1]
+                        or subs[b, 3] < subs[a, 2] or subs[b, 2] > subs[a, 3]):
                     subs[a, 0] = min(subs[a, 0], subs[b, 0]); subs[a, 1] = max(subs[a, 1], subs[b, 1])
                     subs[a, 2] = min(subs[a, 2], subs[b, 2]); subs[a, 3] = max(subs[a, 3], subs[b, 3])
-                    alive[b] = False
+                    kept -= 1
+                    for c in range(5):        # the last box takes b's place
+                        subs[b, c] = subs[kept, c]
                     changed = True
-    kept = 0
-    for a in range(count):
-        if not alive[a]:
-            continue
-        total = 0.0
-        for i in range(int(subs[a, 0]), int(subs[a, 1]) + 1):
-            for j in range(int(subs[a, 2]), int(subs[a, 3]) + 1):
-                total += matrix[i, j]
-        for c in range(4):
-            subs[kept, c] = subs[a, c]
-        subs[kept, 4] = total
-        kept += 1
-    sort_blocks(subs, kept)   # merged boxes can leave the scan order
+                else:
+                    b += 1
+            a += 1
+    if kept < count:
+        for a in range(kept):
+            subs[a, 4] = _window_sum(prefix, int(subs[a, 0]), int(subs[a, 1]), int(subs[a, 2]), int(subs[a, 3]))
+        sort_blocks(subs, kept)   # merged boxes can leave the scan order
     return kept
 
 
@@ -198,6 +206,12 @@ def _window_sum(prefix, r0, r1, c0, c1):
     if r0 > r1 or c0 > c1:
         return 0.0
     return prefix[r1 + 1, c1 + 1] - prefix[r0, c1 + 1] - prefix[r1 + 1, c0] + prefix[r0, c0]
+
+
+@njit(cache=True, nogil=True)
+def new_untangle_workspace(max_regions, size):
+    """Scratch for :func:`untangle_into`: (extents, alive, row mass, column mass)."""
+    return (np.zeros((max_regions, 4)), np.zeros(max_regions, dtype=np.bool_), np.zeros(size), np.zeros(size))
 
 
 @njit(cache=True, nogil=True)
@@ -211,11 +225,29 @@ def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b,
     how many (-1 if they do not fit).
     """
     prefix = np.zeros((m + 1, n + 1))
-    for i in range(m):
-        for j in range(n):
-            prefix[i + 1, j + 1] = matrix[i, j] + prefix[i, j + 1] + prefix[i + 1, j] - prefix[i, j]
-    extents = region_extents(subs, count, matrix, cum_a, cum_b)
-    alive = np.ones(count, dtype=np.bool_)
+    fill_prefix(matrix, m, n, prefix, np.zeros(m + 1), np.zeros(m + 1))
+    strands = (cum_a.reshape(1, m + 1), 0, m, cum_b.reshape(1, n + 1), 0, n,
+               joints_a.reshape(1, m + 1, 3), joints_b.reshape(1, n + 1, 3), 0,
+               np.arange(m + 1).reshape(1, m + 1), np.arange(n + 1).reshape(1, n + 1))
+    return untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, 0,
+                         new_untangle_workspace(max(count, 1), max(m, n)))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, offset, workspace):
+    """:func:`untangle_kernel` without allocation or slicing.
+
+    ``prefix`` holds the matrix's 2-D prefix sums. ``strands`` = (cum_a, pa, m, cum_b, pb, n,
+    pos_a, pos_b, f, joint_a, joint_b): strand a is path pa of m segments, its cumulative
+    lengths ``cum_a[pa, :m + 1]``, its joint v at ``pos_a[f, joint_a[pa, v]]``; likewise b.
+    Elements go to kinds/twists/glis from ``offset``; returns how many (-1 if they do not
+    fit). ``workspace`` comes from :func:`new_untangle_workspace`.
+    """
+    m, n = strands[2], strands[5]
+    extents, alive, rows, cols = workspace
+    region_extents(subs, count, matrix, strands[0], strands[1], strands[3], strands[4], extents, rows, cols)
+    for s in range(count):
+        alive[s] = True
     n_alive = count
     r0, r1, c0, c1 = 0, m - 1, 0, n - 1
     n_out = 0
@@ -243,10 +275,10 @@ def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b,
                 else: ok = at_bs and at_be
                 if not ok:
                     continue
-                key = _pair_key(pair, extents[s], subs[s, 4], r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
+                key = _pair_key(pair, extents, s, subs[s, 4], r0, r1, c0, c1, strands)
                 if _less(key, best):
                     best_s, best_pair, best = s, pair, key
-        if n_out >= kinds.shape[0]:
+        if offset + n_out >= kinds.shape[0]:
             return -1
         if best_s >= 0:
             s = best_s
@@ -263,9 +295,9 @@ def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b,
                 c0 = j1 + 1
             if best_pair == 1 or best_pair == 2 or best_pair == 5:
                 c1 = j0 - 1
-            kinds[n_out] = PAIR_KIND[best_pair]
-            twists[n_out] = letter
-            glis[n_out] = before - _window_sum(prefix, r0, r1, c0, c1)   # the GLI the twist releases
+            kinds[offset + n_out] = PAIR_KIND[best_pair]
+            twists[offset + n_out] = letter
+            glis[offset + n_out] = before - _window_sum(prefix, r0, r1, c0, c1)   # the GLI the twist releases
             n_out += 1
             for t in range(count):
                 if alive[t] and (t == s or subs[t, 0] < r0 or subs[t, 1] > r1 or subs[t, 2] < c0 or subs[t, 3] > c1):
@@ -279,12 +311,12 @@ def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b,
                     s = t
             best_pair, best = 0, (np.inf, np.inf, np.inf)
             for pair in range(6):
-                key = _pair_key(pair, extents[s], subs[s, 4], r0, r1, c0, c1, cum_a, cum_b, joints_a, joints_b)
+                key = _pair_key(pair, extents, s, subs[s, 4], r0, r1, c0, c1, strands)
                 if _less(key, best):
                     best_pair, best = pair, key
-            kinds[n_out] = PAIR_KIND[best_pair]
-            twists[n_out] = N
-            glis[n_out] = subs[s, 4]
+            kinds[offset + n_out] = PAIR_KIND[best_pair]
+            twists[offset + n_out] = N
+            glis[offset + n_out] = subs[s, 4]
             n_out += 1
             alive[s] = False
             n_alive -= 1
@@ -307,7 +339,9 @@ def untangle(matrix: np.ndarray, threshold: float = 0.5, lengths_a=None, lengths
     ja = np.c_[np.arange(m + 1.0), np.zeros((m + 1, 2))] if joints_a is None else np.asarray(joints_a, float)
     jb = np.c_[np.arange(n + 1.0), np.ones((n + 1, 1)), np.zeros((n + 1, 1))] if joints_b is None else np.asarray(joints_b, float)
     subs = np.zeros((MAX_SUBTANGLES, 5))
-    count = merge_into_regions(subs, minimal_subtangles_kernel(matrix, m, n, threshold, subs), matrix, threshold)
+    workspace = new_workspace(m, n)
+    found = minimal_subtangles_into(matrix, m, n, threshold, subs, workspace)
+    count = merge_into_regions(subs, found, workspace[0])
     kinds = np.zeros(MAX_ELEMENTS, np.uint8); twists = np.zeros(MAX_ELEMENTS, np.uint8); glis = np.zeros(MAX_ELEMENTS)
     k = untangle_kernel(subs, count, matrix, m, n, np.r_[0.0, np.cumsum(la)], np.r_[0.0, np.cumsum(lb)],
                         np.ascontiguousarray(ja), np.ascontiguousarray(jb), kinds, twists, glis)

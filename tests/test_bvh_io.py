@@ -7,7 +7,9 @@ a script to regenerate it); ``test_corpus_is_current`` fails if the files drift 
 from __future__ import annotations
 
 import functools
+import io
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -16,6 +18,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+import tangleidx.bvh_io as bvh_io
 from tangleidx.bvh_io import Motion, Skeleton, format_bvh, parse_bvh, read_bvh, write_bvh
 from tangleidx.errors import BVHError, InputError, SkeletonError
 
@@ -23,6 +26,7 @@ HERE = Path(__file__).resolve().parent
 CORPUS = HERE / "data" / "bad_bvh"
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 CMU_A = SHARED / "data" / "cmu" / "18_02.bvh"
+SAMPLES = HERE.parent / "sample_bvh"
 
 # '%.6f' rounds to the nearest 1e-6: error <= 5e-7, plus a few ulps of the values (< 1e-3 here).
 WRITE_TOL = 5e-7 + 1e-12
@@ -540,6 +544,235 @@ def test_skeleton_agrees_with_the_package_accessors(mo):
         p = ref.joint_parent_index(name)
         assert (p if p < 0 else real[p]) == sk.parents[j]
         assert ref.get_joint_channels_index(name) == sk.channel_start[j]
+
+
+# ---------------------------------------------------------------------------------------
+# The compiled fast path of the frame rows against the numpy path it stands in for
+#
+# bvh_io reads the frame rows with a compiled pass (_motion_fast) and falls back to the numpy
+# passes (np.loadtxt) whenever it gives up. These tests run both on the same bytes: the spy
+# records the fast path's status, and fast=False makes it give up so the numpy path runs.
+
+_FORCED_OFF = -1
+
+
+def _read(data, fast: bool = True):
+    """(frames, or the BVHError message; the fast path's status) of ``parse_bvh(data)``."""
+    seen = []
+    real = bvh_io._motion_fast
+
+    def spy(*args):
+        status, values = real(*args) if fast else (_FORCED_OFF, None)
+        seen.append(status)
+        return status, values
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(bvh_io, "_motion_fast", spy)
+        try:
+            out = parse_bvh(data, "x.bvh").frames
+        except BVHError as exc:
+            out = str(exc)
+    return out, (seen[0] if seen else None)
+
+
+def _assert_bitwise(a, b):
+    # bit for bit: the int64 views differ for -0.0 against 0.0 and for any last-ulp difference
+    assert isinstance(a, np.ndarray) and isinstance(b, np.ndarray), (a, b)
+    assert a.dtype == b.dtype == np.float64 and a.shape == b.shape
+    assert np.array_equal(a.view(np.int64), b.view(np.int64))
+
+
+def _assert_same_outcome(data):
+    """The fast path's parse equals the numpy path's (the same frames or the same message)."""
+    fast, status = _read(data)
+    slow, _ = _read(data, fast=False)
+    if isinstance(slow, str):
+        assert fast == slow
+    else:
+        _assert_bitwise(fast, slow)
+    return fast, status
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in SAMPLES.glob("*.bvh")))
+def test_fast_path_reads_the_samples_exactly(name):
+    data = (SAMPLES / name).read_bytes()
+    frames, status = _assert_same_outcome(data)
+    assert status == bvh_io._FAST_OK          # the common case does take the fast path
+    assert isinstance(frames, np.ndarray) and frames.shape[1] in (96, 126)
+
+
+def test_fast_path_reads_the_cmu_captures_exactly():
+    files = sorted((SHARED / "data" / "cmu").glob("*.bvh"))
+    if not files:
+        pytest.skip(f"no shared CMU captures in {SHARED / 'data' / 'cmu'} (read-only, optional)")
+    for path in files:
+        frames, status = _assert_same_outcome(path.read_bytes())
+        assert status == bvh_io._FAST_OK, path
+        assert isinstance(frames, np.ndarray) and frames.size, path
+
+
+_PLAIN = re.compile(r"[+-]?(\d*)(?:\.(\d*))?(?:[eE]([+-]?\d+))?")
+
+
+def _clinger(token: str) -> bool:
+    """Whether a plain decimal token is inside Clinger's fast path (M < 2^53, |E| <= 22)."""
+    m = _PLAIN.fullmatch(token)
+    assert m and (m.group(1) or m.group(2)), token
+    frac = m.group(2) or ""
+    mant = int(m.group(1) + frac)
+    exp = int(m.group(3) or 0) - len(frac)
+    return mant < 2 ** 53 and -22 <= exp <= 22
+
+
+def _check_tokens(tokens: list[str]) -> int:
+    """Each token alone, fast path against np.loadtxt; returns how many took the fast path."""
+    block = ("\n".join(tokens) + "\n").encode()
+    ref = np.loadtxt(io.BytesIO(block), dtype=np.float64, ndmin=2, comments=None)[:, 0]
+    n_fast = 0
+    for tok, want in zip(tokens, ref):
+        status, got = bvh_io._motion_fast(tok.encode() + b"\n", 1, 1)
+        # the fast path takes a plain token exactly when its digits fit Clinger's bounds
+        assert (status == bvh_io._FAST_OK) == _clinger(tok), (tok, status)
+        if status == bvh_io._FAST_OK:
+            assert got.shape == (1, 1)
+            assert got.view(np.int64)[0, 0] == np.float64(want).view(np.int64), (tok, got, want)
+            n_fast += 1
+    return n_fast
+
+
+def _random_values(rng, n):
+    """Values over many magnitudes: uniform in +-1000, log-uniform 1e-12..1e12, small ints."""
+    scale = 10.0 ** rng.uniform(-12, 12, n)
+    return np.concatenate([rng.uniform(-1000, 1000, n), rng.choice([-1, 1], n) * scale,
+                           rng.integers(-10 ** 6, 10 ** 6, n).astype(float)])
+
+
+# (format, least share of tokens that must take the fast path, so the test does test it)
+_FORMATS = [("%.6f", 0.9), ("%.17g", 0.0), ("%g", 0.99), ("%e", 0.99), ("%d", 0.99),
+            ("%.3E", 0.99), ("%+.4f", 0.9)]
+
+
+@pytest.mark.parametrize("fmt, fast_share", _FORMATS, ids=[f for f, _ in _FORMATS])
+def test_fast_path_values_equal_loadtxt(fmt, fast_share):
+    rng = np.random.default_rng(sum(fmt.encode()))    # a fixed seed per format
+    values = _random_values(rng, 700)
+    tokens = [fmt % (int(v) if fmt == "%d" else v) for v in values]
+    n_fast = _check_tokens(tokens)
+    # '%.6f' of values above ~9e9 has 16+ digits (M >= 2^53): those go the numpy way
+    assert n_fast >= fast_share * len(tokens), (n_fast, len(tokens))
+    # the same tokens as frame rows of 7 values: the whole parse equals np.loadtxt bit for bit
+    text = SMALL_7 % (len(tokens) // 7) + "".join(
+        " ".join(tokens[i:i + 7]) + "\n" for i in range(0, len(tokens) - 6, 7))
+    frames, _ = _assert_same_outcome(text)
+    body = text[text.index("Frame Time"):].split("\n", 1)[1].encode()
+    ref = np.loadtxt(io.BytesIO(body), dtype=np.float64, ndmin=2, comments=None)
+    _assert_bitwise(frames, ref)
+
+
+SMALL_7 = """HIERARCHY
+ROOT A
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT B
+  {
+    OFFSET 0 1 0
+    CHANNELS 1 Xrotation
+  }
+}
+MOTION
+Frames: %d
+Frame Time: 0.1
+"""
+
+
+def test_fast_path_hard_roundings_equal_loadtxt():
+    """Mantissas up to 2^53 - 1 with every exponent in [-22, 22]: the one rounding is right."""
+    rng = np.random.default_rng(7)
+    mant = np.concatenate([rng.integers(1, 2 ** 53, 1500),
+                           2 ** 53 - 1 - rng.integers(0, 1000, 300),    # the widest mantissas
+                           rng.integers(1, 10 ** 6, 300)])
+    exps = rng.integers(-22, 23, mant.size)
+    tokens = [f"{m}e{e}" for m, e in zip(mant.tolist(), exps.tolist())]
+    assert _check_tokens(tokens) == len(tokens)
+
+
+@pytest.mark.parametrize("token, fast", [
+    ("-0.0", True), ("-0", True), ("+0.000000", True), ("+1.5", True), (".5", True),
+    ("5.", True), ("1e-5", True), ("1E+03", True), ("1.e2", True), ("+.5e-1", True),
+    ("-000123.4500", True), ("0e0", True), ("-0e-0", True), ("1e22", True), ("1e-22", True),
+    ("9007199254740991", True), ("-9007199254740991e-22", True),
+    ("9007199254740992", False), ("1e23", False), ("123e-24", False), ("0e999", False),
+    ("0.1000000000000000055511151231257827", False), ("1.7976931348623157e308", False),
+    ("4.9e-324", False), ("100000000000000000000000", False),
+])
+def test_fast_path_special_tokens(token, fast):
+    assert _check_tokens([token]) == int(fast)
+    if token.startswith("-0") and fast:
+        status, got = bvh_io._motion_fast(token.encode(), 1, 1)
+        assert status == bvh_io._FAST_OK and np.signbit(got[0, 0])   # -0.0 stays signed
+
+
+def _small_body(transform) -> str:
+    head, body = SMALL.split("Frame Time: 0.0083333\n")
+    return head + "Frame Time: 0.0083333\n" + transform(body)
+
+
+@pytest.mark.parametrize("transform", [
+    lambda b: b.replace("\n", "\r\n"),                                   # Windows line ends
+    lambda b: b.replace(" ", "\t"),                                      # tabs
+    lambda b: b.replace("\n", " \t \n"),                                 # trailing blanks
+    lambda b: b.rstrip("\n"),                                            # no final line end
+    lambda b: b.replace("\n", "\r\n").rstrip("\r\n"),                    # CRLF, no final one
+    lambda b: "\n \t\n" + b.replace("\n", "\n\n  \r\n", 1) + "\n\t\n",   # blank lines
+    lambda b: "  " + b.replace("\n", "\n\t ").replace(" ", "   "),       # leading, wide gaps
+], ids=["crlf", "tabs", "trailing", "no-final-newline", "crlf-no-final", "blank-lines", "gaps"])
+def test_fast_path_layouts_read_as_today(transform):
+    frames, status = _assert_same_outcome(_small_body(transform).encode())
+    assert status == bvh_io._FAST_OK
+    _assert_bitwise(frames, parse_bvh(SMALL).frames)
+
+
+@pytest.mark.parametrize("mutate", [
+    lambda s: s.replace("-90.5", "1e23"),                        # valid, 10^23 is not exact
+    lambda s: s.replace("-90.5", "-90.500000000000000000001"),   # valid, too many digits
+    lambda s: s.replace("-90.5", "0e999"),                       # valid zero, exponent too big
+    lambda s: s + "\r",                                          # a lone \r at the end is read
+    lambda s: s.replace("-90.5", "1e999"),
+    lambda s: s.replace("-90.5", "nan"),
+    lambda s: s.replace("-90.5", "-inf"),
+    lambda s: s.replace("-90.5", "Infinity"),
+    lambda s: s.replace("-90.5", "1.2.3"),
+    lambda s: s.replace("-90.5", "1e"),
+    lambda s: s.replace("-90.5", "1e+"),
+    lambda s: s.replace("-90.5", "--1"),
+    lambda s: s.replace("-90.5", "1-2"),
+    lambda s: s.replace("-90.5", "+"),
+    lambda s: s.replace("-90.5", "."),
+    lambda s: s.replace("-90.5", "e5"),
+    lambda s: s.replace("-90.5", "0x10"),
+    lambda s: s.replace("-90.5", "1_000"),
+    lambda s: s.replace("-90.5", "1,5"),
+    lambda s: s.replace("-90.5", "\u0661"),                      # a non-ASCII digit
+    lambda s: s.replace("-90.5", "-90.5\x00"),
+    lambda s: s.replace("-90.5", "-90.5\x0c"),
+    lambda s: s.replace("-80 -90.5", "-80\r-90.5"),             # a lone \r inside a row
+    lambda s: s.replace(" -90.5", ""),                           # a value too few
+    lambda s: s.replace("-90.5", "-90.5 7"),                     # a value too many
+    lambda s: s.replace("1 2 3 10", "1 2 3\n10"),                # a row split over two lines
+    lambda s: s.rstrip("\n")[:-6],                               # truncated last row
+    lambda s: s[: s.index("1 2 3")],                             # no rows
+    lambda s: s.replace("Frames: 2", "Frames: 0")[: s.index("1 2 3")],
+    lambda s: s.replace("Frames: 2", "Frames: 0"),
+    lambda s: s.replace("Frames: 2", "Frames: 1"),
+    lambda s: s.replace("Frames: 2", "Frames: 3"),
+    lambda s: s.replace("Frames: 2", "Frames: 99999999999999999999"),
+    lambda s: s + "1 2 3 10 20 30 40 50 60 70 80 90\n",          # a row more than Frames:
+])
+def test_fast_path_gives_up_and_the_numpy_path_decides(mutate):
+    """Errors and unusual numbers: the fast path gives up, the outcome is the numpy path's."""
+    _, status = _assert_same_outcome(mutate(SMALL).encode())
+    assert status not in (bvh_io._FAST_OK, None)
 
 
 # ---------------------------------------------------------------------------------------
