@@ -6,27 +6,49 @@ the query with every frame through :func:`tangleidx.distance.similarities` would
 (similarity descending, ties by row ascending), with the same similarity and distance values.
 
 How it avoids computing most edit distances (s = 1 - D / (Mq + Mc); every bound below is an
-upper bound on s, so a frame whose bound cannot beat the current k-th best is never needed):
+upper bound on s, so a frame whose bound cannot beat the current k-th best is never needed).
+With ``swap`` / ``mirror`` the query has 2 or 4 variants (:func:`tangleidx.distance.query_variants`),
+s is the best over them, and each bound is the largest over the variants:
 
-1. Mass bound, over all N frames. The edit distance of one path pair is at least the
-   difference of the two lists' masses, so ``D >= sum_pp |mq - mc|``; with
-   ``|x - y| = x + y - 2 min(x, y)`` that is ``Mq + Mc - 2 sum_pp min(mq, mc)``, and only the
-   query's non-zero path pairs enter the sum: one compiled pass reads just those columns of the
-   index's column-major float32 mass. With ``swap`` / ``mirror`` it is the largest over the
-   query's variants (:func:`tangleidx.distance.query_variants`).
-2. Class bound, on the frames the mass bound lets through. Inside a path pair, substituting an
+1. Mass bound of a frame. The edit distance of one path pair is at least the difference of
+   the two lists' masses, so ``D >= sum_pp |mq - mc|``; with ``|x - y| = x + y - 2 min(x, y)``
+   that is ``Mq + Mc - 2 I``, ``I = sum_pp min(mq, mc)``, and only the query's non-zero path
+   pairs enter the sum. It reads a copy of the index's masses made once per opened index:
+   each mass rounded up to a multiple of ``unit = 2^-shift`` (the finest power of two whose
+   multiples up to the largest mass fit uint16: 2^-13 when no mass reaches 8) and cut into
+   uint16 tiles of MASS_BLOCK rows of one path pair, stored block after block and only where
+   not all 0 (a fifth of the tiles, 40 MB at 10^6 synthetic frames), so a block's masses are
+   contiguous. Rounding up keeps ``I`` an upper bound (integer sums, exact) and loosens it by
+   less than one unit per path pair. One compiled pass reads each tile once for all variants
+   (the union of their path pairs; each variant adds its own ``min(mq, mc)``).
+2. Block bound, over all N frames, so that the mass bound is needed only in a few blocks.
+   Rows are cut into blocks of MASS_BLOCK consecutive rows (neighbouring frames of a clip
+   look alike); per block and path pair the largest rounded mass, and per block the
+   smallest and largest M, come with the copy. For every row of the block
+   ``I <= Ib = sum_pp min(mq, max_block mc)`` and ``I <= Mc`` (plus what the rounding adds,
+   see _block_bound_kernel), so ``s <= 2 min(Ib, Mc) / (Mq + Mc)`` with Mc somewhere in
+   [min M, max M]: the block bound is the largest value of that over the interval (it
+   peaks where Mc = Ib, or at min M). It is never below the mass bound of a row of the block.
+3. Class bound, on the frames the mass bound lets through. Inside a path pair, substituting an
    element costs ``||g1| - |g2||`` or more when both have the same (kind, twist, sign of GLI) and
    ``|g1| + |g2|`` otherwise, like a deletion plus an insertion; so splitting the mass by those
    24 classes gives the tighter ``D >= Mq + Mc - 2 sum_class min(Q, C)``. It reads the frame's
-   elements, a fraction of the cost of an edit distance.
-3. Exact similarities, in blocks, best class bound first.
+   elements, a fraction of the cost of an edit distance. It is kept per variant.
+4. Exact similarities, in batches, best class bound first, and per variant only for the rows
+   whose class bound for that variant can still beat the k-th best (a variant whose bound
+   cannot beat it cannot give the row its similarity either, so the row's best over the
+   variants evaluated is its exact s, or the row does not enter the top k).
 
-The three run as a best-first search by levels: take the next ~m frames of highest mass bound,
-class-bound them into a pool, evaluate the pool's best while its bound reaches the mass bound
-of the frames not yet taken, double m, repeat until no frame is left that could beat the k-th
-best (s_k, row r_k): that needs a bound > s_k, or == s_k and a row < r_k. Frames with
-M = 0 against an untangled query have s = 1 exactly and bound 1, so ties go by row. A slack of
-1e-6 + 3e-5 (Mq + Mc) on every bound covers the float32 rounding of stored masses and sums.
+The four run as a best-first search by levels: take the ~m rows' worth of blocks of highest
+block bound, mass-bound their rows into a pool, class-bound that pool's best while its bound
+reaches the block bound of the blocks not yet taken, evaluate the class-bounded pool's best
+while its bound reaches everything not class-bounded, double m, repeat until no frame is left
+that could beat the k-th best (s_k, row r_k): that needs a bound > s_k, or == s_k and a row
+< r_k (for a block: its first row < r_k). Frames with M = 0 against an untangled query have
+s = 1 exactly and bound 1, so ties go by row. A slack of 1e-6 + 3e-5 (Mq + Mc) on every bound
+covers the float32 rounding of the masses (and the block bound lets ``I`` exceed Mc by a
+relative 1e-5 for the same reason). The pools are kept sorted by bound, so what can no longer
+beat the k-th best is cut off as a tail.
 
 ``min_similarity`` keeps hits with s >= min_similarity (and prunes frames whose bound is
 below it); ``exclude_clip`` drops every frame of one clip (e.g. the query's own).
@@ -47,12 +69,17 @@ from .tanglelist import TangleTable
 
 SLACK_ABS = 1e-6
 SLACK_REL = 3e-5
-GONE = -2.0          # mass bound of a row out of the race (excluded, or already class-bounded)
-FIRST_LEVEL = 2048   # frames class-bounded in the first level (doubles per level)
-BLOCK = 256          # frames per exact evaluation
-SAMPLE_STRIDE = 64   # every SAMPLE_STRIDE-th bound sets the cut of the next level
+OVER_MC = 1e-5       # relative excess of a float32 sum of column masses over the float64 M allowed for
+MASS_BLOCK = 32      # rows per block of the block bound (and per tile of the quantised masses)
+MASS_LEVELS = 65535  # quantised column masses are uint16 multiples of 2^-shift
+FIRST_LEVEL = 2048   # rows (in blocks) mass-bounded in the first level (doubles per level)
+CLASS_BATCH = 1024   # rows class-bounded at a time, best mass bound first
+BLOCK = 256          # rows per exact evaluation
+FIRST_BLOCK = 64     # rows of the first exact evaluation (at least 2k), before s_k is known
 N_CLASSES = 24       # element classes of the class bound: kind (4) x twist (3) x sign (2)
 KEY_SPACE = body.N_PATH_PAIRS * N_CLASSES
+_CHUNK = 1024        # blocks per accumulation chunk of the block bound
+_LEVELS_F = float(MASS_LEVELS)
 
 
 @dataclass(frozen=True)
@@ -72,49 +99,183 @@ class Hit:
 # Compiled kernels
 # ---------------------------------------------------------------------------------------
 
-@njit(cache=True, nogil=True, fastmath=True)
-def _mass_bound_kernel(mass_cols, total, cols, qvals, starts, qtotal, slack_abs, slack_rel, out):
-    """out[i] = max over variants v of the mass bound of row i.
+@njit(cache=True, nogil=True)
+def _block_top_kernel(mass_bits, total, block, block_top, mass_lo, mass_hi):
+    """block_top[p, b] = the bits of the largest mass of path pair p over the rows of block
+    b; mass_lo / mass_hi[b] the smallest and largest M of the block.
 
-    mass_cols (100, N) float32; total (N,) float64 = each row's M; variant v's non-zero path
-    pairs are cols[starts[v]:starts[v+1]] with masses qvals[...] and total qtotal[v]. With
-    I = sum_p min(mq_p, mc_p), 1 - (Mq + Mc - 2 I - slack) / (Mq + Mc) is
-    (2 I + slack_abs) / (Mq + Mc) + slack_rel, capped at 1, and 1 when Mq + Mc = 0. I is
-    summed in float32 (<= 100 terms: relative error < 1e-5, inside the slack).
-    """
-    n = mass_cols.shape[1]
-    block = 2048
-    inter = np.empty(block, dtype=np.float32)
-    best = np.empty(block, dtype=np.float64)
-    for r0 in range(0, n, block):
+    mass_bits is the float32 (100, N) mass viewed as uint32: for masses >= 0 the bit
+    patterns order as the values do, and every infinity or NaN (either sign) is above the
+    largest finite one, so an integer max finds the largest mass, or a value that is not
+    finite."""
+    n_pp, n = mass_bits.shape
+    nb = block_top.shape[1]
+    for p in range(n_pp):              # column by column: each read once, in order
+        for b in range(nb):
+            top = np.uint32(0)
+            for r in range(b * block, min(n, b * block + block)):
+                top = max(top, mass_bits[p, r])
+            block_top[p, b] = top
+    for b in range(nb):
+        r0 = b * block
         r1 = min(n, r0 + block)
-        w = r1 - r0
-        best[:] = 0.0
-        for v in range(len(qtotal)):
-            inter[:] = 0.0
-            for c in range(starts[v], starts[v + 1]):
-                col = mass_cols[cols[c], r0:r1]
-                q = np.float32(qvals[c])
-                for i in range(w):
-                    inter[i] += min(col[i], q)
-            mq = qtotal[v]
+        lo = total[r0]
+        hi = total[r0]
+        for r in range(r0 + 1, r1):
+            lo = min(lo, total[r])
+            hi = max(hi, total[r])
+        mass_lo[b] = lo
+        mass_hi[b] = hi
+
+
+@njit(cache=True, nogil=True)
+def _quantise_kernel(top_bits, scale, block_max):
+    """block_max = min(MASS_LEVELS, ceil(scale * top)) of the block maxima (bit patterns, as
+    _block_top_kernel gives them); MASS_LEVELS where the maximum is not finite. ceil is
+    monotone: this is the largest of the block's rounded masses."""
+    inf_bits = np.uint32(0x7F800000)
+    top = top_bits.view(np.float32)
+    for p in range(top_bits.shape[0]):
+        for b in range(top_bits.shape[1]):
+            level = _LEVELS_F
+            if top_bits[p, b] < inf_bits:
+                level = min(_LEVELS_F, np.ceil(np.float64(top[p, b]) * scale))
+            block_max[p, b] = np.int32(level)
+
+
+@njit(cache=True, nogil=True)
+def _tiles_kernel(mass_cols, scale, block_max, tile_start, tiles, tile_pp):
+    """The quantised masses of every (block, path pair) whose block maximum is not 0, block
+    by block and by path pair within a block: tiles[k, i] = ceil(scale * m) of row i of the
+    block (0 past the last row; MASS_LEVELS at most, also when not finite), tile_pp[k] the
+    path pair. A path pair left out of a block has mass 0 on all its rows."""
+    n_pp, n = mass_cols.shape
+    nb = block_max.shape[1]
+    block = tiles.shape[1]
+    filled = np.zeros(nb, dtype=np.int64)
+    for p in range(n_pp):              # column by column, each read once in order; path pairs
+        for b in range(nb):            # ascending, so each block's tiles come in path-pair order
+            if block_max[p, b] == 0:
+                continue
+            k = tile_start[b] + filled[b]
+            filled[b] += 1
+            tile_pp[k] = p
+            r0 = b * block
+            w = min(n, r0 + block) - r0
             for i in range(w):
-                denom = mq + total[r0 + i]
-                safe = denom if denom > 0.0 else 1.0
-                x = (2.0 * inter[i] + slack_abs) / safe + slack_rel
-                x = x if denom > 0.0 else 1.0
-                best[i] = max(best[i], min(x, 1.0))
-        out[r0:r1] = best[:w]
+                # min(L, NaN) is L: a mass that is not finite gets the largest level too.
+                tiles[k, i] = np.int32(min(_LEVELS_F, np.ceil(np.float64(mass_cols[p, r0 + i]) * scale)))
+            for i in range(w, block):
+                tiles[k, i] = 0
+
+
+@njit(cache=True, nogil=True)
+def _mass_bound_rows(tiles, tile_pp, tile_start, total, n, blocks, upos, ustart, uvar, uval, qtotal, unit,
+                     slack_abs, slack_rel, floor, full, s_k, r_k, ex0, ex1):
+    """(rows, bounds): the mass bound, max over the variants, of the rows of ``blocks`` that
+    are outside [ex0, ex1), have a bound >= floor and, when ``full``, can beat (s_k, r_k).
+
+    upos[p] is path pair p's place u in the union of the variants' path pairs (-1 if none
+    has it); the variants using it, with their quantised masses, are
+    uvar / uval[ustart[u]:ustart[u + 1]]. Each stored tile of a block (its path pairs that
+    are not all 0) is read once for all the variants that use it; each variant's
+    I = unit * sum min(q, tile) is exact integer arithmetic."""
+    n_var = qtotal.shape[0]
+    block = tiles.shape[1]
+    rows = np.empty(blocks.shape[0] * block, dtype=np.int64)
+    bounds = np.empty(blocks.shape[0] * block)
+    inter = np.zeros((n_var, block), dtype=np.int32)
+    k = 0
+    for j in range(blocks.shape[0]):
+        b = blocks[j]
+        r0 = b * block
+        w = min(n, r0 + block) - r0
+        inter[:] = 0
+        for t in range(tile_start[b], tile_start[b + 1]):
+            u = upos[tile_pp[t]]
+            if u < 0:
+                continue
+            tile = tiles[t]
+            for e in range(ustart[u], ustart[u + 1]):
+                acc = inter[uvar[e]]
+                q = uval[e]
+                for i in range(block):
+                    c = np.int32(tile[i])
+                    acc[i] += c if c < q else q
+        for i in range(w):
+            r = r0 + i
+            if ex0 <= r < ex1:
+                continue
+            mc = total[r]
+            best = 0.0
+            for v in range(n_var):
+                denom = qtotal[v] + mc
+                x = 1.0
+                if denom > 0.0:
+                    x = min(1.0, (2.0 * unit * inter[v, i] + slack_abs) / denom + slack_rel)
+                best = max(best, x)
+            if best < floor or (full and not (best > s_k or (best == s_k and r < r_k))):
+                continue
+            rows[k] = r
+            bounds[k] = best
+            k += 1
+    return rows[:k].copy(), bounds[:k].copy()
+
+
+@njit(cache=True, nogil=True)
+def _block_bound_kernel(block_max, mass_lo, mass_hi, ucols, ustart, uvar, uval, qtotal, ncols, unit, slack_abs,
+                        slack_rel, over, out):
+    """out[b] = max over variants of the block bound of block b (see the module docstring).
+
+    With Ib = unit * (the variant's sum of min(q, block_max)) and, for every row of the
+    block, I <= min(Ib, Mc (1 + over) + ncols unit) (each of the variant's ncols quantised
+    masses exceeds the float32 one by less than unit), the bound of a row of mass c is
+    g(c) = min(1, (2 min(Ib, c (1 + over) + ncols unit) + slack_abs) / (Mq + c) + slack_rel)
+    (1 where Mq + c = 0); over c in [mass_lo[b], mass_hi[b]], g is monotone on each side of
+    the kink where both terms of the min agree, so its largest value is at mass_lo or at the
+    kink clamped to the interval."""
+    nb = block_max.shape[1]
+    n_var = qtotal.shape[0]
+    inter = np.zeros((n_var, _CHUNK), dtype=np.int32)
+    for b0 in range(0, nb, _CHUNK):
+        w = min(nb, b0 + _CHUNK) - b0
+        inter[:] = 0
+        for u in range(ucols.shape[0]):
+            col = block_max[ucols[u], b0:b0 + w]
+            for e in range(ustart[u], ustart[u + 1]):
+                acc = inter[uvar[e]]
+                q = uval[e]
+                for i in range(w):
+                    t = np.int32(col[i])
+                    acc[i] += t if t < q else q
+        for i in range(w):
+            lo = mass_lo[b0 + i]
+            hi = mass_hi[b0 + i]
+            best = 0.0
+            for v in range(n_var):
+                ib = unit * inter[v, i]
+                extra = ncols[v] * unit
+                mq = qtotal[v]
+                kink = (ib - extra) / (1.0 + over)
+                kink = lo if kink < lo else (hi if kink > hi else kink)
+                for c in (lo, kink):
+                    denom = mq + c
+                    x = 1.0
+                    if denom > 0.0:
+                        x = min(1.0, (2.0 * min(ib, c * (1.0 + over) + extra) + slack_abs) / denom + slack_rel)
+                    best = max(best, x)
+            out[b0 + i] = best
 
 
 @njit(cache=True, nogil=True)
 def _class_bound_kernel(rows, offsets, element_class, gli, total, lut, qmass, qtotal,
                         slack_abs, slack_rel, out):
-    """out[j] = max over variants of the class bound of row rows[j].
+    """out[j, v] = the class bound of row rows[j] for variant v.
 
-    element_class (E,) is ``24 * path_pair + 6 * kind + 2 * twist + (gli < 0)``; lut (V, 2400)
-    maps it to the variant's slot (-1 when the query has no mass in that class); qmass (V, S)
-    holds the variant's class masses, qtotal (V,) its M.
+    element_class (E,) is ``24 * path_pair + 6 * kind + 2 * twist + (gli < 0)``; lut (V, 2401)
+    maps it to the variant's slot, or to the spare last slot S - 1 when the query has no mass
+    in that class; qmass (V, S) holds the variant's class masses (0 in the spare slot, so
+    that min(C, 0) adds nothing there: no branch per element), qtotal (V,) its M.
     """
     n_var = qtotal.shape[0]
     width = qmass.shape[1]
@@ -124,79 +285,123 @@ def _class_bound_kernel(rows, offsets, element_class, gli, total, lut, qmass, qt
         e0 = offsets[r]
         e1 = offsets[r + 1]
         mc = total[r]
-        best = 0.0
         for v in range(n_var):
-            for t in range(width):
-                acc[t] = 0.0
             for e in range(e0, e1):
-                slot = lut[v, element_class[e]]
-                if slot >= 0:
-                    acc[slot] += abs(gli[e])
+                acc[lut[v, element_class[e]]] += abs(gli[e])
             inter = 0.0
             for t in range(width):
                 a = acc[t]
                 b = qmass[v, t]
                 inter += a if a < b else b
+                acc[t] = 0.0
             denom = qtotal[v] + mc
             x = 1.0
             if denom > 0.0:
                 x = (2.0 * inter + slack_abs) / denom + slack_rel
                 if x > 1.0:
                     x = 1.0
-            if x > best:
-                best = x
-        out[j] = best
-
-
-@njit(cache=True, nogil=True)
-def _take_level(ub, floor, full, s_k, r_k, cut, tie_limit):
-    """Rows (ascending) still in the race (not GONE, bound >= floor and, when ``full``, able to
-    beat (s_k, r_k)) whose bound is > cut, plus those == cut in row order up to tie_limit."""
-    n = ub.shape[0]
-    out = np.empty(n, dtype=np.int64)
-    k = 0
-    ties = 0
-    for i in range(n):
-        u = ub[i]
-        if u == GONE or u < floor:
-            continue
-        if full and not (u > s_k or (u == s_k and i < r_k)):
-            continue
-        if u > cut:
-            out[k] = i
-            k += 1
-        elif u == cut and ties < tie_limit:
-            out[k] = i
-            k += 1
-            ties += 1
-    return out[:k].copy()
+            out[j, v] = x
 
 
 # ---------------------------------------------------------------------------------------
 # Bounds
 # ---------------------------------------------------------------------------------------
 
-def _variant_masses(variants: list[TangleTable]):
-    cols, vals, starts, totals = [], [], [0], []
-    for v in variants:
-        e = int(v.offsets[1])
-        pp = v.path_pair[:e].astype(np.int64)
-        m = np.bincount(pp, weights=np.abs(v.gli[:e]), minlength=body.N_PATH_PAIRS)
-        nz = np.flatnonzero(m > 0)
-        cols.append(nz)
-        vals.append(m[nz])
-        starts.append(starts[-1] + len(nz))
-        totals.append(float(np.abs(v.gli[:e]).sum()))
-    return (np.concatenate(cols).astype(np.int64), np.concatenate(vals).astype(np.float64),
-            np.array(starts, dtype=np.int64), np.array(totals, dtype=np.float64))
+class _MassSummary:
+    """What the mass and block bounds read, computed once per opened index and block size B.
+
+    The column masses rounded up to multiples of ``unit = 2^-shift`` (the finest power of two
+    whose multiples up to the largest mass fit MASS_LEVELS), as uint16 tiles of B rows:
+    ``tiles`` (K, B) holds only the (block, path pair) tiles that are not all 0, block after
+    block (``tile_start`` (nb + 1,)) and by path pair (``tile_pp`` (K,)) within a block, so a
+    block's masses are contiguous and the ~80 % of tiles that are 0 take no memory (about
+    40 MB at 10^6 synthetic frames). ``block_max`` uint16 (100, nb) is the largest rounded
+    mass of each block and path pair, ``mass_lo`` / ``mass_hi`` float64 (nb,) the smallest
+    and largest M of each block."""
+
+    def __init__(self, index: Index, block: int):
+        cols, total = index.mass_columns, index.total_mass
+        n = index.n_frames
+        nb = -(-n // block)
+        top_bits = np.empty((cols.shape[0], nb), dtype=np.uint32)
+        self.mass_lo, self.mass_hi = np.empty(nb), np.empty(nb)
+        _block_top_kernel(cols.view(np.uint32), total, block, top_bits, self.mass_lo, self.mass_hi)
+        top = top_bits.view(np.float32)
+        largest = float(top.max(initial=0.0))
+        if not np.isfinite(largest):     # a damaged file (verify reports it): scale by the finite masses
+            largest = float(top[np.isfinite(top)].max(initial=0.0))
+        shift = 0 if largest <= 0 else int(np.floor(np.log2(MASS_LEVELS / largest)))
+        while largest * 2.0 ** shift > MASS_LEVELS:      # guard the rounding of log2
+            shift -= 1
+        self.block, self.n, self.shift, self.unit = block, n, shift, 2.0 ** -shift
+        self.block_max = np.empty((cols.shape[0], nb), dtype=np.uint16)
+        _quantise_kernel(top_bits, 2.0 ** shift, self.block_max)
+        del top, top_bits
+        self.tile_start = np.zeros(nb + 1, dtype=np.int64)
+        np.cumsum(np.count_nonzero(self.block_max, axis=0), out=self.tile_start[1:])
+        self.tiles = np.empty((int(self.tile_start[-1]), block), dtype=np.uint16)
+        self.tile_pp = np.empty(int(self.tile_start[-1]), dtype=np.uint8)
+        _tiles_kernel(cols, 2.0 ** shift, self.block_max, self.tile_start, self.tiles, self.tile_pp)
+        self.total = total
 
 
-def _mass_bounds(index: Index, variants: list[TangleTable]) -> np.ndarray:
-    cols, vals, starts, totals = _variant_masses(variants)
-    out = np.empty(index.n_frames, dtype=np.float64)
-    _mass_bound_kernel(index.mass_columns, index.total_mass, cols, vals, starts, totals,
-                       SLACK_ABS, SLACK_REL, out)
+def _mass_summary(index: Index, block: int) -> _MassSummary:
+    cached = getattr(index, "_search_mass_summary", None)
+    if cached is None or cached.block != block:
+        cached = _MassSummary(index, block)
+        index._search_mass_summary = cached
+    return cached
+
+
+class _MassQuery:
+    """The query variants' path-pair masses as the mass kernels take them: the union of the
+    variants' non-zero path pairs, and per path pair the variants with their mass rounded up
+    to the summary's unit (capped at MASS_LEVELS, beyond every stored mass)."""
+
+    def __init__(self, variants: list[TangleTable], summary: _MassSummary):
+        cols, var, vals, totals = [], [], [], []
+        for i, v in enumerate(variants):
+            e = int(v.offsets[1])
+            pp = v.path_pair[:e].astype(np.int64)
+            m = np.bincount(pp, weights=np.abs(v.gli[:e]), minlength=body.N_PATH_PAIRS)
+            nz = np.flatnonzero(m > 0)
+            cols.append(nz)
+            var.append(np.full(len(nz), i, dtype=np.int64))
+            vals.append(m[nz])
+            totals.append(float(np.abs(v.gli[:e]).sum()))
+        cols, var, vals = np.concatenate(cols), np.concatenate(var), np.concatenate(vals)
+        order = np.lexsort((var, cols))                 # by path pair, then variant
+        cols, var, vals = cols[order], var[order], vals[order]
+        ucols, first = np.unique(cols, return_index=True)
+        self.ucols = ucols.astype(np.int64)
+        self.upos = np.full(body.N_PATH_PAIRS, -1, dtype=np.int64)
+        self.upos[self.ucols] = np.arange(len(self.ucols))
+        self.ustart = np.append(first, len(cols)).astype(np.int64)
+        self.uvar = var.astype(np.int64)
+        self.uval = np.minimum(np.ceil(vals * 2.0 ** summary.shift), MASS_LEVELS).astype(np.int32)
+        self.qtotal = np.array(totals, dtype=np.float64)
+        self.ncols = np.bincount(var, minlength=len(variants)).astype(np.float64)
+        self.summary = summary
+
+    def args(self):
+        return self.ucols, self.ustart, self.uvar, self.uval, self.qtotal
+
+
+def _block_bounds(mq: _MassQuery) -> np.ndarray:
+    sm = mq.summary
+    out = np.empty(len(sm.mass_lo))
+    _block_bound_kernel(sm.block_max, sm.mass_lo, sm.mass_hi, *mq.args(), mq.ncols, sm.unit, SLACK_ABS, SLACK_REL,
+                        OVER_MC, out)
     return out
+
+
+def _mass_bounds(mq: _MassQuery, blocks: np.ndarray, floor=-np.inf, state=(False, 0.0, 0),
+                 excluded: slice | None = None):
+    sm = mq.summary
+    ex0, ex1 = (0, 0) if excluded is None else (excluded.start, excluded.stop)
+    return _mass_bound_rows(sm.tiles, sm.tile_pp, sm.tile_start, sm.total, sm.n,
+                            np.ascontiguousarray(blocks, dtype=np.int64), mq.upos, mq.ustart, mq.uvar, mq.uval,
+                            mq.qtotal, sm.unit, SLACK_ABS, SLACK_REL, floor, *state, ex0, ex1)
 
 
 def _element_classes(index: Index) -> np.ndarray:
@@ -208,14 +413,15 @@ def _element_classes(index: Index) -> np.ndarray:
         key = (t.path_pair.astype(np.int32) * N_CLASSES + t.kind.astype(np.int32) * 6
                + t.twist.astype(np.int32) * 2 + (t.gli < 0))
         # A damaged element (verify reports it) must match no query class for the bound to
-        # stay valid: it gets the key KEY_SPACE, whose LUT entry is always -1.
+        # stay valid: it gets the key KEY_SPACE, whose LUT entry is always the spare slot.
         cached = np.where(ok, key, KEY_SPACE).astype(np.uint16)
         index._search_element_class = cached
     return cached
 
 
 def _class_tables(variants: list[TangleTable]):
-    """(lut int32 (V, 2401), qmass float64 (V, S), qtotal (V,)) of the query variants."""
+    """(lut int32 (V, 2401), qmass float64 (V, S), qtotal (V,)) of the query variants; slot
+    S - 1 is the spare one (mass 0) that every class without query mass maps to."""
     per = []
     for v in variants:
         e = int(v.offsets[1])
@@ -224,8 +430,8 @@ def _class_tables(variants: list[TangleTable]):
                + v.twist[:e].astype(np.int64) * 2 + (g < 0))
         uniq, inv = np.unique(key, return_inverse=True)
         per.append((uniq, np.bincount(inv, weights=np.abs(g), minlength=len(uniq)), float(np.abs(g).sum())))
-    width = max([1] + [len(u) for u, _, _ in per])
-    lut = np.full((len(variants), KEY_SPACE + 1), -1, dtype=np.int32)
+    width = max([0] + [len(u) for u, _, _ in per]) + 1
+    lut = np.full((len(variants), KEY_SPACE + 1), width - 1, dtype=np.int32)
     qmass = np.zeros((len(variants), width))
     qtotal = np.zeros(len(variants))
     for i, (uniq, mass, tot) in enumerate(per):
@@ -236,8 +442,9 @@ def _class_tables(variants: list[TangleTable]):
 
 
 def _class_bounds(index: Index, tables, rows: np.ndarray) -> np.ndarray:
+    """(len(rows), V) class bounds, one column per query variant."""
     lut, qmass, qtotal = tables
-    out = np.empty(len(rows))
+    out = np.empty((len(rows), len(qtotal)))
     t = index.table
     _class_bound_kernel(np.ascontiguousarray(rows, dtype=np.int64), t.offsets, _element_classes(index),
                         t.gli, index.total_mass, lut, qmass, qtotal, SLACK_ABS, SLACK_REL, out)
@@ -248,18 +455,24 @@ def similarity_bounds(index: Index, query: TangleTable, swap: bool = False, mirr
                       rows=None, kind: str = "mass") -> np.ndarray:
     """Upper bounds on the similarity of frames ``rows`` (default all) to ``query``, float64.
 
-    ``kind="mass"``: the path-pair mass bound; ``kind="class"``: the tighter per-class bound.
-    Neither is ever below the exact similarity.
+    ``kind="block"``: the bound of each row's block (MASS_BLOCK rows); ``kind="mass"``: the
+    path-pair mass bound (of the masses rounded up, as the search computes it);
+    ``kind="class"``: the tighter per-class bound. None is ever below the exact similarity,
+    and each is at least the next (but for float64 rounding of the formulas, ~1e-16).
     """
     _check_query(query, 1)
     variants = query_variants(query, swap, mirror)
-    if kind == "mass":
-        out = _mass_bounds(index, variants)
+    if kind in ("mass", "block"):
+        mq = _MassQuery(variants, _mass_summary(index, int(MASS_BLOCK)))
+        if kind == "mass":
+            _, out = _mass_bounds(mq, np.arange(len(mq.summary.mass_lo)))
+        else:
+            out = np.repeat(_block_bounds(mq), mq.summary.block)[: index.n_frames]
         return out if rows is None else out[np.asarray(rows, dtype=np.int64)]
     if kind == "class":
         rows = np.arange(index.n_frames) if rows is None else np.asarray(rows, dtype=np.int64)
-        return _class_bounds(index, _class_tables(variants), rows)
-    raise InputError(f"unknown bound kind {kind!r} (mass or class)")
+        return _class_bounds(index, _class_tables(variants), rows).max(axis=1, initial=0.0)
+    raise InputError(f"unknown bound kind {kind!r} (block, mass or class)")
 
 
 # ---------------------------------------------------------------------------------------
@@ -308,7 +521,7 @@ class _TopK:
         return len(self.s) == self.k
 
     def could_beat(self, bounds: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """Which (bound, row) could still enter the top k."""
+        """Which (bound, row) could still enter the top k (for a block: its first row)."""
         ok = bounds >= self.floor
         if self.full:
             s_k, r_k = self.s[-1], self.r[-1]
@@ -319,16 +532,101 @@ class _TopK:
         return (True, float(self.s[-1]), int(self.r[-1])) if self.full else (False, 0.0, 0)
 
 
-def _level_cut(ub: np.ndarray, top: _TopK, m: int) -> tuple[float, int]:
-    """(cut, tie_limit) so that _take_level takes about the m best rows still in the race;
-    cut = -inf takes them all. A sample of every SAMPLE_STRIDE-th row sets the cut."""
-    sample = ub[::SAMPLE_STRIDE]
-    rows = np.arange(0, len(ub), SAMPLE_STRIDE)
-    sample = sample[(sample != GONE) & top.could_beat(sample, rows)]
-    want = max(1, m // SAMPLE_STRIDE)
-    if len(sample) <= want:
-        return -np.inf, 0
-    return float(np.partition(sample, len(sample) - want)[len(sample) - want]), m
+class _Pool:
+    """Rows waiting for the next stage with their bound (and per-row extra columns).
+
+    The rows are kept in descending bound order, so that the best are at the front and what
+    can no longer beat the k-th best is a tail (bounds below s_k, and those equal to it from
+    row r_k on); rows added go to a pending list first, merged in when rows are taken or
+    pruned (adds are many, takes few)."""
+
+    def __init__(self, width: int = 0):
+        self.rows = np.zeros(0, dtype=np.int64)
+        self.bounds = np.zeros(0)
+        self.extra = np.zeros((0, width))
+        self._pending: list = []
+        self._pending_rows = 0
+        self._pending_best = -np.inf
+
+    def __len__(self) -> int:
+        return len(self.rows) + self._pending_rows
+
+    def best(self) -> float:
+        return max(float(self.bounds[0]) if len(self.rows) else -np.inf, self._pending_best)
+
+    def add(self, rows, bounds, extra=None) -> None:
+        if len(rows):
+            extra = np.zeros((len(rows), self.extra.shape[1])) if extra is None else extra
+            self._pending.append((rows, bounds, extra))
+            self._pending_rows += len(rows)
+            self._pending_best = max(self._pending_best, float(bounds.max()))
+
+    def _take(self, keep) -> None:
+        self.rows, self.bounds = self.rows[keep], self.bounds[keep]
+        if self.extra.shape[1]:
+            self.extra = self.extra[keep]
+        else:
+            self.extra = self.extra[: len(self.rows)]
+
+    def _merge(self) -> None:
+        if not self._pending:
+            return
+        rows, bounds, extra = (np.concatenate(x) for x in zip(*self._pending))
+        self._pending, self._pending_rows, self._pending_best = [], 0, -np.inf
+        order = np.argsort(-bounds)
+        rows, bounds, extra = rows[order], bounds[order], extra[order]
+        # Merge the two sorted runs: where each new row goes among the kept ones.
+        at = np.searchsorted(-self.bounds, -bounds, side="right") + np.arange(len(rows))
+        old = np.ones(len(self.rows) + len(rows), dtype=bool)
+        old[at] = False
+        for name, new in (("rows", rows), ("bounds", bounds), ("extra", extra)):
+            kept = getattr(self, name)
+            merged = np.empty((len(old),) + kept.shape[1:], dtype=kept.dtype)
+            merged[old], merged[at] = kept, new
+            setattr(self, name, merged)
+
+    def prune(self, top: _TopK) -> None:
+        self._merge()
+        neg = -self.bounds                                       # ascending
+        if not top.full:
+            self._take(slice(0, int(np.searchsorted(neg, -top.floor, side="right"))))
+            return
+        s_k, r_k = top.state()[1:]
+        above = int(np.searchsorted(neg, -s_k, side="left"))    # bounds > s_k
+        equal = int(np.searchsorted(neg, -s_k, side="right"))   # ... and those == s_k
+        if equal == above:
+            self._take(slice(0, above))
+        else:
+            self._take(np.r_[np.arange(above), above + np.flatnonzero(self.rows[above:equal] < r_k)])
+
+    def pop_best(self, n: int):
+        """Remove and return (rows, bounds, extra) of the n highest bounds (all when fewer)."""
+        self._merge()
+        out = self.rows[:n], self.bounds[:n], self.extra[:n]
+        self.rows, self.bounds, self.extra = self.rows[n:], self.bounds[n:], self.extra[n:]
+        return out
+
+
+def _evaluate(variants, table: TangleTable, top: _TopK, rows: np.ndarray, per_variant: np.ndarray) -> None:
+    """Exact similarities of ``rows`` into ``top``: variant v only where its class bound
+    ``per_variant[:, v]`` can beat the k-th best (see the module docstring, step 4). The best
+    over the variants is taken in variant order, first one on ties, as
+    :func:`tangleidx.distance.similarities` does."""
+    if len(variants) == 1:
+        s, d = similarities(variants[0], table, rows=rows)
+        top.add(rows, s, d)
+        return
+    best_s = np.full(len(rows), -np.inf)
+    best_d = np.zeros(len(rows))
+    for v, variant in enumerate(variants):
+        pos = np.flatnonzero(top.could_beat(per_variant[:, v], rows))
+        if not len(pos):
+            continue
+        s, d = similarities(variant, table, rows=rows[pos])
+        better = s > best_s[pos]
+        best_s[pos[better]], best_d[pos[better]] = s[better], d[better]
+    done = best_s > -np.inf
+    top.add(rows[done], best_s[done], best_d[done])
 
 
 def search(index: Index, query: TangleTable, k: int = 10, swap: bool = False, mirror: bool = False,
@@ -347,41 +645,57 @@ def search(index: Index, query: TangleTable, k: int = 10, swap: bool = False, mi
     if np.isnan(floor):
         raise InputError("min_similarity is NaN")
     table = index.table
+    block = int(MASS_BLOCK)
     variants = query_variants(query, swap, mirror)
     tables = _class_tables(variants)
-    ub = _mass_bounds(index, variants)
+    mq = _MassQuery(variants, _mass_summary(index, block))
     excluded = _excluded_rows(index, exclude_clip)
-    if excluded is not None:
-        ub[excluded] = GONE
     top = _TopK(k, floor)
-    pool_rows = np.zeros(0, dtype=np.int64)     # class-bounded, not yet evaluated
-    pool_bounds = np.zeros(0)
+
+    # Blocks still in the race: those with a row outside the excluded clip.
+    blk_bound = _block_bounds(mq)
+    blk_ids = np.arange(len(blk_bound))
+    if excluded is not None and excluded.stop > excluded.start:
+        inside = (blk_ids * block >= excluded.start) & (np.minimum((blk_ids + 1) * block, index.n_frames)
+                                                         <= excluded.stop)
+        blk_ids, blk_bound = blk_ids[~inside], blk_bound[~inside]
+    mass_pool = _Pool()                    # mass-bounded, not yet class-bounded
+    class_pool = _Pool(len(variants))      # class-bounded (max; per variant in extra), not yet evaluated
     m = max(FIRST_LEVEL, 8 * k)
+    first_eval = max(FIRST_BLOCK, 2 * k)
     while True:
-        cut, ties = _level_cut(ub, top, m)
-        level = _take_level(ub, floor, *top.state(), cut, ties)
-        rest = cut if len(level) else -np.inf   # no row left outside the pool has a higher bound
-        if len(level):
-            ub[level] = GONE
-            b = _class_bounds(index, tables, level)
-            keep = top.could_beat(b, level)
-            pool_rows = np.concatenate([pool_rows, level[keep]])
-            pool_bounds = np.concatenate([pool_bounds, b[keep]])
-        # Evaluate the pool's best while they are at least as promising as anything not taken.
-        while len(pool_rows) and pool_bounds.max() >= rest:
-            if len(pool_rows) > BLOCK:
-                pos = np.argpartition(-pool_bounds, BLOCK - 1)[:BLOCK]
+        keep = top.could_beat(blk_bound, blk_ids * block)
+        blk_ids, blk_bound = blk_ids[keep], blk_bound[keep]
+        want = max(1, m // block)
+        if len(blk_ids) <= want:
+            taken, blk_ids, blk_bound = blk_ids, blk_ids[:0], blk_bound[:0]
+            rest_blk = -np.inf              # no block left
+        else:
+            pos = np.argpartition(-blk_bound, want - 1)
+            taken = blk_ids[pos[:want]]
+            blk_ids, blk_bound = blk_ids[pos[want:]], blk_bound[pos[want:]]
+            rest_blk = float(blk_bound.max())
+        if len(taken):
+            rows, b = _mass_bounds(mq, np.sort(taken), floor, top.state(), excluded)
+            mass_pool.add(rows, b)
+        while True:
+            rest_mass = max(rest_blk, mass_pool.best())
+            if len(class_pool) and class_pool.best() >= rest_mass:
+                # Evaluate the best class-bounded rows: none outside the pool can be better.
+                n_eval = first_eval if not top.full else BLOCK
+                rows, _, per_variant = class_pool.pop_best(n_eval)
+                _evaluate(variants, table, top, rows, per_variant)
+                class_pool.prune(top)
+                mass_pool.prune(top)
+            elif len(mass_pool) and mass_pool.best() >= rest_blk:
+                rows = np.sort(mass_pool.pop_best(CLASS_BATCH)[0])     # row order: elements read in order
+                per_variant = _class_bounds(index, tables, rows)
+                b = per_variant.max(axis=1)
+                keep = top.could_beat(b, rows)
+                class_pool.add(rows[keep], b[keep], per_variant[keep])
             else:
-                pos = np.arange(len(pool_rows))
-            batch = pool_rows[pos]
-            s, d = similarities(query, table, rows=batch, swap=swap, mirror=mirror)
-            top.add(batch, s, d)
-            left = np.ones(len(pool_rows), dtype=bool)
-            left[pos] = False
-            pool_rows, pool_bounds = pool_rows[left], pool_bounds[left]
-            keep = top.could_beat(pool_bounds, pool_rows)
-            pool_rows, pool_bounds = pool_rows[keep], pool_bounds[keep]
-        if not len(level) and not len(pool_rows):
+                break
+        if not len(taken) and not len(mass_pool) and not len(class_pool):
             break
         m *= 2
     return _hits(index, top.r, top.s, top.d)

@@ -77,8 +77,10 @@ def scenario(draw):
        floor=st.sampled_from([None, 0.0, 0.25, 0.5, 0.75, 1.0, "exact"]),
        exclude=st.sampled_from([None, "clip0", "clip2"]),
        first_level=st.sampled_from([1, 3, 2048]), block=st.sampled_from([1, 2, 256]),
-       sample=st.sampled_from([1, 64]))
-def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_level, block, sample):
+       first_block=st.sampled_from([1, 64]), class_batch=st.sampled_from([1, 5, 1024]),
+       mass_block=st.sampled_from([1, 3, 32]))
+def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_level, block, first_block,
+                                   class_batch, mass_block):
     frames, q_elems = sc
     with tempfile.TemporaryDirectory() as tmp:
         idx = make_index(Path(tmp), frames)
@@ -86,13 +88,17 @@ def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_le
         if floor == "exact":   # a similarity that occurs: the inclusive bound matters
             s, _ = similarities(query, idx.table, swap=swap, mirror=mirror)
             floor = float(np.sort(s)[len(s) // 2])
-        old = S.FIRST_LEVEL, S.BLOCK, S.SAMPLE_STRIDE
-        # Small levels, blocks and samples exercise every branch of the best-first loop.
-        S.FIRST_LEVEL, S.BLOCK, S.SAMPLE_STRIDE = first_level, block, sample
+        knobs = ("FIRST_LEVEL", "BLOCK", "FIRST_BLOCK", "CLASS_BATCH", "MASS_BLOCK")
+        old = [getattr(S, name) for name in knobs]
+        # Small levels, batches and blocks exercise every branch of the best-first loop
+        # (and, with swap / mirror, evaluations that skip variants).
+        for name, value in zip(knobs, (first_level, block, first_block, class_batch, mass_block)):
+            setattr(S, name, value)
         try:
             hits = search(idx, query, k=k, swap=swap, mirror=mirror, min_similarity=floor, exclude_clip=exclude)
         finally:
-            S.FIRST_LEVEL, S.BLOCK, S.SAMPLE_STRIDE = old
+            for name, value in zip(knobs, old):
+                setattr(S, name, value)
         want = reference(idx, query, k, swap, mirror, floor, exclude)
         assert [(h.row, h.similarity, h.distance) for h in hits] == want
         assert hits == brute_force(idx, query, k=k, swap=swap, mirror=mirror, min_similarity=floor,
@@ -101,18 +107,28 @@ def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_le
 
 
 @settings(max_examples=60, deadline=None)
-@given(sc=scenario(), swap=st.booleans(), mirror=st.booleans())
-def test_bounds_never_below_similarity(sc, swap, mirror):
+@given(sc=scenario(), swap=st.booleans(), mirror=st.booleans(), mass_block=st.sampled_from([1, 4, 32]))
+def test_bounds_never_below_similarity(sc, swap, mirror, mass_block):
     frames, q_elems = sc
     with tempfile.TemporaryDirectory() as tmp:
         idx = make_index(Path(tmp), frames)
         query = idx.table.take([0])
         s, _ = similarities(query, idx.table, swap=swap, mirror=mirror)
-        mass = similarity_bounds(idx, query, swap, mirror, kind="mass")
+        old, S.MASS_BLOCK = S.MASS_BLOCK, mass_block
+        try:
+            block = similarity_bounds(idx, query, swap, mirror, kind="block")
+            mass = similarity_bounds(idx, query, swap, mirror, kind="mass")
+        finally:
+            S.MASS_BLOCK = old
         cls = similarity_bounds(idx, query, swap, mirror, kind="class")
-        assert np.all(cls >= s) and np.all(mass >= s)
-        assert np.all(cls <= mass + 1e-12)          # the class bound refines the mass bound
-        assert np.all(mass <= 1.0)
+        assert np.all(cls >= s) and np.all(mass >= s) and np.all(block >= s)
+        # Each bound refines the one before. 1e-12: the bounds are float64 formulas evaluated
+        # from different sums (per class in float64, quantised masses, block maxima at a
+        # different Mc); the inequalities hold exactly in real arithmetic, so rounding of
+        # order 1e-16 is all that may invert them.
+        assert np.all(cls <= mass + 1e-12)
+        assert np.all(mass <= block + 1e-12)
+        assert np.all(block <= 1.0)
         idx.close()
 
 
@@ -220,7 +236,100 @@ def test_tie_rule_of_the_kth_best():
     bounds = np.array([1.0, 1.0, 1.0, 0.99, 0.05])
     rows = np.array([3, 8, 10, 1, 0])
     assert list(top.could_beat(bounds, rows)) == [True, True, False, False, False]
-    ub = np.array([1.0, S.GONE, 0.3, 1.0, 0.95, 1.0])
-    assert list(S._take_level(ub, 0.2, True, 0.95, 4, -np.inf, 0)) == [0, 3, 5]
-    assert list(S._take_level(ub, 0.2, False, 0.0, 0, 0.95, 1)) == [0, 3, 4, 5]   # > cut all, == cut: 1
-    assert list(S._take_level(ub, 0.2, False, 0.0, 0, 1.0, 2)) == [0, 3]          # ties in row order
+    pool = S._Pool(1)
+    pool.add(np.array([7, 2, 4, 9]), np.array([0.5, 1.0, 0.97, 1.0]), np.arange(4.0)[:, None])
+    rows, b, extra = pool.pop_best(2)
+    assert sorted(rows) == [2, 9] and list(b) == [1.0, 1.0] and sorted(extra[:, 0]) == [1.0, 3.0]
+    pool.prune(top)                              # s_k = 1.0 at row 9: 0.97 and 0.5 cannot beat it
+    assert len(pool) == 0 and pool.best() == -np.inf
+
+
+def wide_table(rng, n, mean=12.0, scale=1.0):
+    """Frames over all 100 path pairs, in runs of similar frames (as in a clip)."""
+    base = random_table(rng, max(1, n // 8), mean)
+    rows = np.minimum(np.arange(n) // 8, base.n_frames - 1)
+    t = base.take(rows)
+    fr = t.element_frame()
+    pp = (t.path_pair.astype(np.int64) * 4 + rng.integers(0, 4, len(fr))) % 100
+    order = np.lexsort((pp, fr))
+    g = t.gli * np.exp(rng.normal(0, 0.1, len(fr))) * scale
+    return TangleTable.from_elements(n, fr[order], pp[order], t.kind[order], t.twist[order], g[order])
+
+
+def index_of(tmp_path, table, name="w.h5"):
+    n = table.n_frames
+    clips = [ClipRecord(name="w", file_a="a", file_b="b", sha256_a="0" * 64, sha256_b="1" * 64, frame_time=0.01,
+                        n_frames_a=n, n_frames_b=n, n_frames=n, n_indexed=n)]
+    return open_index(write_index(tmp_path / name, clips, table, IndexParams(0.5, 1, "0.1.0"))).load()
+
+
+@pytest.mark.parametrize("mass_block", [1, 5, 32])
+def test_one_pass_mass_bound_equals_per_variant_maximum(tmp_path, mass_block):
+    """The mass kernels read each path pair once for all variants; that must give exactly the
+    largest of the variants' own bounds (integer sums, the same float64 formula per variant:
+    no tolerance), at least the float32 path-pair bound and at most what rounding the masses
+    up to the summary's unit can add."""
+    idx = index_of(tmp_path, wide_table(np.random.default_rng(5), 700))
+    summary = S._mass_summary(idx, mass_block)
+    blocks = np.arange(len(summary.mass_lo))
+    mass, total = idx.mass_columns.astype(np.float64), idx.total_mass
+    for row in (3, 250, 699):
+        variants = S.query_variants(idx.table.take([row]), True, True)
+        _, joint = S._mass_bounds(S._MassQuery(variants, summary), blocks)
+        _, joint_blocks = S._mass_bounds(S._MassQuery(variants, summary), blocks[::-1].copy())
+        each = [S._mass_bounds(S._MassQuery([v], summary), blocks)[1] for v in variants]
+        assert np.array_equal(joint, np.max(each, axis=0))
+        assert np.array_equal(np.sort(joint), np.sort(joint_blocks))     # block order does not matter
+        block_bound = np.repeat(S._block_bounds(S._MassQuery(variants, summary)), mass_block)[: idx.n_frames]
+        # 1e-12: float64 rounding of formulas that compare exactly in real arithmetic.
+        assert np.all(joint <= block_bound + 1e-12)
+        for v, got in zip(variants, each):
+            q = np.bincount(v.path_pair.astype(np.int64), weights=np.abs(v.gli), minlength=100)
+            mq = q.sum()
+            inter = np.minimum(q[:, None], mass).sum(axis=0)        # float64, from the float32 masses
+            plain = np.minimum(1.0, (2 * inter + S.SLACK_ABS) / (mq + total) + S.SLACK_REL)
+            assert np.all(got >= plain)
+            # Each of the variant's path pairs rounds up by less than one unit (float64
+            # rounding of the sums aside: 1e-12).
+            loose = 2 * np.count_nonzero(q) * summary.unit / (mq + total)
+            assert np.all(got <= plain + loose + 1e-12)
+
+
+@pytest.mark.parametrize("scale", [1e-4, 1.0, 3e4])
+def test_search_exact_whatever_the_mass_scale(tmp_path, scale):
+    """The quantisation unit follows the largest column mass (down to 2^-shift with shift < 0
+    for very large masses): the search stays exact."""
+    idx = index_of(tmp_path, wide_table(np.random.default_rng(8), 900, scale=scale))
+    assert (S._mass_summary(idx, S.MASS_BLOCK).shift < 0) == (scale > 1e4)
+    for row, sym in ((11, False), (400, True), (888, True)):
+        q = idx.table.take([row])
+        hits = search(idx, q, k=7, swap=sym, mirror=sym)
+        assert [(h.row, h.similarity, h.distance) for h in hits] == reference(idx, q, 7, sym, sym)
+
+
+def test_variants_are_evaluated_only_where_they_can_win(medium, monkeypatch):
+    """With swap and mirror, a variant's exact distances are computed only for the rows whose
+    class bound for that variant can still beat the k-th best; the hits stay those of the
+    full comparison (variant order and the first variant on ties included)."""
+    log = []
+    real_similarities, real_evaluate = S.similarities, S._evaluate
+
+    def similarities_(query, table, rows=None, **kw):
+        log[-1].append(len(rows))
+        return real_similarities(query, table, rows=rows, **kw)
+
+    def evaluate_(variants, table, top, rows, per_variant):
+        log.append([len(rows)])
+        return real_evaluate(variants, table, top, rows, per_variant)
+
+    monkeypatch.setattr(S, "similarities", similarities_)
+    monkeypatch.setattr(S, "_evaluate", evaluate_)
+    monkeypatch.setattr(S, "FIRST_BLOCK", 4)
+    monkeypatch.setattr(S, "BLOCK", 16)
+    for nth in (5, 700, 2900):
+        row = int(np.flatnonzero(np.diff(medium.table.offsets) > 0)[nth])
+        q = medium.table.take([row])
+        hits = search(medium, q, k=6, swap=True, mirror=True)
+        assert [(h.row, h.similarity, h.distance) for h in hits] == reference(medium, q, 6, True, True)
+    # Some batch left a variant out, entirely or for some of its rows.
+    assert any(len(calls) < 5 or min(calls[1:]) < calls[0] for calls in log)
