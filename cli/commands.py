@@ -178,8 +178,7 @@ def _open(index_path):
 
 def _stdin_refs():
     """(line number, REF) for each non-blank, non-comment line of stdin."""
-    stream = click.get_text_stream("stdin")
-    for line_no, line in enumerate(stream, start=1):
+    for line_no, line in enumerate(sys.stdin, start=1):   # CliRunner swaps sys.stdin too
         text = line.strip()
         if text and not text.startswith("#"):
             yield line_no, text
