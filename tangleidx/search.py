@@ -169,6 +169,18 @@ def _tiles_kernel(mass_cols, scale, block_max, tile_start, tiles, tile_pp):
                 tiles[k, i] = 0
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _add_variant_minima(inter, masses, count, e0, e1, uvar, uval):
+    """inter[uvar[e], i] += min(masses[i], uval[e]) for e in e0..e1-1 and i < count: one
+    stored column of quantised masses, read once for every variant that uses it."""
+    for e in range(e0, e1):
+        acc = inter[uvar[e]]
+        q = uval[e]
+        for i in range(count):
+            c = np.int32(masses[i])
+            acc[i] += c if c < q else q
+
+
 @njit(cache=True, nogil=True)
 def _mass_bound_rows(tiles, tile_pp, tile_start, total, n, blocks, upos, ustart, uvar, uval, qtotal, unit,
                      slack_abs, slack_rel, floor, full, s_k, r_k, ex0, ex1):
@@ -195,13 +207,7 @@ def _mass_bound_rows(tiles, tile_pp, tile_start, total, n, blocks, upos, ustart,
             u = upos[tile_pp[t]]
             if u < 0:
                 continue
-            tile = tiles[t]
-            for e in range(ustart[u], ustart[u + 1]):
-                acc = inter[uvar[e]]
-                q = uval[e]
-                for i in range(block):
-                    c = np.int32(tile[i])
-                    acc[i] += c if c < q else q
+            _add_variant_minima(inter, tiles[t], block, ustart[u], ustart[u + 1], uvar, uval)
         for i in range(w):
             r = r0 + i
             if ex0 <= r < ex1:
@@ -241,13 +247,7 @@ def _block_bound_kernel(block_max, mass_lo, mass_hi, ucols, ustart, uvar, uval, 
         w = min(nb, b0 + _CHUNK) - b0
         inter[:] = 0
         for u in range(ucols.shape[0]):
-            col = block_max[ucols[u], b0:b0 + w]
-            for e in range(ustart[u], ustart[u + 1]):
-                acc = inter[uvar[e]]
-                q = uval[e]
-                for i in range(w):
-                    t = np.int32(col[i])
-                    acc[i] += t if t < q else q
+            _add_variant_minima(inter, block_max[ucols[u], b0:b0 + w], w, ustart[u], ustart[u + 1], uvar, uval)
         for i in range(w):
             lo = mass_lo[b0 + i]
             hi = mass_hi[b0 + i]
