@@ -123,33 +123,58 @@ def _distance(pos_p, f, joint_p, p, v, pos_q, joint_q, q, w):
 
 
 @njit(cache=True, nogil=True)
-def _pair_key(pair, extents, s, gli, r0, r1, c0, c1, strands):
-    """Sort key of twisting ``pair`` of ends to remove region s from window (r0..r1, c0..c1).
-
-    (free strand between the two ends and where the region's GLI begins, as fractions of
-    each strand's length; -|GLI|; distance between the two ends in space). ``strands`` is
-    (cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, joint_a, joint_b): see :func:`untangle_into`.
-    """
-    cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, joint_a, joint_b = strands
+def _free_fractions(extents, s, r0, r1, c0, c1, strands):
+    """Free strand between each window end and where region s's GLI begins, as fractions of
+    the strand's length: (a-start, a-end, b-start, b-end). ``strands`` is (cum_a, pa, m,
+    cum_b, pb, n, pos_a, pos_b, f, joint_a, joint_b): see :func:`untangle_into`."""
+    cum_a, pa, m, cum_b, pb, n = strands[0], strands[1], strands[2], strands[3], strands[4], strands[5]
     len_a = cum_a[pa, m] if cum_a[pa, m] > 0 else 1.0
     len_b = cum_b[pb, n] if cum_b[pb, n] > 0 else 1.0
-    free_as = (extents[s, 0] - cum_a[pa, r0]) / len_a
-    free_ae = (cum_a[pa, r1 + 1] - extents[s, 1]) / len_a
-    free_bs = (extents[s, 2] - cum_b[pb, c0]) / len_b
-    free_be = (cum_b[pb, c1 + 1] - extents[s, 3]) / len_b
+    return ((extents[s, 0] - cum_a[pa, r0]) / len_a, (cum_a[pa, r1 + 1] - extents[s, 1]) / len_a,
+            (extents[s, 2] - cum_b[pb, c0]) / len_b, (cum_b[pb, c1 + 1] - extents[s, 3]) / len_b)
+
+
+@njit(cache=True, nogil=True)
+def _pair_cost(pair, free):
+    """Free strand of twisting ``pair`` of ends: the sum of its two ends' free fractions."""
     if pair == 0:
-        cost = free_as + free_bs; d = _distance(pos_a, f, joint_a, pa, r0, pos_b, joint_b, pb, c0)
-    elif pair == 1:
-        cost = free_ae + free_be; d = _distance(pos_a, f, joint_a, pa, r1 + 1, pos_b, joint_b, pb, c1 + 1)
-    elif pair == 2:
-        cost = free_as + free_be; d = _distance(pos_a, f, joint_a, pa, r0, pos_b, joint_b, pb, c1 + 1)
-    elif pair == 3:
-        cost = free_ae + free_bs; d = _distance(pos_a, f, joint_a, pa, r1 + 1, pos_b, joint_b, pb, c0)
-    elif pair == 4:
-        cost = free_as + free_ae; d = _distance(pos_a, f, joint_a, pa, r0, pos_a, joint_a, pa, r1 + 1)
-    else:
-        cost = free_bs + free_be; d = _distance(pos_b, f, joint_b, pb, c0, pos_b, joint_b, pb, c1 + 1)
-    return cost, -abs(gli), d
+        return free[0] + free[2]
+    if pair == 1:
+        return free[1] + free[3]
+    if pair == 2:
+        return free[0] + free[3]
+    if pair == 3:
+        return free[1] + free[2]
+    if pair == 4:
+        return free[0] + free[1]
+    return free[2] + free[3]
+
+
+@njit(cache=True, nogil=True)
+def _pair_distance(pair, r0, r1, c0, c1, strands):
+    """Distance in space between the two ends of ``pair`` of the window (r0..r1, c0..c1)."""
+    pa, pb, pos_a, pos_b, f, joint_a, joint_b = (strands[1], strands[4], strands[6], strands[7],
+                                                 strands[8], strands[9], strands[10])
+    if pair == 0:
+        return _distance(pos_a, f, joint_a, pa, r0, pos_b, joint_b, pb, c0)
+    if pair == 1:
+        return _distance(pos_a, f, joint_a, pa, r1 + 1, pos_b, joint_b, pb, c1 + 1)
+    if pair == 2:
+        return _distance(pos_a, f, joint_a, pa, r0, pos_b, joint_b, pb, c1 + 1)
+    if pair == 3:
+        return _distance(pos_a, f, joint_a, pa, r1 + 1, pos_b, joint_b, pb, c0)
+    if pair == 4:
+        return _distance(pos_a, f, joint_a, pa, r0, pos_a, joint_a, pa, r1 + 1)
+    return _distance(pos_b, f, joint_b, pb, c0, pos_b, joint_b, pb, c1 + 1)
+
+
+@njit(cache=True, nogil=True)
+def _pair_key(pair, extents, s, gli, r0, r1, c0, c1, strands):
+    """Sort key of twisting ``pair`` of ends to remove region s from window (r0..r1, c0..c1):
+    (free strand between the two ends and where the region's GLI begins, as fractions of
+    each strand's length; -|GLI|; distance between the two ends in space)."""
+    free = _free_fractions(extents, s, r0, r1, c0, c1, strands)
+    return _pair_cost(pair, free), -abs(gli), _pair_distance(pair, r0, r1, c0, c1, strands)
 
 
 @njit(cache=True, nogil=True)
@@ -259,13 +284,19 @@ def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, off
             if alive[s]:
                 lo_i = min(lo_i, int(subs[s, 0])); hi_i = max(hi_i, int(subs[s, 1]))
                 lo_j = min(lo_j, int(subs[s, 2])); hi_j = max(hi_j, int(subs[s, 3]))
+        # The valid (region, pair) of least _pair_key; the distance, its last component, is
+        # only computed when the first two tie (rarely), as is best_d for the leader.
         best_s, best_pair = -1, -1
-        best = (np.inf, np.inf, np.inf)
+        best_cost = best_g = best_d = np.inf
         for s in range(count):
             if not alive[s]:
                 continue
             i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
             at_as, at_ae, at_bs, at_be = i0 == lo_i, i1 == hi_i, j0 == lo_j, j1 == hi_j
+            if not ((at_as or at_ae) and (at_bs or at_be) or (at_as and at_ae) or (at_bs and at_be)):
+                continue
+            free = _free_fractions(extents, s, r0, r1, c0, c1, strands)
+            g = -abs(subs[s, 4])
             for pair in range(6):
                 if pair == 0: ok = at_as and at_bs
                 elif pair == 1: ok = at_ae and at_be
@@ -275,9 +306,25 @@ def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, off
                 else: ok = at_bs and at_be
                 if not ok:
                     continue
-                key = _pair_key(pair, extents, s, subs[s, 4], r0, r1, c0, c1, strands)
-                if _less(key, best):
-                    best_s, best_pair, best = s, pair, key
+                cost = _pair_cost(pair, free)
+                if best_s < 0:
+                    better = True
+                    best_d = np.nan                        # not computed yet
+                elif abs(cost - best_cost) > 1e-9:         # the tolerances of _less
+                    better = cost < best_cost
+                elif abs(g - best_g) > 1e-9:
+                    better = g < best_g
+                else:
+                    if np.isnan(best_d):
+                        best_d = _pair_distance(best_pair, r0, r1, c0, c1, strands)
+                    d = _pair_distance(pair, r0, r1, c0, c1, strands)
+                    better = d < best_d
+                    if better:
+                        best_d = d
+                if better:
+                    if best_s >= 0 and not (abs(cost - best_cost) <= 1e-9 and abs(g - best_g) <= 1e-9):
+                        best_d = np.nan
+                    best_s, best_pair, best_cost, best_g = s, pair, cost, g
         if offset + n_out >= kinds.shape[0]:
             return -1
         if best_s >= 0:
