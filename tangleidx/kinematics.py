@@ -17,12 +17,15 @@ Conventions (the usual BVH ones):
   the parent's frame and applied before the joint's rotation, wherever the position
   channels stand among the rotation channels.
 - World transform: ``G_j = G_parent @ R_j`` and ``p_j = p_parent + G_parent @ t_j``.
-Everything is float64 and vectorised over frames; the only Python loop is over joints.
+Everything is float64. :func:`forward_kinematics` (the build's path) is one compiled loop
+over frames and joints (numba, ~6x the numpy version); :func:`global_transforms` is numpy,
+vectorised over frames with a Python loop over joints, and the tests hold the two together.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from .bvh_io import Skeleton
 from .errors import InputError
@@ -229,6 +232,58 @@ def _world(skeleton: Skeleton, fr: np.ndarray, want_rotations: bool):
     return positions, np.stack(Gs, axis=1)
 
 
+def _channel_codes(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """Each joint's channels as codes (J, K): 0-2 position X/Y/Z, 3-5 rotation X/Y/Z, -1
+    none; and the frame column of each (J, K)."""
+    width = max([len(c) for c in skeleton.channels] + [1])
+    code = np.full((skeleton.n_joints, width), -1, dtype=np.int64)
+    column = np.zeros((skeleton.n_joints, width), dtype=np.int64)
+    for j, chans in enumerate(skeleton.channels):
+        for c, name in enumerate(chans):
+            code[j, c] = _AXIS[name[0]] + (3 if name.endswith("rotation") else 0)
+            column[j, c] = skeleton.channel_start[j] + c
+    return code, column
+
+
+@njit(cache=True, nogil=True)
+def _positions_kernel(fr, parents, offsets, code, column, out):
+    """World positions ``out`` (F, J, 3) of every joint: the same arithmetic as :func:`_world`
+    (translation in the parent's frame, then each rotation channel turns two columns of the
+    world rotation), one frame at a time."""
+    n_joints, width = code.shape
+    G = np.zeros((n_joints, 3, 3))
+    t = np.zeros(3)
+    for f in range(fr.shape[0]):
+        for j in range(n_joints):
+            for a in range(3):
+                t[a] = offsets[j, a]
+            for c in range(width):
+                if 0 <= code[j, c] < 3:
+                    t[code[j, c]] = fr[f, column[j, c]]
+            p = parents[j]
+            if p < 0:
+                for a in range(3):
+                    out[f, j, a] = t[a]
+                    for b in range(3):
+                        G[j, a, b] = 1.0 if a == b else 0.0
+            else:
+                for a in range(3):
+                    out[f, j, a] = out[f, p, a] + (G[p, a, 0] * t[0] + G[p, a, 1] * t[1] + G[p, a, 2] * t[2])
+                    for b in range(3):
+                        G[j, a, b] = G[p, a, b]
+            for c in range(width):
+                k = code[j, c] - 3
+                if k < 0:
+                    continue
+                angle = fr[f, column[j, c]] * (np.pi / 180.0)
+                cs, sn = np.cos(angle), np.sin(angle)
+                i, l = (k + 1) % 3, (k + 2) % 3
+                for a in range(3):
+                    gi, gl = G[j, a, i], G[j, a, l]
+                    G[j, a, i] = cs * gi + sn * gl
+                    G[j, a, l] = cs * gl - sn * gi
+
+
 def forward_kinematics(skeleton: Skeleton, frames) -> np.ndarray:
     """World positions of every joint (End Sites included).
 
@@ -240,7 +295,12 @@ def forward_kinematics(skeleton: Skeleton, frames) -> np.ndarray:
     Raises:
         InputError: ``frames`` has the wrong shape or non-finite values.
     """
-    return _world(skeleton, _check_frames(skeleton, frames), want_rotations=False)[0]
+    fr = _check_frames(skeleton, frames)
+    code, column = _channel_codes(skeleton)
+    out = np.empty((fr.shape[0], skeleton.n_joints, 3))
+    _positions_kernel(np.ascontiguousarray(fr), skeleton.parents.astype(np.int64),
+                      np.ascontiguousarray(skeleton.offsets, dtype=np.float64), code, column, out)
+    return out
 
 
 def frames_from_local(skeleton: Skeleton, rotations, translations=None) -> np.ndarray:

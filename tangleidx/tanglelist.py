@@ -439,8 +439,8 @@ class TangleTable:
         np.cumsum(np.bincount(frame, minlength=n_frames), out=offsets[1:])
         path_pair = np.asarray(path_pair, dtype=np.uint8)
         gli = np.asarray(gli, dtype=np.float64)
-        mass = np.zeros((n_frames, body.N_PATH_PAIRS), dtype=np.float64)
-        np.add.at(mass, (frame, path_pair.astype(np.intp)), np.abs(gli))
+        mass = np.bincount(frame * body.N_PATH_PAIRS + path_pair, weights=np.abs(gli),
+                           minlength=n_frames * body.N_PATH_PAIRS).reshape(n_frames, body.N_PATH_PAIRS)
         return TangleTable(offsets, path_pair, np.asarray(kind, dtype=np.uint8),
                            np.asarray(twist, dtype=np.uint8), gli, mass.astype(np.float32))
 

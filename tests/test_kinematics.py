@@ -265,6 +265,17 @@ def test_real_capture_kinematics():
     assert 8.0 < head_end[1] - P[0, 0, 1] < 10.0
 
 
+@pytest.mark.parametrize("name", ["hug_A", "walk_assist_B", "headlock_A"])
+def test_compiled_fk_equals_the_numpy_transforms(name):
+    """forward_kinematics (compiled, one frame at a time) and global_transforms (numpy over
+    frames) are two codings of the same arithmetic: they differ only where libm's and numpy's
+    sin/cos differ in the last bit, i.e. a few ulps of the largest coordinate."""
+    mo = read_bvh(Path(__file__).resolve().parents[1] / "sample_bvh" / f"{name}.bvh")
+    P = forward_kinematics(mo.skeleton, mo.frames)
+    Q, _ = global_transforms(mo.skeleton, mo.frames)
+    np.testing.assert_allclose(P, Q, rtol=0, atol=1e-13 * np.abs(Q).max())
+
+
 @settings(max_examples=30, deadline=None)
 @given(st.permutations(["Xrotation", "Yrotation", "Zrotation", "Xposition", "Zposition"]),
        st.lists(st.floats(-360, 360), min_size=14, max_size=14))
