@@ -94,12 +94,12 @@ def minimal_subtangles_kernel(matrix, m, n, threshold, out):
 def new_workspace(size_m, size_n):
     """Scratch arrays for :func:`minimal_subtangles_into` on matrices up to size_m x size_n:
     (2-D prefix sums, prefix over rows of each row's positive part, the same of the negative
-    part, the best table, each row range's slot in it, one row range's column prefix sums,
-    and their suffix maxima and minima)."""
+    part, the best table, each row range's slot in it, and one row range's column prefix
+    sums)."""
     n_slots = size_m * (size_m + 1) // 2 + 1
     return (np.zeros((size_m + 1, size_n + 1)), np.zeros(size_m + 1), np.zeros(size_m + 1),
             np.zeros((n_slots, size_n + 1), dtype=np.int64), np.zeros((size_m + 1, size_m + 1), dtype=np.int64),
-            np.zeros(size_n + 1), np.zeros(size_n + 2), np.zeros(size_n + 2))
+            np.zeros(size_n + 1))
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -146,7 +146,7 @@ def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
     needs no scan. The conditions are written with ``|`` rather than ``or`` so they compile
     to selects instead of unpredictable branches.
     """
-    prefix, posrows, negrows, best, slot, row, high_after, low_after = workspace
+    prefix, posrows, negrows, best, slot, row = workspace
     fill_prefix(matrix, m, n, prefix, posrows, negrows)
     for j0 in range(n + 1):
         best[0, j0] = n          # slot 0: "no qualifying block", shared by many row ranges
@@ -179,20 +179,19 @@ def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
                     slot[i0, i1] = used
                     used += 1
                 continue
-            high_after[n] = low_after[n] = row[n]   # extremes of row[j0 + 1:]: whether any
-            for j in range(n - 1, 0, -1):            # interval starting at j0 qualifies
-                c = row[j]
-                high_after[j] = c if c > high_after[j + 1] else high_after[j + 1]
-                low_after[j] = c if c < low_after[j + 1] else low_after[j + 1]
             here = used
             slot[i0, i1] = here
             used += 1
             cap = n
             best[here, n] = n
-            for j0 in range(n - 1, -1, -1):
+            high_after = low_after = row[n]   # extremes of row[j0 + 1:], kept while j0 descends:
+            for j0 in range(n - 1, -1, -1):    # whether any interval starting at j0 qualifies
                 cap = min(cap, best[shrunk_first, j0], best[shrunk_last, j0])
                 base = row[j0]
-                if (high_after[j0 + 1] - base > threshold) | (base - low_after[j0 + 1] > threshold):
+                starts_one = (high_after - base > threshold) | (base - low_after > threshold)
+                high_after = base if base > high_after else high_after
+                low_after = base if base < low_after else low_after
+                if starts_one:
                     for j1 in range(j0, cap):
                         if abs(row[j1 + 1] - base) > threshold:
                             if count >= out.shape[0]:
