@@ -131,7 +131,7 @@ def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
     Row ranges R = rows i0..i1 are visited shortest first, so both one-row shrinks of R
     (drop its first or its last row) come before it. ``best[slot[i0, i1], j0]`` is the
     smallest last column j1 of a qualifying block inside rows i0..i1 whose first column is
-    >= j0 (n: none); row ranges with the same answer share a slot (slot 0: none at all).
+    >= j0 (n: none); slot 0 is "none at all", shared by every range the bound skips.
 
     For R and a first column j0 (descending), ``cap`` = the smallest of best of the two
     shrinks at j0 and best of R at j0 + 1: a block (R, j0..j1) with j1 >= cap contains a
@@ -139,12 +139,12 @@ def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
     minimal subtangle (no qualifying proper sub-block exists: those with fewer rows or a
     later first column end at >= cap, those with an earlier last column do not qualify).
 
-    Three exact tests skip work: a row range whose positive and negative parts both stay
-    within the threshold holds no qualifying block; one with no qualifying column interval
-    of its own (Kadane's scan of its column sums) inherits its shrinks' answer; and a first
-    column j0 from which no interval qualifies (the extremes of the column sums after j0)
-    needs no scan. The conditions are written with ``|`` rather than ``or`` so they compile
-    to selects instead of unpredictable branches.
+    Two exact tests skip work: a row range whose positive and negative parts both stay
+    within the threshold holds no qualifying block (its slot is 0); and a first column j0
+    from which no interval qualifies (the extremes of the column sums after j0, kept while j0
+    descends) needs no scan. Each range's column sums are made in the same descending pass.
+    The conditions are written with ``|`` rather than ``or`` so they compile to selects
+    instead of unpredictable branches.
     """
     prefix, posrows, negrows, best, slot, row = workspace
     fill_prefix(matrix, m, n, prefix, posrows, negrows)
@@ -160,34 +160,18 @@ def minimal_subtangles_into(matrix, m, n, threshold, out, workspace):
             if max(posrows[i1 + 1] - posrows[i0], negrows[i1 + 1] - negrows[i0]) <= threshold:
                 slot[i0, i1] = 0
                 continue
-            low = high = 0.0            # Kadane: does any column interval of R qualify?
-            hit = False
-            for j in range(n + 1):
-                c = prefix[i1 + 1, j] - prefix[i0, j]
-                row[j] = c
-                hit = hit | (c - low > threshold) | (high - c > threshold)   # | : no branches
-                low = c if c < low else low
-                high = c if c > high else high
-            if not hit:                 # none: R's best is its shrinks' (each a suffix minimum)
-                if shrunk_first == 0 or shrunk_first == shrunk_last:
-                    slot[i0, i1] = shrunk_last
-                elif shrunk_last == 0:
-                    slot[i0, i1] = shrunk_first
-                else:
-                    for j0 in range(n + 1):
-                        best[used, j0] = min(best[shrunk_first, j0], best[shrunk_last, j0])
-                    slot[i0, i1] = used
-                    used += 1
-                continue
-            here = used
+            here = used                 # one pass over first columns j0, descending
             slot[i0, i1] = here
             used += 1
             cap = n
             best[here, n] = n
-            high_after = low_after = row[n]   # extremes of row[j0 + 1:], kept while j0 descends:
-            for j0 in range(n - 1, -1, -1):    # whether any interval starting at j0 qualifies
+            c = prefix[i1 + 1, n] - prefix[i0, n]
+            row[n] = c
+            high_after = low_after = c       # extremes of row[j0 + 1:], kept while j0 descends:
+            for j0 in range(n - 1, -1, -1):  # whether any interval starting at j0 qualifies
                 cap = min(cap, best[shrunk_first, j0], best[shrunk_last, j0])
-                base = row[j0]
+                base = prefix[i1 + 1, j0] - prefix[i0, j0]
+                row[j0] = base
                 starts_one = (high_after - base > threshold) | (base - low_after > threshold)
                 high_after = base if base > high_after else high_after
                 low_after = base if base < low_after else low_after
