@@ -117,6 +117,15 @@ class Skeleton:
             raise InputError("skeleton channel columns must cover 0..C-1 exactly once")
         self._index = {nm: j for j, nm in enumerate(self.names)}
 
+    def copy(self) -> "Skeleton":
+        """An independent copy (no re-validation: this one is valid)."""
+        other = object.__new__(Skeleton)
+        other.__dict__.update(names=list(self.names), parents=self.parents.copy(),
+                              offsets=self.offsets.copy(), channels=list(self.channels),
+                              channel_start=self.channel_start.copy(), end_site=self.end_site.copy(),
+                              _index=dict(self._index))
+        return other
+
     @property
     def n_joints(self) -> int:
         """Number of joints J (End Sites included)."""
@@ -250,11 +259,11 @@ def parse_bvh(data: Union[bytes, str], path: Union[str, Path, None] = None) -> M
         data = data.encode("utf-8")
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
-    if not data.strip():
+    if not data or data.isspace():     # (not data.strip(): that copies the whole file)
         raise BVHError("empty file", path)
     m = _MOTION.search(data)
     head = data if m is None else data[: m.start()]
-    skeleton = _parse_hierarchy(head, path, has_motion=m is not None)
+    skeleton = _cached_hierarchy(head, path) if m is not None else _parse_hierarchy(head, path, False)
     motion_line = head.count(b"\n") + 1
     frames, frame_time = _parse_motion(data[m.end():], motion_line, skeleton.n_channels, path)
     return Motion(skeleton=skeleton, frames=frames, frame_time=frame_time,
@@ -431,6 +440,23 @@ def _check_hierarchy(raw: bytes, path, has_motion: bool) -> str:
             raise err(f"line {line}: joint name {name!r} is used twice")
         seen_names.add(name)
     return "\n".join(out) + "\n"
+
+
+_SKELETONS: dict[bytes, Skeleton] = {}   # HIERARCHY text -> its parsed Skeleton
+_SKELETON_CACHE_SIZE = 64
+
+
+def _cached_hierarchy(raw: bytes, path) -> Skeleton:
+    """:func:`_parse_hierarchy` of a file with a MOTION block, remembered by the HIERARCHY's
+    bytes: a capture folder's files mostly share one skeleton, and its validation and tree
+    (several ms) then cost one dict look-up and a copy. Only valid hierarchies are kept."""
+    skeleton = _SKELETONS.get(raw)
+    if skeleton is None:
+        skeleton = _parse_hierarchy(raw, path, has_motion=True)
+        if len(_SKELETONS) >= _SKELETON_CACHE_SIZE:
+            _SKELETONS.clear()
+        _SKELETONS[raw] = skeleton
+    return skeleton.copy()             # callers own their Skeleton
 
 
 def _parse_hierarchy(raw: bytes, path, has_motion: bool) -> Skeleton:

@@ -66,26 +66,33 @@ EXTENT_SHARE = 0.1
 
 
 @njit(cache=True, nogil=True)
-def _quantile_position(weights, cum, p, lo, hi, share):
-    """Where along strand p (``cum[p]``'s unit) rows lo..hi have accumulated ``share`` of
-    their weight.
+def _quantile_positions(weights, cum, p, lo, hi, share, out, s, col):
+    """Where along strand p (``cum[p]``'s unit) rows lo..hi have accumulated ``share`` and
+    ``1 - share`` of their weight (share <= 0.5), into ``out[s, col]`` and ``out[s, col + 1]``.
 
-    Each segment's weight is spread evenly along it, so the answer moves continuously with
-    the weights.
+    Each segment's weight is spread evenly along it, so the answers move continuously with
+    the weights. One scan finds both.
     """
     total = 0.0
     for i in range(lo, hi + 1):
         total += weights[i]
     if total <= 0.0:
-        return cum[p, lo] if share < 0.5 else cum[p, hi + 1]
-    target = share * total
+        out[s, col], out[s, col + 1] = cum[p, lo], cum[p, hi + 1]
+        return
+    first, second = share * total, (1.0 - share) * total
+    out[s, col] = out[s, col + 1] = cum[p, hi + 1]
+    found = False
     acc = 0.0
     for i in range(lo, hi + 1):
         w = weights[i]
-        if w > 0.0 and acc + w >= target:
-            return cum[p, i] + (target - acc) / w * (cum[p, i + 1] - cum[p, i])
+        if w > 0.0:
+            if not found and acc + w >= first:
+                out[s, col] = cum[p, i] + (first - acc) / w * (cum[p, i + 1] - cum[p, i])
+                found = True
+            if acc + w >= second:
+                out[s, col + 1] = cum[p, i] + (second - acc) / w * (cum[p, i + 1] - cum[p, i])
+                return
         acc += w
-    return cum[p, hi + 1]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -99,19 +106,17 @@ def region_extents(subs, count, matrix, cum_a, pa, cum_b, pb, out, rows, cols):
     """
     for s in range(count):
         i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
-        for i in range(i0, i1 + 1):
-            rows[i] = 0.0
         for j in range(j0, j1 + 1):
             cols[j] = 0.0
         for i in range(i0, i1 + 1):
+            row = 0.0
             for j in range(j0, j1 + 1):
                 v = abs(matrix[i, j])
-                rows[i] += v
+                row += v
                 cols[j] += v
-        out[s, 0] = _quantile_position(rows, cum_a, pa, i0, i1, EXTENT_SHARE)
-        out[s, 1] = _quantile_position(rows, cum_a, pa, i0, i1, 1.0 - EXTENT_SHARE)
-        out[s, 2] = _quantile_position(cols, cum_b, pb, j0, j1, EXTENT_SHARE)
-        out[s, 3] = _quantile_position(cols, cum_b, pb, j0, j1, 1.0 - EXTENT_SHARE)
+            rows[i] = row
+        _quantile_positions(rows, cum_a, pa, i0, i1, EXTENT_SHARE, out, s, 0)
+        _quantile_positions(cols, cum_b, pb, j0, j1, EXTENT_SHARE, out, s, 2)
 
 
 @njit(cache=True, nogil=True)

@@ -520,9 +520,34 @@ def test_the_package_reads_only_the_hierarchy(monkeypatch):
         return real(text)
 
     monkeypatch.setattr(mod._bvh_pkg, "Bvh", spy)
+    monkeypatch.setattr(mod, "_SKELETONS", {})      # parsed afresh, not from the cache
     mo = parse_bvh(SMALL)
     assert len(seen) == 1 and "MOTION" not in seen[0] and "-90.5" not in seen[0]
     assert mo.skeleton.names == ["Hips", "Chest", "Chest_End", "Leg", "Leg_End"]
+
+
+def test_files_sharing_a_hierarchy_parse_it_once_into_independent_skeletons(monkeypatch):
+    import tangleidx.bvh_io as mod
+
+    calls = []
+    real = mod._parse_hierarchy
+    monkeypatch.setattr(mod, "_SKELETONS", {})
+    monkeypatch.setattr(mod, "_parse_hierarchy", lambda *a, **k: calls.append(1) or real(*a, **k))
+    first = parse_bvh(SMALL)
+    second = parse_bvh(SMALL.replace("-90.5", "12.25"))       # same HIERARCHY, other MOTION
+    assert len(calls) == 1
+    a, b = first.skeleton, second.skeleton
+    assert a is not b and a.names == b.names and a.channels == b.channels
+    for name in ("parents", "offsets", "channel_start", "end_site"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    a.names[0] = "changed"
+    a.offsets[0, 0] = 99.0
+    assert b.names[0] == "Hips" and b.offsets[0, 0] != 99.0 and b.index("Hips") == 0
+    assert parse_bvh(SMALL).skeleton.names[0] == "Hips"       # the cached one is untouched
+    assert len(calls) == 1
+    # A hierarchy that differs by one byte is parsed (and validated) on its own.
+    with pytest.raises(BVHError, match="OFFSET"):
+        parse_bvh(SMALL.replace("OFFSET 0 0 0", "OFFSET 0 0", 1))
 
 
 @settings(max_examples=40, deadline=None)
