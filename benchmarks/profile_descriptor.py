@@ -6,7 +6,7 @@ In: joint positions (F, 22, 3) of A and B. Out: seconds (best of repeats) of eac
 2. ``path_pair_bound`` -- the per-path-pair bound that skips untangled path pairs;
 3. gathering each surviving path pair's m x n matrix (and each frame's strand lengths);
 4. ``minimal_subtangles_into`` -- the minimal-subtangle search (prefix sums, row-range
-   bounds, Kadane test per row range, capped scan);
+   bounds, one descending pass over first columns per row range with a capped scan);
 5. ``merge_into_regions`` -- merging overlapping subtangles into twist regions;
 6. ``untangle_into`` -- the untangling into TangleList elements;
 7. assembly -- the numpy around the kernels (np.nonzero, masks, np.repeat,
