@@ -23,14 +23,16 @@ wrong) and is skipped; with ``strict=True`` the first failure is raised instead.
 at all is left to index, InputError. An existing file at ``index_path`` that is not a usable
 index is never overwritten (IndexError_).
 
-Parallelism: ``jobs > 1`` uses a process pool (spawn start method, so it behaves the same on
-every platform; a script that calls build_index with jobs > 1 needs the usual
-``if __name__ == "__main__":`` guard). A worker reads and maps a whole clip and, for a clip
-of at most SMALL_CLIP_CHUNKS chunks, describes it too; a bigger clip's positions come back and
-its chunks of CHUNK frames are spread over the workers. The chunk boundaries are the same as
-with ``jobs=1``, so the result is bit for bit the same. Each worker pays the start-up of a
-Python process and the loading of the compiled kernels (about a second), so jobs > 1 pays off
-from a few thousand frames on.
+Parallelism: ``jobs > 1`` uses a process pool. While the sources are hashed, a thread loads
+the compiled kernels (numba's first call in a process costs about half a second); then the
+workers are started: forked on Linux, so they inherit the imports and the loaded kernels and
+start working at once, spawned elsewhere (each then pays about a second of start-up; a script
+that calls build_index with jobs > 1 needs the usual ``if __name__ == "__main__":`` guard
+there). A worker reads and maps a whole clip and, for a clip of at most SMALL_CLIP_CHUNKS
+chunks, describes it too; a bigger clip's positions come back and its chunks of CHUNK frames
+are spread over the workers. The chunk boundaries are the same as with ``jobs=1``, so the
+result is bit for bit the same. When the work is done the idle workers exit while the index
+is written.
 
 Interruption (Ctrl-C, SIGTERM, SIGKILL at any moment) and how a rerun finishes the job:
 
@@ -250,6 +252,55 @@ def _worker_init(parent: int) -> None:
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
+# A two-joint capture of two frames: enough to load the BVH and kinematics kernels.
+_WARM_UP_BVH = (b"HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition "
+                b"Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 1 0\n}\n}\nMOTION\nFrames: 2\n"
+                b"Frame Time: 0.01\n0 0 0 0 0 0\n1 2 3 10 20 30\n")
+
+
+def _warm_up() -> None:
+    """Load the compiled kernels a clip needs (numba's first call in a process costs about
+    half a second). Run in a thread while the sources are hashed; forked workers inherit
+    the loaded kernels. Any failure is left for the real work to report."""
+    try:
+        from .bvh_io import parse_bvh
+        from .descriptor import describe
+        from .kinematics import forward_kinematics
+
+        motion = parse_bvh(_WARM_UP_BVH)
+        forward_kinematics(motion.skeleton, motion.frames)
+        pos_a = np.linspace(0.0, 1.0, 2 * body.N_JOINTS * 3).reshape(2, body.N_JOINTS, 3)
+        describe(pos_a, pos_a[:, ::-1] + 0.05)
+    except Exception:
+        pass
+
+
+def _ready() -> int:
+    return os.getpid()
+
+
+def _start_pool(jobs: int) -> ProcessPoolExecutor:
+    """The worker pool, its processes started now. On Linux they are forked, so they inherit
+    this process's imports and loaded kernels (a spawned worker spends about a second on
+    them); elsewhere they are spawned."""
+    method = "fork" if sys.platform.startswith("linux") else "spawn"
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(method),
+                               initializer=_worker_init, initargs=(os.getpid(),))
+    for _ in range(jobs):    # start the workers now, before any other thread (the bar's) exists
+        pool.submit(_ready)
+    return pool
+
+
+def _stop_pool(pool: ProcessPoolExecutor, finished: bool) -> None:
+    """After a finished run, let the idle workers exit while the index is written; otherwise
+    (interrupted, failed) terminate them and wait."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    if not finished:
+        for proc in processes:
+            proc.terminate()
+    pool.shutdown(wait=not finished, cancel_futures=True)
+
+
 # ---------------------------------------------------------------------------------------
 # Staging
 # ---------------------------------------------------------------------------------------
@@ -407,6 +458,10 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     old_by_name = {c.name: c for c in old.clips} if old is not None else {}
     old_usable = old is not None and old.params == params
 
+    # The kernels load in a thread while the sources are hashed (hashlib releases the GIL).
+    warm_up = threading.Thread(target=_warm_up, name="tangleidx-warm-up", daemon=True)
+    warm_up.start()
+
     # Hash every source and decide: reuse, resume from staging, or compute.
     entries: dict[str, tuple[Any, ...]] = {}    # name -> (record fields, table, frame numbers)
     jobs_todo: list[_Job] = []
@@ -444,6 +499,7 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
 
     # Compute what is left, staging each finished clip.
     if jobs_todo:
+        warm_up.join()      # loaded before the work starts, and before workers are forked
         _compute(jobs_todo, mapping, params, staging, jobs, progress, report, problem, note, entries)
 
     # Old clips not among the sources: kept unless pruned; failed sources drop their entry.
@@ -501,6 +557,9 @@ def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progre
 
     from .tanglelist import TangleTable
 
+    n_chunks = sum(max(1, -(-j.expected // CHUNK)) for j in todo)
+    pool = _start_pool(jobs) if jobs > 1 and n_chunks > 1 else None
+    pool_done = False
     bar = tqdm(total=sum(j.expected for j in todo), unit="frame", unit_scale=True, desc="indexing",
                disable=True if not progress else None, file=sys.stderr, dynamic_ncols=True)
 
@@ -536,8 +595,7 @@ def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progre
         job.loaded = None     # free the positions
 
     try:
-        n_chunks = sum(max(1, -(-j.expected // CHUNK)) for j in todo)
-        if jobs == 1 or n_chunks <= 1:
+        if pool is None:
             for job in todo:
                 try:
                     result = _load_clip(job.source, mapping, params.stride)
@@ -552,67 +610,67 @@ def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progre
                     bar.update(c1 - c0)
                 finished(job)
         else:
-            _compute_pool(todo, mapping, params, jobs, report, bar, loaded, failed, finished)
+            _compute_pool(pool, jobs, todo, mapping, params, report, bar, loaded, failed, finished)
+            pool_done = True
     finally:
         bar.close()
+        if pool is not None:
+            _stop_pool(pool, pool_done)
 
 
-def _compute_pool(todo, mapping, params, jobs, report, bar, loaded, failed, finished) -> None:
-    ctx = multiprocessing.get_context("spawn")
+def _compute_pool(pool, jobs, todo, mapping, params, report, bar, loaded, failed, finished) -> None:
     pending_loads = list(todo)
     running: dict[Future, tuple[str, _Job, int]] = {}
     in_memory = 0            # clips loaded whose chunks are not all done (bounds memory)
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
-                             initargs=(os.getpid(),)) as pool:
-        try:
-            def top_up() -> None:
-                loads_running = sum(1 for kind, _, _ in running.values() if kind == "load")
-                while pending_loads and in_memory + loads_running < jobs + 1:
-                    job = pending_loads.pop(0)
-                    f = pool.submit(_load_and_describe, job.source, mapping, params.stride, params.threshold,
-                                    SMALL_CLIP_CHUNKS)
-                    running[f] = ("load", job, -1)
-                    loads_running += 1
+    try:
+        def top_up() -> None:
+            loads_running = sum(1 for kind, _, _ in running.values() if kind == "load")
+            while pending_loads and in_memory + loads_running < jobs + 1:
+                job = pending_loads.pop(0)
+                f = pool.submit(_load_and_describe, job.source, mapping, params.stride, params.threshold,
+                                SMALL_CLIP_CHUNKS)
+                running[f] = ("load", job, -1)
+                loads_running += 1
 
+        top_up()
+        while running:
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for fut in done:
+                kind, job, i = running.pop(fut)
+                if kind == "load":
+                    try:
+                        result = fut.result()
+                    except TangleIdxError as exc:
+                        failed(job, exc)
+                        continue
+                    loaded(job, result)
+                    if "parts" in result:            # a small clip, described by the worker
+                        job.parts = dict(enumerate(result["parts"]))
+                        report.timings["describe"] += result["describe"]
+                        bar.update(result["rows"])
+                        finished(job)
+                        continue
+                    in_memory += 1
+                    chunks = job.chunks()
+                    job.n_chunks = len(chunks)
+                    for ci, (c0, c1) in enumerate(chunks):
+                        f = pool.submit(_describe_chunk, result["pos_a"][c0:c1], result["pos_b"][c0:c1],
+                                        params.threshold)
+                        running[f] = ("chunk", job, ci)
+                else:
+                    table, sec = fut.result()
+                    job.parts[i] = table
+                    report.timings["describe"] += sec
+                    bar.update(table.n_frames)
+                    if len(job.parts) == job.n_chunks:
+                        finished(job)
+                        in_memory -= 1
             top_up()
-            while running:
-                done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-                for fut in done:
-                    kind, job, i = running.pop(fut)
-                    if kind == "load":
-                        try:
-                            result = fut.result()
-                        except TangleIdxError as exc:
-                            failed(job, exc)
-                            continue
-                        loaded(job, result)
-                        if "parts" in result:            # a small clip, described by the worker
-                            job.parts = dict(enumerate(result["parts"]))
-                            report.timings["describe"] += result["describe"]
-                            bar.update(result["rows"])
-                            finished(job)
-                            continue
-                        in_memory += 1
-                        chunks = job.chunks()
-                        job.n_chunks = len(chunks)
-                        for ci, (c0, c1) in enumerate(chunks):
-                            f = pool.submit(_describe_chunk, result["pos_a"][c0:c1], result["pos_b"][c0:c1],
-                                            params.threshold)
-                            running[f] = ("chunk", job, ci)
-                    else:
-                        table, sec = fut.result()
-                        job.parts[i] = table
-                        report.timings["describe"] += sec
-                        bar.update(table.n_frames)
-                        if len(job.parts) == job.n_chunks:
-                            finished(job)
-                            in_memory -= 1
-                top_up()
-        except BaseException:
-            # Interrupted (Ctrl-C) or failed (strict): what the workers are doing is lost
-            # anyway (only whole clips are staged), so stop them now rather than wait.
-            for fut in running:
-                fut.cancel()
-            for proc in list(getattr(pool, "_processes", {}).values()):
-                proc.terminate()
-            raise
+    except BaseException:
+        # Interrupted (Ctrl-C) or failed (strict): what the workers are doing is lost
+        # anyway (only whole clips are staged), so stop them now rather than wait.
+        for fut in running:
+            fut.cancel()
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
+        raise

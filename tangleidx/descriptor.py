@@ -45,12 +45,10 @@ def _path_pair_bound_kernel(g, path_segment, path_sign, path_length, out):
         for a in range(n_paths):
             for k in range(path_length[a]):
                 i, si = path_segment[a, k], path_sign[a, k]
-                for j in range(n_seg):
+                for j in range(n_seg):          # max(): no branches, so it vectorises
                     v = si * g[f, i, j]
-                    if v > 0:
-                        pos_a[a, j] += v
-                    else:
-                        neg_a[a, j] -= v
+                    pos_a[a, j] += max(v, 0.0)
+                    neg_a[a, j] += max(-v, 0.0)
         for a in range(n_paths):
             for b in range(n_paths):
                 pos, neg = 0.0, 0.0

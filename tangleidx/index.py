@@ -24,6 +24,8 @@ import json
 import os
 import re
 import secrets
+import zlib
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -167,13 +169,39 @@ def _check_write_input(clips: Sequence[ClipRecord], table: TangleTable,
     return fixed, frame_number
 
 
+def _shuffle_deflate(chunk: np.ndarray) -> bytes:
+    """One chunk as HDF5's shuffle + deflate filters store it: the elements' first bytes,
+    then their second bytes, ..., compressed as a zlib stream."""
+    raw = np.ascontiguousarray(chunk).view(np.uint8).reshape(chunk.size, chunk.dtype.itemsize)
+    return zlib.compress(raw.T.tobytes(), COMPRESSION_OPTS)
+
+
 def _dataset(group, name: str, data: np.ndarray, chunk_rows: int, compress: bool = True) -> None:
+    """Write ``data`` as ``group[name]``, chunked by ``chunk_rows`` rows with shuffle + gzip.
+
+    The chunks are filtered here, on all cores (zlib releases the GIL), and written as they
+    are (``write_direct_chunk``): the same file as h5py's own filter pipeline would make,
+    which runs on one core. Edge chunks are zero-padded to the full chunk shape, as HDF5 does.
+    """
     data = np.asarray(data)
-    kwargs: dict[str, Any] = {"track_times": False}
-    if compress and data.shape[0] > 0:
-        kwargs["chunks"] = (min(chunk_rows, data.shape[0]),) + data.shape[1:]
-        kwargs.update(compression=COMPRESSION, compression_opts=COMPRESSION_OPTS, shuffle=True)
-    group.create_dataset(name, data=data, **kwargs)
+    if not compress or data.shape[0] == 0:
+        group.create_dataset(name, data=data, track_times=False)
+        return
+    rows = min(chunk_rows, data.shape[0])
+    dset = group.create_dataset(name, shape=data.shape, dtype=data.dtype, chunks=(rows,) + data.shape[1:],
+                                compression=COMPRESSION, compression_opts=COMPRESSION_OPTS, shuffle=True,
+                                track_times=False)
+    starts = range(0, data.shape[0], rows)
+
+    def chunk(r0: int) -> bytes:
+        part = data[r0:r0 + rows]
+        if len(part) < rows:
+            part = np.concatenate([part, np.zeros((rows - len(part),) + data.shape[1:], dtype=data.dtype)])
+        return _shuffle_deflate(part)
+
+    with ThreadPoolExecutor(max_workers=max(1, min(len(starts), os.cpu_count() or 1))) as pool:
+        for r0, payload in zip(starts, pool.map(chunk, starts)):
+            dset.id.write_direct_chunk((r0,) + (0,) * (data.ndim - 1), payload)
 
 
 def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number: np.ndarray,
