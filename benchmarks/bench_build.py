@@ -112,7 +112,8 @@ def run(quick: bool, results: dict) -> list[Table]:
                 res_all[f"{n}_j2_plain"] = {"wall": r.seconds}
             shutil.rmtree(capture)
     thr.note = ("Baseline: --jobs 1 in the same run. Wall time includes interpreter start, imports, "
-                "pairing, hashing, worker start-up (spawn) and the final write. Repeats: best of the "
+                "pairing, hashing (with the kernels loading alongside), worker start-up (fork on Linux) and "
+                "the final write. Repeats: best of the "
                 "count shown.\n" + thr.note)
     stg.note = ("startup+other (--jobs 1) = wall - all stages: interpreter start and imports, pairing, "
                 "staging each clip (.npz), concatenation. With --jobs 2, worker CPU / wall near 2 means "
