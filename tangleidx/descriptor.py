@@ -168,8 +168,11 @@ def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_s
 
 
 def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float):
+    # Contiguous arrays only, so the batch kernel has one signature: numba compiles (~25 s)
+    # and caches one version per memory layout, and np.nonzero's outputs are strided views.
+    pos_a, pos_b = np.ascontiguousarray(pos_a), np.ascontiguousarray(pos_b)
     g = segment_matrix(pos_a, pos_b)
-    frame, path_a, path_b = np.nonzero(path_pair_bound(g) > threshold)
+    frame, path_a, path_b = (np.ascontiguousarray(x) for x in np.nonzero(path_pair_bound(g) > threshold))
     counts = np.zeros(len(frame), dtype=np.int64)
     capacity = 2 * len(frame) + MAX_ELEMENTS
     while True:
