@@ -292,8 +292,9 @@ def _start_pool(jobs: int) -> ProcessPoolExecutor:
 
 
 def _stop_pool(pool: ProcessPoolExecutor, finished: bool) -> None:
-    """After a finished run, let the idle workers exit while the index is written; otherwise
-    (interrupted, failed) terminate them and wait."""
+    """After a finished run, let the idle workers exit while the index is written. Otherwise
+    (Ctrl-C, or a failure with strict) what the workers are doing is lost anyway (only whole
+    clips are staged): cancel what is queued, terminate them and wait."""
     processes = list((getattr(pool, "_processes", None) or {}).values())
     if not finished:
         for proc in processes:
@@ -619,58 +620,52 @@ def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progre
 
 
 def _compute_pool(pool, jobs, todo, mapping, params, report, bar, loaded, failed, finished) -> None:
+    """Fan ``todo`` out over ``pool``'s workers; on any exception the caller's
+    :func:`_stop_pool` terminates them."""
     pending_loads = list(todo)
     running: dict[Future, tuple[str, _Job, int]] = {}
     in_memory = 0            # clips loaded whose chunks are not all done (bounds memory)
-    try:
-        def top_up() -> None:
-            loads_running = sum(1 for kind, _, _ in running.values() if kind == "load")
-            while pending_loads and in_memory + loads_running < jobs + 1:
-                job = pending_loads.pop(0)
-                f = pool.submit(_load_and_describe, job.source, mapping, params.stride, params.threshold,
-                                SMALL_CLIP_CHUNKS)
-                running[f] = ("load", job, -1)
-                loads_running += 1
 
+    def top_up() -> None:
+        loads_running = sum(1 for kind, _, _ in running.values() if kind == "load")
+        while pending_loads and in_memory + loads_running < jobs + 1:
+            job = pending_loads.pop(0)
+            f = pool.submit(_load_and_describe, job.source, mapping, params.stride, params.threshold,
+                            SMALL_CLIP_CHUNKS)
+            running[f] = ("load", job, -1)
+            loads_running += 1
+
+    top_up()
+    while running:
+        done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+        for fut in done:
+            kind, job, i = running.pop(fut)
+            if kind == "load":
+                try:
+                    result = fut.result()
+                except TangleIdxError as exc:
+                    failed(job, exc)
+                    continue
+                loaded(job, result)
+                if "parts" in result:            # a small clip, described by the worker
+                    job.parts = dict(enumerate(result["parts"]))
+                    report.timings["describe"] += result["describe"]
+                    bar.update(result["rows"])
+                    finished(job)
+                    continue
+                in_memory += 1
+                chunks = job.chunks()
+                job.n_chunks = len(chunks)
+                for ci, (c0, c1) in enumerate(chunks):
+                    f = pool.submit(_describe_chunk, result["pos_a"][c0:c1], result["pos_b"][c0:c1],
+                                    params.threshold)
+                    running[f] = ("chunk", job, ci)
+            else:
+                table, sec = fut.result()
+                job.parts[i] = table
+                report.timings["describe"] += sec
+                bar.update(table.n_frames)
+                if len(job.parts) == job.n_chunks:
+                    finished(job)
+                    in_memory -= 1
         top_up()
-        while running:
-            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-            for fut in done:
-                kind, job, i = running.pop(fut)
-                if kind == "load":
-                    try:
-                        result = fut.result()
-                    except TangleIdxError as exc:
-                        failed(job, exc)
-                        continue
-                    loaded(job, result)
-                    if "parts" in result:            # a small clip, described by the worker
-                        job.parts = dict(enumerate(result["parts"]))
-                        report.timings["describe"] += result["describe"]
-                        bar.update(result["rows"])
-                        finished(job)
-                        continue
-                    in_memory += 1
-                    chunks = job.chunks()
-                    job.n_chunks = len(chunks)
-                    for ci, (c0, c1) in enumerate(chunks):
-                        f = pool.submit(_describe_chunk, result["pos_a"][c0:c1], result["pos_b"][c0:c1],
-                                        params.threshold)
-                        running[f] = ("chunk", job, ci)
-                else:
-                    table, sec = fut.result()
-                    job.parts[i] = table
-                    report.timings["describe"] += sec
-                    bar.update(table.n_frames)
-                    if len(job.parts) == job.n_chunks:
-                        finished(job)
-                        in_memory -= 1
-            top_up()
-    except BaseException:
-        # Interrupted (Ctrl-C) or failed (strict): what the workers are doing is lost
-        # anyway (only whole clips are staged), so stop them now rather than wait.
-        for fut in running:
-            fut.cancel()
-        for proc in list(getattr(pool, "_processes", {}).values()):
-            proc.terminate()
-        raise
