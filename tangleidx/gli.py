@@ -135,6 +135,16 @@ def _atan2_kernel(y, x, out):
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _triangle_terms(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc):
+    """(numerator, denominator) of Van Oosterom & Strackee's tan(omega / 2) for the triangle
+    of vectors a, b, c of lengths la, lb, lc; (0, 1) if degenerate, chosen without a branch."""
+    det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
+    den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (ax * cx + ay * cy + az * cz) * lb \
+        + (bx * cx + by * cy + bz * cz) * la
+    return (det if det != 0.0 else 0.0), (den if det != 0.0 else 1.0)
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _pair_terms(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z):
     """(Y, X) with GLI = -atan2(Y, X) / (2 pi) for segments p0->p1 and q0->q1, without branches.
 
@@ -149,16 +159,8 @@ def _pair_terms(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z):
     lb = np.sqrt(bx * bx + by * by + bz * bz)
     lc = np.sqrt(cx * cx + cy * cy + cz * cz)
     ld = np.sqrt(dx * dx + dy * dy + dz * dz)
-    det1 = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
-    den1 = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (ax * cx + ay * cy + az * cz) * lb \
-        + (bx * cx + by * cy + bz * cz) * la
-    det2 = ax * (cy * dz - cz * dy) - ay * (cx * dz - cz * dx) + az * (cx * dy - cy * dx)
-    den2 = la * lc * ld + (ax * cx + ay * cy + az * cz) * ld + (ax * dx + ay * dy + az * dz) * lc \
-        + (cx * dx + cy * dy + cz * dz) * la
-    y1 = det1 if det1 != 0.0 else 0.0
-    x1 = den1 if det1 != 0.0 else 1.0
-    y2 = det2 if det2 != 0.0 else 0.0
-    x2 = den2 if det2 != 0.0 else 1.0
+    y1, x1 = _triangle_terms(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc)
+    y2, x2 = _triangle_terms(ax, ay, az, cx, cy, cz, dx, dy, dz, la, lc, ld)
     # omega / 2 = atan2(y1, x1) + atan2(y2, x2), added as angles in one atan2: exact
     # because |omega| <= 2 pi for two segments, so the sum stays within (-pi, pi].
     return y1 * x2 + x1 * y2, x1 * x2 - y1 * y2
