@@ -26,6 +26,8 @@ class _TangleGroup(click.Group):
     def invoke(self, ctx: click.Context):
         from tangleidx.errors import TangleIdxError
 
+        if not {"--help", "-h"} & set(ctx.protected_args + ctx.args):
+            _load_numba_without_blas_probe()
         try:
             return super().invoke(ctx)
         except TangleIdxError as exc:
@@ -40,6 +42,26 @@ class _TangleGroup(click.Group):
             where = exc.filename if exc.filename is not None else ""
             reason = exc.strerror or str(exc)
             raise commands.CLIError(f"{where}: {reason}" if where else reason) from None
+
+
+def _load_numba_without_blas_probe() -> None:
+    """Load numba's array-math module with ``scipy.linalg`` hidden, then un-hide it.
+
+    On first load that module imports ``scipy.linalg`` only to find BLAS for ``np.dot`` and
+    the like (about 0.3 s, half of the kernels' first load in every command). No tangleidx
+    kernel calls BLAS, so in this process numba is left as it is on a machine without scipy;
+    ``scipy.linalg`` itself stays importable. Done only here, in the command's own process,
+    never on ``import tangleidx``, so a library user's numba code keeps its BLAS.
+    """
+    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
+        return
+    sys.modules["scipy.linalg"] = None      # makes `import scipy.linalg...` raise ImportError
+    try:
+        import numba.np.arraymath  # noqa: F401
+    except ImportError:
+        pass
+    finally:
+        del sys.modules["scipy.linalg"]
 
 
 def _quiet_stdout() -> None:

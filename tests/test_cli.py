@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -371,3 +372,34 @@ def test_cmu_pair_builds_and_queries(tmp_path):
         assert any(h["frame"] == 40 for h in hits if h["similarity"] == 1.0)
     assert run(["show", index, "18_02+19_02@1.0"]).exit_code == 0
     assert run(["verify", index]).exit_code == 0
+
+
+def test_subprocess_command_skips_numbas_blas_probe_and_keeps_scipy_usable():
+    """subprocess (a fresh interpreter, as the command runs): numba's array-math module is
+    loaded without scipy.linalg, the kernels then give the same tables as in this process,
+    and scipy.linalg is importable afterwards."""
+    pytest.importorskip("scipy.linalg")
+    import tangleidx
+
+    code = (
+        "import sys\n"
+        "from tangleidx_cli.main import _load_numba_without_blas_probe\n"
+        "_load_numba_without_blas_probe()\n"
+        "assert 'scipy.linalg' not in sys.modules\n"
+        "import numba.np.arraymath as am\n"
+        "import numpy as np, tangleidx\n"
+        "pos = np.random.default_rng(7).normal(size=(2, 16, 22, 3))\n"
+        "t = tangleidx.describe(pos[0], pos[1])\n"
+        "import scipy.linalg\n"
+        "print(am._HAVE_BLAS, float(scipy.linalg.det(np.eye(2))))\n"
+        "print(' '.join(repr(float(g)) for g in t.gli))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    first, glis = proc.stdout.splitlines()
+    assert first == "False 1.0"
+    pos = np.random.default_rng(7).normal(size=(2, 16, 22, 3))
+    expected = tangleidx.describe(pos[0], pos[1]).gli
+    assert len(expected) > 0
+    # Same compiled kernels, same inputs: bit-identical, so no tolerance.
+    assert [float(g) for g in glis.split()] == [float(g) for g in expected]
