@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 import numpy as np
+from numba import njit
 
 from . import body
 from .errors import IndexError_, InputError, ReferenceError_
@@ -51,7 +52,7 @@ ELEMENT_CHUNK = 1 << 17       # elements per chunk of the element arrays
 # shuffle filter: about 100 bytes a frame at 15 elements a frame, and fast to write.
 COMPRESSION = "gzip"
 COMPRESSION_OPTS = 1
-LOAD_CHUNK = 65536           # frames per step when recomputing the mass at load time
+LOAD_CHUNK = 65536           # frames per step when transposing the mass summary to write it
 
 CLIP_STRING_FIELDS = ("name", "file_a", "file_b", "mapping_a", "mapping_b", "length_unit")
 CLIP_HASH_FIELDS = ("sha256_a", "sha256_b")
@@ -483,38 +484,43 @@ def _offsets_fault(offsets: np.ndarray, n_elements: int) -> str | None:
     return None
 
 
-def mass_from_elements(offsets: np.ndarray, path_pair: np.ndarray, gli: np.ndarray,
-                       chunk: int = LOAD_CHUNK) -> tuple[np.ndarray, np.ndarray]:
+def mass_from_elements(offsets: np.ndarray, path_pair: np.ndarray, gli: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(mass_columns float32 (100, N), total float64 (N,)) from ragged elements.
 
     mass_columns[p, f] = sum of |gli| over frame f's elements on path pair p (summed in
-    float64, then rounded to float32, as TangleTable.from_elements does); total[f] = sum of
-    |gli| over frame f. Works a chunk of frames at a time to bound the temporaries.
-    Elements with path_pair >= 100 are ignored (verify reports them).
+    float64 in element order, then rounded to float32, as TangleTable.from_elements does);
+    total[f] = sum of |gli| over frame f. Elements with path_pair >= 100 are ignored (verify
+    reports them); elements need not be sorted by path pair.
     """
+    offsets = np.ascontiguousarray(offsets, dtype=np.int64)
     n = len(offsets) - 1
-    cols = np.zeros((body.N_PATH_PAIRS, n), dtype=np.float32)
-    total = np.zeros(n, dtype=np.float64)
-    for f0 in range(0, n, chunk):
-        f1 = min(n, f0 + chunk)
-        e0, e1 = int(offsets[f0]), int(offsets[f1])
-        if e1 <= e0:
-            continue
-        counts = np.diff(offsets[f0:f1 + 1])
-        frame = np.repeat(np.arange(f0, f1, dtype=np.int64), counts)
-        pp = path_pair[e0:e1].astype(np.int64)
-        absg = np.abs(gli[e0:e1])
-        total[f0:f1] = np.bincount(frame - f0, weights=absg, minlength=f1 - f0)
-        ok = pp < body.N_PATH_PAIRS
-        key = frame * body.N_PATH_PAIRS + pp
-        if ok.all() and np.all(key[1:] >= key[:-1]):
-            starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-            cols[pp[starts], frame[starts]] = np.add.reduceat(absg, starts)
-        else:   # unsorted or out-of-range elements (a damaged file): slow but still right
-            acc = np.zeros((body.N_PATH_PAIRS, f1 - f0))
-            np.add.at(acc, (pp[ok], frame[ok] - f0), absg[ok])
-            cols[:, f0:f1] = acc
+    cols = np.zeros((body.N_PATH_PAIRS, max(n, 0)), dtype=np.float32)
+    total = np.zeros(max(n, 0), dtype=np.float64)
+    if n > 0:
+        _mass_kernel(offsets, np.ascontiguousarray(path_pair, dtype=np.uint8),
+                     np.ascontiguousarray(gli, dtype=np.float64), cols, total)
     return cols, total
+
+
+@njit(cache=True, nogil=True)
+def _mass_kernel(offsets, path_pair, gli, cols, total):
+    """:func:`mass_from_elements`'s loop: one pass over the elements, a frame at a time."""
+    n_pairs = cols.shape[0]
+    acc = np.zeros(n_pairs)
+    for f in range(len(offsets) - 1):
+        e0, e1 = offsets[f], offsets[f + 1]
+        frame_total = 0.0
+        for e in range(e0, e1):
+            g = abs(gli[e])
+            frame_total += g
+            if path_pair[e] < n_pairs:
+                acc[path_pair[e]] += g
+        total[f] = frame_total
+        for e in range(e0, e1):      # write and reset only the pairs this frame touched
+            p = path_pair[e]
+            if p < n_pairs and acc[p] != 0.0:
+                cols[p, f] = acc[p]
+                acc[p] = 0.0
 
 
 class Index:

@@ -110,6 +110,33 @@ def test_round_trip_random(tmp_path, seed, sizes, stride):
     assert verify(path) == []
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 60), sort=st.booleans())
+def test_mass_from_elements_equals_a_plain_accumulation(seed, n, sort):
+    """The compiled pass against np.add.at in element order (the order TangleTable uses), with
+    empty frames, several elements on one path pair, elements out of path-pair order and
+    path pairs >= 100 (counted in the total only). Both sum in float64 in the same order,
+    so the results are equal, not close."""
+    rng = np.random.default_rng(seed)
+    counts = rng.poisson(3.0, n) * (rng.random(n) < 0.7)
+    offsets = np.r_[0, np.cumsum(counts)].astype(np.int64)
+    frame = np.repeat(np.arange(n), counts)
+    pp = rng.integers(0, 12 if sort else 110, len(frame)).astype(np.uint8)
+    if sort:
+        order = np.lexsort((pp, frame))
+        pp = pp[order]
+    gli = rng.normal(0.0, 2.0, len(frame))
+    cols, total = ix.mass_from_elements(offsets, pp, gli)
+    expect_cols = np.zeros((body.N_PATH_PAIRS, n))
+    ok = pp < body.N_PATH_PAIRS
+    np.add.at(expect_cols, (pp[ok].astype(np.intp), frame[ok]), np.abs(gli[ok]))
+    expect_total = np.zeros(n)
+    np.add.at(expect_total, frame, np.abs(gli))
+    assert cols.dtype == np.float32 and cols.shape == (body.N_PATH_PAIRS, n)
+    assert np.array_equal(cols, expect_cols.astype(np.float32))
+    assert np.array_equal(total, expect_total)
+
+
 def test_plain_h5py_layout(small):
     path, clips, table = small
     with h5py.File(path, "r") as f:
