@@ -26,7 +26,7 @@ class _TangleGroup(click.Group):
     def invoke(self, ctx: click.Context):
         from tangleidx.errors import TangleIdxError
 
-        if not {"--help", "-h"} & set(ctx.protected_args + ctx.args):
+        if not {"--help", "-h"} & set(ctx.args):     # the sub-command's own arguments
             _load_numba_without_blas_probe()
         try:
             return super().invoke(ctx)
