@@ -166,6 +166,23 @@ def _hash_and_peek(path: Path) -> tuple[str, int | None]:
     return h.hexdigest(), frames
 
 
+def _hash_sources(sources: Sequence[ClipSource]) -> list[tuple[Any, Any]]:
+    """:func:`_hash_and_peek` of both files of every source, on two threads (hashlib releases
+    the GIL); each result is the pair or the OSError that reading the file raised."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(path: Path):
+        try:
+            return _hash_and_peek(path)
+        except OSError as exc:
+            return exc
+
+    files = [f for src in sources for f in (src.file_a, src.file_b)]
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="tangleidx-hash") as pool:
+        found = list(pool.map(one, files))
+    return list(zip(found[0::2], found[1::2]))
+
+
 def _load_one(path: Path, mapping, stride: int, limit: int | None):
     """Read one BVH file and map it: (positions (ceil(n/stride), 22, 3), frame_time, mapping,
     unit hint, frames in file, parse seconds, kinematics seconds)."""
@@ -467,18 +484,16 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     entries: dict[str, tuple[Any, ...]] = {}    # name -> (record fields, table, frame numbers)
     jobs_todo: list[_Job] = []
     source_names = {s.name for s in sources}
-    for src in sources:
-        t0 = time.perf_counter()
-        try:
-            sha_a, peek_a = _hash_and_peek(src.file_a)
-            sha_b, peek_b = _hash_and_peek(src.file_b)
-        except OSError as exc:
-            report.timings["hash"] += time.perf_counter() - t0
-            bad = exc.filename or src.file_a
-            problem(BVHError(f"cannot read the file: {exc.strerror or exc}", bad))
+    t0 = time.perf_counter()
+    hashed = _hash_sources(sources)
+    report.timings["hash"] += time.perf_counter() - t0
+    for src, (found_a, found_b) in zip(sources, hashed):
+        bad = next((x for x in (found_a, found_b) if isinstance(x, OSError)), None)
+        if bad is not None:
+            problem(BVHError(f"cannot read the file: {bad.strerror or bad}", bad.filename or src.file_a))
             report.skipped += 1
             continue
-        report.timings["hash"] += time.perf_counter() - t0
+        (sha_a, peek_a), (sha_b, peek_b) = found_a, found_b
         base = {"name": src.name, "file_a": str(src.file_a), "file_b": str(src.file_b),
                 "sha256_a": sha_a, "sha256_b": sha_b}
         oc = old_by_name.get(src.name)
