@@ -78,6 +78,7 @@ BLOCK = 256          # rows per exact evaluation
 FIRST_BLOCK = 64     # rows of the first exact evaluation (at least 2k), before s_k is known
 N_CLASSES = 24       # element classes of the class bound: kind (4) x twist (3) x sign (2)
 KEY_SPACE = body.N_PATH_PAIRS * N_CLASSES
+N_PAIRS = body.N_PATH_PAIRS
 _CHUNK = 1024        # blocks per accumulation chunk of the block bound
 _LEVELS_F = float(MASS_LEVELS)
 
@@ -409,14 +410,22 @@ def _element_classes(index: Index) -> np.ndarray:
     cached = getattr(index, "_search_element_class", None)
     if cached is None:
         t = index.table
-        ok = (t.path_pair < body.N_PATH_PAIRS) & (t.kind < 4) & (t.twist < 3)
-        key = (t.path_pair.astype(np.int32) * N_CLASSES + t.kind.astype(np.int32) * 6
-               + t.twist.astype(np.int32) * 2 + (t.gli < 0))
-        # A damaged element (verify reports it) must match no query class for the bound to
-        # stay valid: it gets the key KEY_SPACE, whose LUT entry is always the spare slot.
-        cached = np.where(ok, key, KEY_SPACE).astype(np.uint16)
+        cached = np.empty(len(t.gli), dtype=np.uint16)
+        _element_class_kernel(t.path_pair, t.kind, t.twist, t.gli, cached)
         index._search_element_class = cached
     return cached
+
+
+@njit(cache=True, nogil=True)
+def _element_class_kernel(path_pair, kind, twist, gli, out):
+    """out[e] = path_pair * N_CLASSES + kind * 6 + twist * 2 + (gli < 0). A damaged element
+    (verify reports it) must match no query class for the bound to stay valid: it gets the
+    key KEY_SPACE, whose LUT entry is always the spare slot."""
+    for e in range(len(out)):
+        if path_pair[e] < N_PAIRS and kind[e] < 4 and twist[e] < 3:
+            out[e] = path_pair[e] * N_CLASSES + kind[e] * 6 + twist[e] * 2 + (1 if gli[e] < 0 else 0)
+        else:
+            out[e] = KEY_SPACE
 
 
 def _class_tables(variants: list[TangleTable]):

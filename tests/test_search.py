@@ -333,3 +333,18 @@ def test_variants_are_evaluated_only_where_they_can_win(medium, monkeypatch):
         assert [(h.row, h.similarity, h.distance) for h in hits] == reference(medium, q, 6, True, True)
     # Some batch left a variant out, entirely or for some of its rows.
     assert any(len(calls) < 5 or min(calls[1:]) < calls[0] for calls in log)
+
+
+def test_element_class_keys_and_the_key_of_a_damaged_element():
+    """Class key = path_pair * 24 + kind * 6 + twist * 2 + (gli < 0), worked out by hand;
+    an element with an impossible path pair, kind or twist gets KEY_SPACE (2400), which no
+    query class uses, so the class bound stays an upper bound on a damaged index."""
+    from types import SimpleNamespace
+
+    table = SimpleNamespace(path_pair=np.array([0, 0, 99, 5, 100, 5, 5], dtype=np.uint8),
+                            kind=np.array([0, 0, 3, 1, 0, 4, 1], dtype=np.uint8),
+                            twist=np.array([0, 0, 2, 1, 0, 0, 3], dtype=np.uint8),
+                            gli=np.array([0.7, -0.7, -2.0, 0.0, 1.0, 1.0, 1.0]))
+    keys = S._element_classes(SimpleNamespace(table=table))
+    assert keys.dtype == np.uint16
+    assert keys.tolist() == [0, 1, 99 * 24 + 18 + 4 + 1, 5 * 24 + 6 + 2, 2400, 2400, 2400]
