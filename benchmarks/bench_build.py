@@ -54,11 +54,11 @@ def run(quick: bool, results: dict) -> list[Table]:
     tangleidx.describe(pool.pos_a[:8], pool.pos_b[:8])
     sizes = [10_000] if quick else [10_000, 100_000]
     clip_frames = {10_000: 1_250, 100_000: 2_500}
-    repeats = {10_000: 1 if quick else 2, 100_000: 1}
+    repeats = {10_000: 1 if quick else 2, 100_000: 2}
     res_all = results.setdefault("build", {})
     thr = Table("Build throughput: BVH folder -> index, `tangleidx build -q --jobs J` in a child process",
-                ["frames", "clips", "jobs", "repeats", "wall s", "frames/s", "x real time (120 fps)",
-                 "vs --jobs 1", "target 10,000/s"])
+                ["frames", "clips", "jobs", "repeats", "wall s", "slowest s", "frames/s", "slowest frames/s",
+                 "x real time (120 fps)", "vs --jobs 1", "target 10,000/s (slowest)"])
     stg = Table("Build: where the time goes (BuildReport timings; parse/kinematics/describe are CPU "
                 "seconds summed over workers)",
                 ["frames", "jobs"] + [f"{s} s" for s in STAGES] + ["startup+other s", "describe share",
@@ -77,18 +77,19 @@ def run(quick: bool, results: dict) -> list[Table]:
             report_path = tmp / "report.json"
             base_wall = None
             for jobs in (1, 2):
-                best = None
+                best, walls = None, []
                 for _ in range(repeats[n]):
                     log(f"build: {n} frames, --jobs {jobs}")
                     r, rep = _build(capture, index, jobs, report_path)
+                    walls.append(r.seconds)
                     if best is None or r.seconds < best[0].seconds:
                         best = (r, rep)
                 r, rep = best
-                wall = r.seconds
+                wall, slowest = r.seconds, max(walls)
                 base_wall = wall if jobs == 1 else base_wall
                 fps = n / wall
-                thr.add(n, len(names), jobs, repeats[n], wall, fps, (n / 120) / wall,
-                        f"{base_wall / wall:.2f}x", verdict(fps, TARGET_FPS) if jobs == 2 else "")
+                thr.add(n, len(names), jobs, repeats[n], wall, slowest, fps, n / slowest, (n / 120) / wall,
+                        f"{base_wall / wall:.2f}x", verdict(n / slowest, TARGET_FPS) if jobs == 2 else "")
                 t = rep["timings"]
                 staged = sum(t[s] for s in STAGES)
                 cpu = t["parse"] + t["kinematics"] + t["describe"]
@@ -100,7 +101,7 @@ def run(quick: bool, results: dict) -> list[Table]:
                     epf, tang = float(counts.mean()), float((counts > 0).mean())
                 size = index.stat().st_size
                 foot.add(n, jobs, size / n, epf, tang, rep["vmhwm_mb"], r.tree_peak_mb)
-                res_all[f"{n}_j{jobs}"] = {"wall": wall, "fps": fps, "realtime_x": (n / 120) / wall,
+                res_all[f"{n}_j{jobs}"] = {"wall": wall, "walls": walls, "fps": fps, "realtime_x": (n / 120) / wall,
                                            "timings": t, "bytes_per_frame": size / n, "peak_main_mb": rep["vmhwm_mb"],
                                            "tree_peak_mb": r.tree_peak_mb, "elements_per_frame": epf,
                                            "tangled_share": tang, "process_start_to_build": rep["process_start_to_build"]}
@@ -113,8 +114,8 @@ def run(quick: bool, results: dict) -> list[Table]:
             shutil.rmtree(capture)
     thr.note = ("Baseline: --jobs 1 in the same run. Wall time includes interpreter start, imports, "
                 "pairing, hashing (with the kernels loading alongside), worker start-up (fork on Linux) and "
-                "the final write. Repeats: best of the "
-                "count shown.\n" + thr.note)
+                "the final write. Repeats: wall s and frames/s are the best of the count shown, slowest the "
+                "worst; the verdict is on the slowest.\n" + thr.note)
     stg.note = ("startup+other (--jobs 1) = wall - all stages: interpreter start and imports, pairing, "
                 "staging each clip (.npz), concatenation. With --jobs 2, worker CPU / wall near 2 means "
                 "both cores were busy.")
