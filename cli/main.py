@@ -4,8 +4,10 @@ In: command-line arguments (and REFs on stdin for ``query INDEX -``). Out: resul
 progress bars, warnings and errors on stderr; the exit status 0 (success), 1 (ran but found
 nothing), 2 (bad usage or bad input), 130 (interrupted).
 
-This module only parses options, calls the library and formats what comes back. Every
-``TangleIdxError`` becomes one line ``tangleidx: error: <message>`` on stderr and exit status 2.
+This module only parses options, calls the library and formats what comes back (and, before
+a sub-command runs, loads numba without its BLAS probe: see
+:func:`_load_numba_without_blas_probe`). Every ``TangleIdxError`` becomes one line
+``tangleidx: error: <message>`` on stderr and exit status 2.
 """
 
 from __future__ import annotations

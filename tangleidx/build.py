@@ -23,8 +23,8 @@ wrong) and is skipped; with ``strict=True`` the first failure is raised instead.
 at all is left to index, InputError. An existing file at ``index_path`` that is not a usable
 index is never overwritten (IndexError_).
 
-Parallelism: ``jobs > 1`` uses a process pool. While the sources are hashed, a thread loads
-the compiled kernels (numba's first call in a process costs about half a second); then the
+Parallelism: ``jobs > 1`` uses a process pool. While the sources are hashed (on two threads),
+a third loads the compiled kernels (numba's first call in a process costs 0.4-0.7 s); then the
 workers are started: forked on Linux, so they inherit the imports and the loaded kernels and
 start working at once, spawned elsewhere (each then pays about a second of start-up; a script
 that calls build_index with jobs > 1 needs the usual ``if __name__ == "__main__":`` guard
@@ -476,7 +476,7 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     old_by_name = {c.name: c for c in old.clips} if old is not None else {}
     old_usable = old is not None and old.params == params
 
-    # The kernels load in a thread while the sources are hashed (hashlib releases the GIL).
+    # The kernels load in a thread while the sources are hashed on two more (hashlib releases the GIL).
     warm_up = threading.Thread(target=_warm_up, name="tangleidx-warm-up", daemon=True)
     warm_up.start()
 
