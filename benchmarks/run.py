@@ -15,7 +15,9 @@ Benchmarks: ``descriptor`` (frames/s of tangleidx.describe vs a Python reference
 Topoly), ``build`` (BVH folder -> index through the CLI, --jobs 1 and 2, stage timings),
 ``query`` (top-10 latency cold and warm, with and without --swap --mirror, vs a brute-force
 scan, checked equal; index footprint and peak memory). Every time is the best of several
-repeats where repeats are affordable (the count is in the tables): the machine is shared.
+repeats where repeats are affordable (the count is in the tables): the machine is shared,
+so the run starts and ends with the same fixed workload (:mod:`calibrate`), whose figures
+say how fast the machine was meanwhile.
 """
 
 from __future__ import annotations
@@ -77,6 +79,10 @@ def main(argv=None) -> int:
     results: dict = {"mode": mode, "machine": info}
     tables: list[Table] = []
     t_start = time.perf_counter()
+    import calibrate
+
+    log("calibrating: describe on fixed frames, one process and two at once")
+    speed_start = calibrate.measure()
     for name in chosen:
         t0 = time.perf_counter()
         module = __import__(f"bench_{name}")
@@ -86,6 +92,12 @@ def main(argv=None) -> int:
         tables += new
         results.setdefault("seconds", {})[name] = time.perf_counter() - t0
         log(f"{name}: done in {time.perf_counter() - t0:.0f} s")
+    log("calibrating again")
+    speed_end = calibrate.measure()
+    speed = calibrate.table(speed_start, speed_end)
+    print("\n" + speed.text(), flush=True)
+    tables.insert(0, speed)
+    results["machine_speed"] = {"start": speed_start, "end": speed_end}
     total = time.perf_counter() - t_start
     results["seconds"]["total"] = total
     print(f"\ntotal benchmark time: {total:.0f} s", flush=True)
