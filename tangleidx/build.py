@@ -69,7 +69,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -169,8 +169,6 @@ def _hash_and_peek(path: Path) -> tuple[str, int | None]:
 def _hash_sources(sources: Sequence[ClipSource]) -> list[tuple[Any, Any]]:
     """:func:`_hash_and_peek` of both files of every source, on two threads (hashlib releases
     the GIL); each result is the pair or the OSError that reading the file raised."""
-    from concurrent.futures import ThreadPoolExecutor
-
     def one(path: Path):
         try:
             return _hash_and_peek(path)
