@@ -32,11 +32,10 @@ from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 import numpy as np
-from numba import njit
 
 from . import body
 from .errors import IndexError_, InputError, ReferenceError_
-from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable
+from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable, mass_from_elements
 
 FORMAT_VERSION = 1
 FORMAT_ATTR = "tangleidx_format"
@@ -482,45 +481,6 @@ def _offsets_fault(offsets: np.ndarray, n_elements: int) -> str | None:
     if np.any(d < 0):
         return f"/elements/offsets decrease at frame {_first(d < 0)}"
     return None
-
-
-def mass_from_elements(offsets: np.ndarray, path_pair: np.ndarray, gli: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(mass_columns float32 (100, N), total float64 (N,)) from ragged elements.
-
-    mass_columns[p, f] = sum of |gli| over frame f's elements on path pair p (summed in
-    float64 in element order, then rounded to float32, as TangleTable.from_elements does);
-    total[f] = sum of |gli| over frame f. Elements with path_pair >= 100 are ignored (verify
-    reports them); elements need not be sorted by path pair.
-    """
-    offsets = np.ascontiguousarray(offsets, dtype=np.int64)
-    n = len(offsets) - 1
-    cols = np.zeros((body.N_PATH_PAIRS, max(n, 0)), dtype=np.float32)
-    total = np.zeros(max(n, 0), dtype=np.float64)
-    if n > 0:
-        _mass_kernel(offsets, np.ascontiguousarray(path_pair, dtype=np.uint8),
-                     np.ascontiguousarray(gli, dtype=np.float64), cols, total)
-    return cols, total
-
-
-@njit(cache=True, nogil=True)
-def _mass_kernel(offsets, path_pair, gli, cols, total):
-    """:func:`mass_from_elements`'s loop: one pass over the elements, a frame at a time."""
-    n_pairs = cols.shape[0]
-    acc = np.zeros(n_pairs)
-    for f in range(len(offsets) - 1):
-        e0, e1 = offsets[f], offsets[f + 1]
-        frame_total = 0.0
-        for e in range(e0, e1):
-            g = abs(gli[e])
-            frame_total += g
-            if path_pair[e] < n_pairs:
-                acc[path_pair[e]] += g
-        total[f] = frame_total
-        for e in range(e0, e1):      # write and reset only the pairs this frame touched
-            p = path_pair[e]
-            if p < n_pairs and acc[p] != 0.0:
-                cols[p, f] = acc[p]
-                acc[p] = 0.0
 
 
 class Index:

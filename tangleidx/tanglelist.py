@@ -400,6 +400,46 @@ def untangle(matrix: np.ndarray, threshold: float = 0.5, lengths_a=None, lengths
     return [(KIND_NAMES[kinds[e]], float(glis[e]), TWIST_NAMES[twists[e]]) for e in range(k)]
 
 
+def mass_from_elements(offsets: np.ndarray, path_pair: np.ndarray, gli: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(mass_columns float32 (100, N), total float64 (N,)) from ragged elements.
+
+    mass_columns[p, f] = sum of |gli| over frame f's elements on path pair p (summed in
+    float64 in element order, then rounded to float32); total[f] = sum of |gli| over frame f.
+    TangleTable's ``mass`` is ``mass_columns.T``, from here (TangleTable.from_elements) or
+    from the index (``Index.table``). Elements with path_pair >= 100 are ignored (verify
+    reports them); elements need not be sorted by path pair.
+    """
+    offsets = np.ascontiguousarray(offsets, dtype=np.int64)
+    n = len(offsets) - 1
+    cols = np.zeros((body.N_PATH_PAIRS, max(n, 0)), dtype=np.float32)
+    total = np.zeros(max(n, 0), dtype=np.float64)
+    if n > 0:
+        _mass_kernel(offsets, np.ascontiguousarray(path_pair, dtype=np.uint8),
+                     np.ascontiguousarray(gli, dtype=np.float64), cols, total)
+    return cols, total
+
+
+@njit(cache=True, nogil=True)
+def _mass_kernel(offsets, path_pair, gli, cols, total):
+    """:func:`mass_from_elements`'s loop: one pass over the elements, a frame at a time."""
+    n_pairs = cols.shape[0]
+    acc = np.zeros(n_pairs)
+    for f in range(len(offsets) - 1):
+        e0, e1 = offsets[f], offsets[f + 1]
+        frame_total = 0.0
+        for e in range(e0, e1):
+            g = abs(gli[e])
+            frame_total += g
+            if path_pair[e] < n_pairs:
+                acc[path_pair[e]] += g
+        total[f] = frame_total
+        for e in range(e0, e1):      # write and reset only the pairs this frame touched
+            p = path_pair[e]
+            if p < n_pairs and acc[p] != 0.0:
+                cols[p, f] = acc[p]
+                acc[p] = 0.0
+
+
 @dataclass(frozen=True)
 class TangleTable:
     """The TangleLists of F frames (100 path pairs each), in ragged arrays.
@@ -418,7 +458,8 @@ class TangleTable:
     gli : float64 (E,)
         GLI of the untwisted subtangle (dimensionless).
     mass : float32 (F, 100)
-        Sum of |gli| over each path pair's elements.
+        Sum of |gli| over each path pair's elements (:func:`mass_from_elements`; usually the
+        transpose of its (100, F) columns, so not C-contiguous).
     """
 
     offsets: np.ndarray
@@ -444,10 +485,9 @@ class TangleTable:
         np.cumsum(np.bincount(frame, minlength=n_frames), out=offsets[1:])
         path_pair = np.asarray(path_pair, dtype=np.uint8)
         gli = np.asarray(gli, dtype=np.float64)
-        mass = np.bincount(frame * body.N_PATH_PAIRS + path_pair, weights=np.abs(gli),
-                           minlength=n_frames * body.N_PATH_PAIRS).reshape(n_frames, body.N_PATH_PAIRS)
+        columns, _ = mass_from_elements(offsets, path_pair, gli)
         return TangleTable(offsets, path_pair, np.asarray(kind, dtype=np.uint8),
-                           np.asarray(twist, dtype=np.uint8), gli, mass.astype(np.float32))
+                           np.asarray(twist, dtype=np.uint8), gli, columns.T)
 
     @staticmethod
     def empty(n_frames: int) -> "TangleTable":
