@@ -298,9 +298,8 @@ def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, off
                 continue
             i0, i1, j0, j1 = int(subs[s, 0]), int(subs[s, 1]), int(subs[s, 2]), int(subs[s, 3])
             at_as, at_ae, at_bs, at_be = i0 == lo_i, i1 == hi_i, j0 == lo_j, j1 == hi_j
-            if not ((at_as or at_ae) and (at_bs or at_be) or (at_as and at_ae) or (at_bs and at_be)):
-                continue
-            free = _free_fractions(extents, s, r0, r1, c0, c1, strands)
+            free = (0.0, 0.0, 0.0, 0.0)        # computed at the region's first valid pair
+            have_free = False
             g = -abs(subs[s, 4])
             for pair in range(6):
                 if pair == 0: ok = at_as and at_bs
@@ -311,6 +310,9 @@ def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, off
                 else: ok = at_bs and at_be
                 if not ok:
                     continue
+                if not have_free:
+                    free = _free_fractions(extents, s, r0, r1, c0, c1, strands)
+                    have_free = True
                 cost = _pair_cost(pair, free)
                 if best_s < 0:
                     better = True
