@@ -56,7 +56,7 @@ def main() -> None:
         return report
 
     build.build_index = recorded
-    from tangleidx_cli.main import main as cli
+    from tangleidx_cli.main import run as cli
 
     cli(args, prog_name="tangleidx")
 

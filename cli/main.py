@@ -12,6 +12,7 @@ a sub-command runs, loads numba without its BLAS probe: see
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 
@@ -98,5 +99,22 @@ for _command in (*commands.COMMANDS, *viz_commands.COMMANDS, *graph_commands.COM
     main.add_command(_command)
 
 
+def run(args: list[str] | None = None, prog_name: str | None = None) -> None:
+    """The ``tangleidx`` executable: :func:`main`, in a process that ends with it.
+
+    When the command is done (it always ends by raising SystemExit), every object still alive
+    is moved out of the garbage collector's reach (``gc.freeze``): the interpreter's final
+    collection would otherwise walk the hundreds of thousands of objects that numba and its
+    loaded kernels leave, about 0.2 s at the end of every command, to free memory that the
+    process's exit frees anyway. Exit handlers still run and open files are still closed.
+    Only for a process that is about to exit: in-process callers (tests, CliRunner) call
+    :func:`main`.
+    """
+    try:
+        main(args, prog_name=prog_name)
+    finally:
+        gc.freeze()
+
+
 if __name__ == "__main__":
-    main()
+    run()

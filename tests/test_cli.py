@@ -403,3 +403,36 @@ def test_subprocess_command_skips_numbas_blas_probe_and_keeps_scipy_usable():
     assert len(expected) > 0
     # Same compiled kernels, same inputs: bit-identical, so no tolerance.
     assert [float(g) for g in glis.split()] == [float(g) for g in expected]
+
+
+def test_executable_entry_point_freezes_gc_at_the_end_and_main_does_not(sample_index):
+    """The installed `tangleidx` runs `run`, which leaves every object frozen when the command
+    ends (so the interpreter's final collection skips them), exits with the command's status
+    and still runs exit handlers; the in-process `main` that tests and CliRunner call leaves the
+    collector alone (freezing there would keep each run's garbage alive for good)."""
+    import gc
+    import tomllib
+
+    from click.testing import CliRunner
+
+    from tangleidx_cli.main import main
+
+    scripts = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]["scripts"]
+    assert scripts["tangleidx"] == "tangleidx_cli.main:run"
+    code = (
+        "import atexit, gc, sys\n"
+        "from tangleidx_cli.main import run\n"
+        "atexit.register(lambda: print('frozen', gc.get_freeze_count(), flush=True))\n"
+        f"run(['info', {str(sample_index)!r}])\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "headlock" in proc.stdout                      # the command itself ran
+    frozen = int(proc.stdout.split("frozen")[-1])
+    assert frozen > 10_000                                # numpy, h5py, click and numba's objects at least
+    bad = subprocess.run([sys.executable, "-c", code.replace(str(sample_index), str(sample_index) + ".missing")],
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "frozen" in bad.stdout  # failures freeze too, and keep their status
+    before = gc.get_freeze_count()
+    assert CliRunner().invoke(main, ["info", str(sample_index)]).exit_code == 0
+    assert gc.get_freeze_count() == before
