@@ -6,7 +6,8 @@ nothing), 2 (bad usage or bad input), 130 (interrupted).
 
 This module only parses options, calls the library and formats what comes back (and, before
 a sub-command runs, loads numba without its BLAS probe: see
-:func:`_load_numba_without_blas_probe`). Every ``TangleIdxError`` becomes one line
+:func:`_load_numba_without_blas_probe`; the executable's entry point :func:`run` also spares
+the interpreter its final garbage collection). Every ``TangleIdxError`` becomes one line
 ``tangleidx: error: <message>`` on stderr and exit status 2.
 """
 
