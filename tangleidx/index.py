@@ -253,8 +253,12 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
     gli32 = np.asarray(table.gli, dtype=GLI_DTYPE).astype(np.float64)
     cols, _ = mass_from_elements(np.asarray(table.offsets, dtype=np.int64), np.asarray(table.path_pair), gli32)
     mass = np.empty((n, body.N_PATH_PAIRS), dtype=MASS_DTYPE)
-    for r0 in range(0, n, LOAD_CHUNK):
-        mass[r0:r0 + LOAD_CHUNK] = cols[:, r0:r0 + LOAD_CHUNK].T
+    # A mass beyond float16's range (MASS_SUMMARY_MAX) is stored as +inf, which verify accepts
+    # there. No real descriptor comes near it: a path pair's mass is at most about half its
+    # cell count (50); only tables made up with huge GLIs, as tests of scale do, reach it.
+    with np.errstate(over="ignore"):
+        for r0 in range(0, n, LOAD_CHUNK):
+            mass[r0:r0 + LOAD_CHUNK] = cols[:, r0:r0 + LOAD_CHUNK].T
     del cols
     _dataset(fr, "mass", mass, FRAME_CHUNK)
 
@@ -692,6 +696,7 @@ _HEX64 = re.compile(r"^[0-9a-f]{64}$")
 # Stored mass vs the |gli| sums: float16 keeps 11 significant bits (relative rounding 4.9e-4).
 MASS_RTOL = 1e-3 if MASS_DTYPE == np.float16 else 1e-5
 MASS_ATOL = 1e-4
+MASS_SUMMARY_MAX = float(np.finfo(MASS_DTYPE).max)   # larger masses are stored as +inf
 
 
 def _first(mask: np.ndarray) -> int:
@@ -817,7 +822,10 @@ def _verify_elements(idx: Index, f, offsets, path_pair, kind, twist, gli) -> lis
             out.append(f"cannot read /frames/mass rows {r0}..{r1 - 1} ({' '.join(str(exc).split())})")
             return out
         expect = cols[:, r0:r1].T.astype(np.float64)
-        finite = np.isfinite(stored)
+        # +inf is right where the elements' sum rounds beyond the summary's range.
+        with np.errstate(over="ignore"):
+            overflowed = (stored == np.inf) & (expect.astype(MASS_DTYPE) == np.inf)
+        finite = np.isfinite(stored) | overflowed
         if not finite.all():
             n_nonfinite += int((~finite).sum())
             if first_nonfinite is None:
@@ -827,7 +835,7 @@ def _verify_elements(idx: Index, f, offsets, path_pair, kind, twist, gli) -> lis
             n_negative += int(negative.sum())
             if first_negative is None:
                 first_negative = tuple(int(x) for x in np.argwhere(negative)[0] + (r0, 0))
-        bad = finite & (np.abs(stored - expect) > MASS_ATOL + MASS_RTOL * expect)
+        bad = np.isfinite(stored) & (np.abs(stored - expect) > MASS_ATOL + MASS_RTOL * expect)
         if bad.any():
             n_bad += int(bad.sum())
             if first_bad is None:

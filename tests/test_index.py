@@ -474,3 +474,21 @@ def test_closed_index_keeps_loaded_arrays(small):
     idx2.close()
     with pytest.raises(IndexError_, match="closed"):
         idx2.table
+
+
+def test_mass_beyond_float16_is_stored_as_inf_and_verifies(tmp_path, recwarn):
+    """A path pair whose |gli| sum exceeds float16's largest value (65504; only made-up GLIs
+    get there) is written as +inf in the summary, without a warning, and verify accepts it
+    there; an inf where the elements sum to little is still reported (test_verify_finds_fault)."""
+    # Frame 0: one element of 7e4 (beyond float16), frame 1: 6.5e4 (just inside), frame 2: 3.
+    table = TangleTable.from_elements(3, np.array([0, 1, 2]), np.array([5, 5, 7]), np.zeros(3, np.uint8),
+                                      np.zeros(3, np.uint8), np.array([7e4, -6.5e4, 3.0]))
+    path = write_index(tmp_path / "big.h5", [clip("big", 3)], table, IndexParams(0.5, 1, "0.1.0"))
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    with open_index(path) as idx:
+        stored = idx.stored_mass()
+        assert stored[0, 5] == np.inf
+        assert stored[1, 5] == np.float16(6.5e4)          # the nearest float16 (64992): inside the range
+        assert stored[2, 7] == 3.0
+        assert idx.mass_columns[5, 0] == np.float32(7e4)  # the masses in use come from the elements
+    assert verify(path) == []
