@@ -711,7 +711,8 @@ def verify(path: str | os.PathLike) -> list[str]:
     Checks: root counts; params; clip table (hashes, frame times, frame counts, contiguous
     and covering row ranges, frame numbers increasing and in range); elements (offsets
     monotone and in range, path_pair < 100, kind < 4, twist < 3, finite GLI, sorted by path
-    pair within a frame); the stored mass against the |gli| sums (float16 tolerance).
+    pair within a frame); the stored mass against the |gli| sums (float16 tolerance; +inf
+    where they are beyond float16's range).
     """
     with open_index(path) as idx:
         f = idx._file
