@@ -253,7 +253,7 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
     gli32 = np.asarray(table.gli, dtype=GLI_DTYPE).astype(np.float64)
     cols, _ = mass_from_elements(np.asarray(table.offsets, dtype=np.int64), np.asarray(table.path_pair), gli32)
     mass = np.empty((n, body.N_PATH_PAIRS), dtype=MASS_DTYPE)
-    # A mass beyond float16's range (MASS_SUMMARY_MAX) is stored as +inf, which verify accepts
+    # A mass beyond float16's range (65504) is stored as +inf, which verify accepts
     # there. No real descriptor comes near it: a path pair's mass is at most about half its
     # cell count (50); only tables made up with huge GLIs, as tests of scale do, reach it.
     with np.errstate(over="ignore"):
@@ -696,7 +696,6 @@ _HEX64 = re.compile(r"^[0-9a-f]{64}$")
 # Stored mass vs the |gli| sums: float16 keeps 11 significant bits (relative rounding 4.9e-4).
 MASS_RTOL = 1e-3 if MASS_DTYPE == np.float16 else 1e-5
 MASS_ATOL = 1e-4
-MASS_SUMMARY_MAX = float(np.finfo(MASS_DTYPE).max)   # larger masses are stored as +inf
 
 
 def _first(mask: np.ndarray) -> int:
