@@ -46,7 +46,9 @@ Interruption (Ctrl-C, SIGTERM, SIGKILL at any moment) and how a rerun finishes t
   where ``key`` is the sha256 of both files' hashes and the build parameters. A rerun takes
   staged clips instead of recomputing them (``BuildReport.resumed``), so it only does the
   work that was lost, and its index has the same content as an uninterrupted build (clips are
-  always written sorted by name). A staged file that cannot be read is recomputed.
+  always written sorted by name). A staged file that cannot be read is recomputed. A Ctrl-C
+  that arrives while a clip is being staged waits the few ms until that clip is staged (see
+  :func:`_ctrl_c_held`), so it always ends the command as an interrupt.
 * After the index is written the staging folder is deleted (with any temporary file a killed
   stager left in it). Pool workers ignore SIGINT: on Ctrl-C the main process terminates them
   (their unfinished clips are lost work, nothing else) and re-raises KeyboardInterrupt; a worker
@@ -69,6 +71,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -333,9 +336,39 @@ def _stage_key(sha_a: str, sha_b: str, params) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+@contextmanager
+def _ctrl_c_held():
+    """Hold a Ctrl-C (SIGINT) that arrives inside the block until the block is done, then
+    deliver it as it would have been. In the main thread only (signal handlers can be set
+    only there, and only the main thread receives KeyboardInterrupt); elsewhere a no-op.
+
+    Why: a KeyboardInterrupt raised inside numpy's zip writer, while it closes an entry,
+    leaves the entry open; the writer's own clean-up then raises ValueError instead, and the
+    ZipFile's finaliser later prints a traceback, so the command died with exit 1 and a
+    traceback instead of its one-line message and 130. The writes held are a few ms long.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(frame))
+    if previous is None:          # a handler set outside Python: Python's own is the fallback
+        previous = signal.default_int_handler
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if received:
+            if callable(previous):
+                previous(signal.SIGINT, received[0])
+            elif previous == signal.SIG_DFL:
+                signal.raise_signal(signal.SIGINT)
+            # SIG_IGN: ignored, as it would have been
+
+
 def _write_stage(folder: Path, key: str, table, meta: dict[str, Any]) -> None:
     folder.mkdir(parents=True, exist_ok=True)
-    with replaced_atomically(folder / f"{key}.npz") as tmp, open(tmp, "wb") as fh:
+    with _ctrl_c_held(), replaced_atomically(folder / f"{key}.npz") as tmp, open(tmp, "wb") as fh:
         np.savez(fh, offsets=table.offsets, path_pair=table.path_pair, kind=table.kind,
                  twist=table.twist, gli=table.gli, mass=table.mass,
                  meta=np.array(json.dumps(meta, sort_keys=True)))

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
 from click.testing import CliRunner
 
 from tangleidx_cli.main import main
@@ -28,3 +33,15 @@ def one_line_error(result, *fragments: str, code: int = 2, usage: bool = False) 
     for fragment in fragments:
         assert fragment in lines[0], lines[0]
     return lines[0]
+
+
+def tangleidx_executable() -> str:
+    """The installed `tangleidx` command of the interpreter running the tests (a venv's own
+    script beside its python), else the one on PATH; skips the test when there is none.
+    `make test` runs the venv's python without the venv on PATH, so PATH alone would find
+    another installation, or none and skip."""
+    beside = Path(sys.executable).with_name("tangleidx")
+    exe = str(beside) if beside.is_file() else shutil.which("tangleidx")
+    if exe is None:
+        pytest.skip("the tangleidx command is not installed (pip install -e .)")
+    return exe

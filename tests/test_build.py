@@ -379,3 +379,40 @@ def test_cmu_pair_builds_and_queries(tmp_path):
             assert row in [h.row for h in hits if h.similarity == 1.0]
         else:                                          # nothing tangled: every frame ties at s = 1
             assert [h.row for h in hits] == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("at_close", [1, 3])
+def test_ctrl_c_inside_the_staging_write_is_held_until_the_clip_is_staged(tmp_path, monkeypatch, at_close):
+    """A real SIGINT that arrives while numpy's zip writer closes an entry of a staged clip made
+    numpy's clean-up raise ValueError, and the command died with a traceback and exit 1 instead
+    of 130 (seen once in tests/test_interrupt.py). Now the interrupt waits for the few ms the
+    write takes: the clip is staged whole, then KeyboardInterrupt comes out as itself, with no
+    temporary file left and nothing printed by a half-closed ZipFile."""
+    import gc
+    import os
+    import signal
+    import zipfile
+
+    table = tangleidx.TangleTable.from_elements(2, np.array([0, 1]), np.array([3, 7]), np.zeros(2, np.uint8),
+                                                np.zeros(2, np.uint8), np.array([0.7, -0.6]))
+    real_close = zipfile._ZipWriteFile.close
+    calls = []
+
+    def close_with_ctrl_c(self):
+        calls.append(1)
+        if len(calls) == at_close:
+            os.kill(os.getpid(), signal.SIGINT)   # Python runs the handler at the next bytecode
+        return real_close(self)
+
+    monkeypatch.setattr(zipfile._ZipWriteFile, "close", close_with_ctrl_c)
+    unraisable = []
+    monkeypatch.setattr("sys.unraisablehook", unraisable.append)
+    with pytest.raises(KeyboardInterrupt):
+        B._write_stage(tmp_path / "stage", "k" * 64, table, {"n_frames": 2})
+    gc.collect()                                      # a half-closed ZipFile would complain here
+    assert len(calls) >= at_close and not unraisable
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # handler restored
+    assert [p.name for p in (tmp_path / "stage").iterdir()] == ["k" * 64 + ".npz"]
+    staged, meta = B._read_stage(tmp_path / "stage", "k" * 64)
+    np.testing.assert_array_equal(staged.gli, table.gli)
+    assert meta == {"n_frames": 2}

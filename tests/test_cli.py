@@ -25,7 +25,7 @@ SAMPLE_CLIPS = {"apart", "handshake", "headlock", "headlock_b", "front_headlock"
                 "piggyback", "walk_assist", "hug"}
 
 
-from clitools import run  # noqa: E402
+from clitools import run, tangleidx_executable  # noqa: E402
 
 
 def json_hits(result):
@@ -320,16 +320,9 @@ def test_usage_errors_exit_2(sample_index):
     assert run(["query", sample_index, "hug:1", "--format", "xml"]).exit_code == 2
 
 
-def _tangleidx_exe() -> str:
-    exe = shutil.which("tangleidx")
-    if exe is None:
-        pytest.skip("the tangleidx command is not installed (pip install -e .)")
-    return exe
-
-
 def test_subprocess_query_and_pipeline(sample_index, most_tangled, tmp_path):
     """subprocess: the installed command, results on stdout, notes on stderr."""
-    exe = _tangleidx_exe()
+    exe = tangleidx_executable()
     f = most_tangled["piggyback"]
     proc = subprocess.run([exe, "query", str(sample_index), f"piggyback:{f}", "--format", "json", "-k", "3"],
                           capture_output=True, text=True, timeout=120)
@@ -347,7 +340,7 @@ def test_subprocess_query_and_pipeline(sample_index, most_tangled, tmp_path):
 
 def test_subprocess_bad_ref(sample_index):
     """subprocess: a bad REF is one stderr line and exit 2."""
-    proc = subprocess.run([_tangleidx_exe(), "query", str(sample_index), "headlock:99999"],
+    proc = subprocess.run([tangleidx_executable(), "query", str(sample_index), "headlock:99999"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.count("\n") == 1 and "frame 99999 is out of range" in proc.stderr

@@ -9,7 +9,6 @@ up in the staging folder ``<index>.partial/`` (tangleidx.build.staging_dir).
 
 from __future__ import annotations
 
-import shutil
 import signal
 import subprocess
 import time
@@ -23,6 +22,8 @@ from tangleidx.build import staging_dir
 from tangleidx.bvh_io import Motion, read_bvh, write_bvh
 from tangleidx.index import open_index, verify
 from tangleidx_cli.main import main
+
+from clitools import tangleidx_executable
 
 REPO = Path(__file__).resolve().parents[1]
 COPIES = 6                 # 6 x the sample clips: about 4000 frames, a few seconds of work
@@ -96,13 +97,6 @@ def _same_content(a: Path, b: Path) -> None:
         assert x.params == y.params
 
 
-def _tangleidx() -> str:
-    exe = shutil.which("tangleidx")
-    if exe is None:
-        pytest.skip("the tangleidx command is not installed (pip install -e .)")
-    return exe
-
-
 @pytest.mark.parametrize("sig, jobs", [(signal.SIGKILL, 2), (signal.SIGINT, 1)], ids=["SIGKILL", "SIGINT"])
 def test_interrupted_build(sources, reference, tmp_path, sig, jobs):
     folder = tmp_path / "capture"
@@ -113,7 +107,7 @@ def test_interrupted_build(sources, reference, tmp_path, sig, jobs):
     before = index.read_bytes()
     # 2. More captures arrive; a real build process starts on them and is killed midway.
     _write(folder, sources, [n for n in sources if n not in FIRST])
-    proc = subprocess.Popen([_tangleidx(), "build", str(folder), "-o", str(index), "--jobs", str(jobs)],
+    proc = subprocess.Popen([tangleidx_executable(), "build", str(folder), "-o", str(index), "--jobs", str(jobs)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     staging = staging_dir(index)
     deadline = time.monotonic() + 300     # generous: the first run may compile the numba kernels
