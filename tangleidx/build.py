@@ -381,20 +381,17 @@ def _read_stage(folder: Path, key: str):
     path = folder / f"{key}.npz"
     if not path.is_file():
         return None
-    # Held Ctrl-C: the zip reader, interrupted, may raise some other error, which the
-    # `except` below would take for a damaged file and swallow.
-    with _ctrl_c_held():
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                table = TangleTable(offsets=z["offsets"].astype(np.int64), path_pair=z["path_pair"].astype(np.uint8),
-                                    kind=z["kind"].astype(np.uint8), twist=z["twist"].astype(np.uint8),
-                                    gli=z["gli"].astype(np.float64), mass=z["mass"].astype(np.float32))
-                meta = json.loads(str(z["meta"]))
-        except Exception:    # a damaged staged file is only a lost cache entry
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            table = TangleTable(offsets=z["offsets"].astype(np.int64), path_pair=z["path_pair"].astype(np.uint8),
+                                kind=z["kind"].astype(np.uint8), twist=z["twist"].astype(np.uint8),
+                                gli=z["gli"].astype(np.float64), mass=z["mass"].astype(np.float32))
+            meta = json.loads(str(z["meta"]))
+        if table.offsets[-1] != len(table.gli) or table.mass.shape != (table.n_frames, body.N_PATH_PAIRS):
             return None
-    if table.offsets[-1] != len(table.gli) or table.mass.shape != (table.n_frames, body.N_PATH_PAIRS):
+        return table, meta
+    except Exception:    # a damaged staged file is only a lost cache entry
         return None
-    return table, meta
 
 
 # ---------------------------------------------------------------------------------------

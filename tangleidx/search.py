@@ -78,7 +78,6 @@ BLOCK = 256          # rows per exact evaluation
 FIRST_BLOCK = 64     # rows of the first exact evaluation (at least 2k), before s_k is known
 N_CLASSES = 24       # element classes of the class bound: kind (4) x twist (3) x sign (2)
 KEY_SPACE = body.N_PATH_PAIRS * N_CLASSES
-N_PAIRS = body.N_PATH_PAIRS
 _CHUNK = 1024        # blocks per accumulation chunk of the block bound
 _LEVELS_F = float(MASS_LEVELS)
 
@@ -422,7 +421,7 @@ def _element_class_kernel(path_pair, kind, twist, gli, out):
     (verify reports it) must match no query class for the bound to stay valid: it gets the
     key KEY_SPACE, whose LUT entry is always the spare slot."""
     for e in range(len(out)):
-        if path_pair[e] < N_PAIRS and kind[e] < 4 and twist[e] < 3:
+        if path_pair[e] < body.N_PATH_PAIRS and kind[e] < 4 and twist[e] < 3:
             out[e] = path_pair[e] * N_CLASSES + kind[e] * 6 + twist[e] * 2 + (1 if gli[e] < 0 else 0)
         else:
             out[e] = KEY_SPACE
