@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from common import ROOT, Table, log, python_env, run_measured, verdict
+from common import ROOT, Table, log, percent, python_env, run_measured, verdict
 from synthetic import write_capture
 
 TARGET_FPS = 10_000
@@ -58,7 +58,8 @@ def run(quick: bool, results: dict) -> list[Table]:
     res_all = results.setdefault("build", {})
     thr = Table("Build throughput: BVH folder -> index, `tangleidx build -q --jobs J` in a child process",
                 ["frames", "clips", "jobs", "repeats", "wall s", "slowest s", "frames/s", "slowest frames/s",
-                 "x real time (120 fps)", "vs --jobs 1", "target 10,000/s (slowest)"])
+                 "x real time (120 fps)", "vs --jobs 1", "CPU s (best / slowest)", "host steal (best / slowest)",
+                 "target 10,000/s (slowest)"])
     stg = Table("Build: where the time goes (BuildReport timings; parse/kinematics/describe are CPU "
                 "seconds summed over workers)",
                 ["frames", "jobs"] + [f"{s} s" for s in STAGES] + ["startup+other s", "describe share",
@@ -77,19 +78,23 @@ def run(quick: bool, results: dict) -> list[Table]:
             report_path = tmp / "report.json"
             base_wall = None
             for jobs in (1, 2):
-                best, walls = None, []
+                best, runs = None, []
                 for _ in range(repeats[n]):
                     log(f"build: {n} frames, --jobs {jobs}")
                     r, rep = _build(capture, index, jobs, report_path)
-                    walls.append(r.seconds)
+                    runs.append(r)
                     if best is None or r.seconds < best[0].seconds:
                         best = (r, rep)
                 r, rep = best
-                wall, slowest = r.seconds, max(walls)
+                worst = max(runs, key=lambda x: x.seconds)
+                walls = [x.seconds for x in runs]
+                wall, slowest = r.seconds, worst.seconds
                 base_wall = wall if jobs == 1 else base_wall
                 fps = n / wall
                 thr.add(n, len(names), jobs, repeats[n], wall, slowest, fps, n / slowest, (n / 120) / wall,
-                        f"{base_wall / wall:.2f}x", verdict(n / slowest, TARGET_FPS) if jobs == 2 else "")
+                        f"{base_wall / wall:.2f}x", f"{r.cpu_seconds:.1f} / {worst.cpu_seconds:.1f}",
+                        f"{percent(r.steal)} / {percent(worst.steal)}",
+                        verdict(n / slowest, TARGET_FPS) if jobs == 2 else "")
                 t = rep["timings"]
                 staged = sum(t[s] for s in STAGES)
                 cpu = t["parse"] + t["kinematics"] + t["describe"]
@@ -101,7 +106,8 @@ def run(quick: bool, results: dict) -> list[Table]:
                     epf, tang = float(counts.mean()), float((counts > 0).mean())
                 size = index.stat().st_size
                 foot.add(n, jobs, size / n, epf, tang, rep["vmhwm_mb"], r.tree_peak_mb)
-                res_all[f"{n}_j{jobs}"] = {"wall": wall, "walls": walls, "fps": fps, "realtime_x": (n / 120) / wall,
+                res_all[f"{n}_j{jobs}"] = {"wall": wall, "walls": walls, "cpu_seconds": [x.cpu_seconds for x in runs],
+                                           "steal": [x.steal for x in runs], "fps": fps, "realtime_x": (n / 120) / wall,
                                            "timings": t, "bytes_per_frame": size / n, "peak_main_mb": rep["vmhwm_mb"],
                                            "tree_peak_mb": r.tree_peak_mb, "elements_per_frame": epf,
                                            "tangled_share": tang, "process_start_to_build": rep["process_start_to_build"]}
@@ -115,7 +121,10 @@ def run(quick: bool, results: dict) -> list[Table]:
     thr.note = ("Baseline: --jobs 1 in the same run. Wall time includes interpreter start, imports, "
                 "pairing, hashing (with the kernels loading alongside), worker start-up (fork on Linux) and "
                 "the final write. Repeats: wall s and frames/s are the best of the count shown, slowest the "
-                "worst; the verdict is on the slowest.\n" + thr.note)
+                "worst; the verdict is on the slowest. CPU s: user + system time of the build and its "
+                "workers (rusage). Host steal: the share of the time the vCPUs wanted to run but the "
+                "hypervisor ran something else (/proc/stat), which wall time loses and CPU time does not "
+                "count.\n" + thr.note)
     stg.note = ("startup+other (--jobs 1) = wall - all stages: interpreter start and imports, pairing, "
                 "staging each clip (.npz), concatenation. With --jobs 2, worker CPU / wall near 2 means "
                 "both cores were busy.")

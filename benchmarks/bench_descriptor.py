@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from common import Table, best_of, close_contact_pool, cmu_pool, log, perturbed_frames, verdict
+from common import Table, best_of, best_of_clocks, close_contact_pool, cmu_pool, log, percent, perturbed_frames, verdict
 
 TARGET_FPS = 20_000
 TARGET_RATIO = 100
@@ -197,12 +197,14 @@ def run(quick: bool, results: dict) -> list[Table]:
         log(f"descriptor: WARNING: segment_matrix differs from segment_gli by {dev:.2e}: "
             "the code being timed is wrong")
     tab = Table("Descriptor throughput: joint positions -> TangleTable, one core (best of repeats)",
-                ["frames", "source", "repeats", "seconds", "frames/s", "tangled share", "elements/frame",
-                 "candidate path pairs/frame", "target 20,000/s"],
+                ["frames", "source", "repeats", "seconds", "frames/s", "CPU-time frames/s", "host steal",
+                 "tangled share", "elements/frame", "candidate path pairs/frame", "target 20,000/s"],
                 note=f"Pool: {len(pool.pos_a)} tangled sample frames ("
                      + ", ".join(f"{k} {v}" for k, v in pool.counts.items())
                      + "), perturbed: random rigid motion + Gaussian joint noise sigma = 1.2 % of the "
-                       "head-to-foot length (~2 cm).")
+                       "head-to-foot length (~2 cm). The verdict is on wall-time frames/s; CPU-time frames/s is "
+                       "the same work by this process's CPU clock, which the host's steal (its share of the "
+                       "repeats' time shown) does not reach.")
     tab.note += (f"\nSelf-check: compiled GLI matrix vs numpy segment_gli on 16 frames: largest difference "
                  f"{dev:.1e}" + (" -- WRONG, the figures below time broken code." if dev > 1e-9 else "."))
     from tangleidx.descriptor import path_pair_bound
@@ -211,14 +213,15 @@ def run(quick: bool, results: dict) -> list[Table]:
     for n in sizes:
         pa, pb = perturbed_frames(pool, n, seed=n)
         log(f"descriptor: {n} frames")
-        t, table = best_of(lambda: tangleidx.describe(pa, pb), repeats[n])
+        t, t_cpu, steal, table = best_of_clocks(lambda: tangleidx.describe(pa, pb), repeats[n])
         counts = np.diff(table.offsets)
         cand = float((path_pair_bound(segment_matrix(pa[:2000], pb[:2000])) > 0.5).sum(axis=(1, 2)).mean())
         fps = n / t
         fps_at[n] = fps
-        tab.add(n, "samples, tangled", repeats[n], t, fps, float((counts > 0).mean()), float(counts.mean()), cand,
-                verdict(fps, TARGET_FPS))
-        res[str(n)] = {"seconds": t, "fps": fps, "tangled_share": float((counts > 0).mean()),
+        tab.add(n, "samples, tangled", repeats[n], t, fps, n / t_cpu, percent(steal), float((counts > 0).mean()),
+                float(counts.mean()), cand, verdict(fps, TARGET_FPS))
+        res[str(n)] = {"seconds": t, "fps": fps, "cpu_fps": n / t_cpu, "steal": steal,
+                       "tangled_share": float((counts > 0).mean()),
                        "elements_per_frame": float(counts.mean()), "candidates_per_frame": cand}
     notes = []
     if cmu is None:
@@ -226,10 +229,11 @@ def run(quick: bool, results: dict) -> list[Table]:
     else:
         n = 10_000 if not quick else 1_000
         pa, pb = perturbed_frames(cmu, n, seed=7)
-        t, table = best_of(lambda: tangleidx.describe(pa, pb), 3)
+        t, t_cpu, steal, table = best_of_clocks(lambda: tangleidx.describe(pa, pb), 3)
         counts = np.diff(table.offsets)
         cand = float((path_pair_bound(segment_matrix(pa, pb)) > 0.5).sum(axis=(1, 2)).mean())
-        tab.add(n, "CMU 18_02/19_02", 3, t, n / t, float((counts > 0).mean()), float(counts.mean()), cand, "")
+        tab.add(n, "CMU 18_02/19_02", 3, t, n / t, n / t_cpu, percent(steal), float((counts > 0).mean()),
+                float(counts.mean()), cand, "")
         res["cmu"] = {"frames": n, "fps": n / t, "tangled_share": float((counts > 0).mean())}
         notes.append(f"CMU 18_02/19_02 ({len(cmu.pos_a)} real frames, the two subjects in contact "
                      "but never tangled at threshold 0.5): a contact-but-untangled workload, not counted "

@@ -17,7 +17,7 @@ import multiprocessing
 import sys
 import time
 
-from common import Table
+from common import Table, cpu_ticks, percent, steal_share
 
 ROUNDS = 6          # passes over the pool per timing (the pool has 421 frames)
 
@@ -59,20 +59,25 @@ def measure() -> dict[str, float]:
     context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     with context.Pool(1) as pool:
         one = pool.map(_describe_rate, [0])[0]
+    ticks = cpu_ticks()
     with context.Pool(2) as pool:
         two = pool.map(_describe_rate, [0, 1])
+    steal = steal_share(ticks, cpu_ticks())
     mean_two = sum(two) / 2
-    return {"one": one, "two": mean_two, "penalty": one / mean_two - 1.0}
+    return {"one": one, "two": mean_two, "penalty": one / mean_two - 1.0, "steal_two": steal}
 
 
 def table(start: dict[str, float], end: dict[str, float] | None) -> Table:
     t = Table("Machine speed during the run: describe on the 421 tangled sample frames (CPU time, "
               "best of 5), at the start and the end of the run",
-              ["when", "one process frames/s", "two processes at once, frames/s each", "slowdown of two"])
+              ["when", "one process frames/s", "two processes at once, frames/s each", "slowdown of two",
+               "host steal while two ran"])
     for when, m in (("start", start), ("end", end)):
         if m is not None:
-            t.add(when, m["one"], m["two"], f"{m['penalty']:+.0%}")
+            t.add(when, m["one"], m["two"], f"{m['penalty']:+.0%}", percent(m.get("steal_two")))
     t.note = ("Compare runs by these figures before comparing their tables: the host's load moves them. "
               "Two processes at once is what `build --jobs 2` asks of the machine (its workers also parse "
-              "and compute kinematics, which this does not).")
+              "and compute kinematics, which this does not). These rates are CPU time, which the hypervisor's "
+              "steal does not reach; the wall-time figures of the tables (the build above all) lose the "
+              "steal share shown here and in the build table.")
     return t

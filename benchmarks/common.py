@@ -94,6 +94,36 @@ def machine_info() -> dict[str, str]:
     }
 
 
+# ---------------------------------------------------------------------------------------
+# The host's share of our CPUs
+# ---------------------------------------------------------------------------------------
+
+def cpu_ticks() -> list[int] | None:
+    """The machine's cumulative CPU time by kind, in clock ticks (the ``cpu`` line of
+    /proc/stat: user nice system idle iowait irq softirq steal); None off Linux."""
+    try:
+        with open("/proc/stat") as f:
+            return [int(x) for x in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+
+
+def steal_share(before: list[int] | None, after: list[int] | None) -> float | None:
+    """The share of the time our vCPUs wanted to run but the hypervisor ran something else
+    ("steal"), between two :func:`cpu_ticks` readings: steal / (busy + steal). Wall-time
+    figures lose that share; CPU-time figures (process_time, rusage) do not see it."""
+    if before is None or after is None:
+        return None
+    d = [b - a for a, b in zip(before, after)]
+    user, nice, system, _idle, _iowait, irq, softirq, steal = d
+    wanted = user + nice + system + irq + softirq + steal
+    return steal / wanted if wanted > 0 else None
+
+
+def percent(share: float | None) -> str:
+    return "-" if share is None else f"{share:.0%}"
+
+
 def best_of(fn, repeats: int) -> tuple[float, object]:
     """(minimum wall seconds over ``repeats`` calls of ``fn()``, the last return value)."""
     best, out = float("inf"), None
@@ -102,6 +132,19 @@ def best_of(fn, repeats: int) -> tuple[float, object]:
         out = fn()
         best = min(best, time.perf_counter() - t0)
     return best, out
+
+
+def best_of_clocks(fn, repeats: int) -> tuple[float, float, float | None, object]:
+    """:func:`best_of` with the CPU-time view beside it: (minimum wall seconds, minimum CPU
+    seconds of this process, the host's steal share over all the calls, the last return value)."""
+    best, best_cpu, out = float("inf"), float("inf"), None
+    ticks = cpu_ticks()
+    for _ in range(max(1, repeats)):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return best, best_cpu, steal_share(ticks, cpu_ticks()), out
 
 
 def loglog_slope(sizes, times) -> float:
@@ -280,6 +323,8 @@ class ChildResult:
     stderr: str
     maxrss_mb: float          # the child's own peak RSS (wait4 ru_maxrss)
     tree_peak_mb: float       # peak of the summed RSS of the child and its descendants (sampled)
+    cpu_seconds: float = float("nan")   # user + system CPU of the child and the children it waited for
+    steal: float | None = None          # the host's steal share during the run (steal_share)
 
 
 def run_measured(cmd: list[str], cwd: Path | None = None, env: dict | None = None,
@@ -291,6 +336,7 @@ def run_measured(cmd: list[str], cwd: Path | None = None, env: dict | None = Non
         psutil = None
     out_f = open(_tmpfile("stdout"), "w+")
     err_f = open(_tmpfile("stderr"), "w+")
+    ticks = cpu_ticks()
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=out_f, stderr=err_f, stdin=subprocess.DEVNULL)
     peak = [0.0]
@@ -321,13 +367,14 @@ def run_measured(cmd: list[str], cwd: Path | None = None, env: dict | None = Non
     th.start()
     _, status, usage = os.wait4(proc.pid, 0)
     seconds = time.perf_counter() - t0
+    steal = steal_share(ticks, cpu_ticks())
     stop.set()
     th.join()
     proc.returncode = os.waitstatus_to_exitcode(status)
     out_f.seek(0)
     err_f.seek(0)
     res = ChildResult(seconds, proc.returncode, out_f.read(), err_f.read(), usage.ru_maxrss / 1024.0,
-                      peak[0] if psutil is not None else float("nan"))
+                      peak[0] if psutil is not None else float("nan"), usage.ru_utime + usage.ru_stime, steal)
     for f in (out_f, err_f):
         f.close()
         os.unlink(f.name)
