@@ -51,7 +51,6 @@ ELEMENT_CHUNK = 1 << 17       # elements per chunk of the element arrays
 # shuffle filter: about 100 bytes a frame at 15 elements a frame, and fast to write.
 COMPRESSION = "gzip"
 COMPRESSION_OPTS = 1
-LOAD_CHUNK = 65536           # frames per step when transposing the mass summary to write it
 
 CLIP_STRING_FIELDS = ("name", "file_a", "file_b", "mapping_a", "mapping_b", "length_unit")
 CLIP_HASH_FIELDS = ("sha256_a", "sha256_b")
@@ -176,8 +175,10 @@ def _shuffle_deflate(chunk: np.ndarray) -> bytes:
     return zlib.compress(raw.T.tobytes(), COMPRESSION_OPTS)
 
 
-def _dataset(group, name: str, data: np.ndarray, chunk_rows: int, compress: bool = True) -> None:
-    """Write ``data`` as ``group[name]``, chunked by ``chunk_rows`` rows with shuffle + gzip.
+def _dataset(group, name: str, data: np.ndarray, chunk_rows: int, compress: bool = True,
+             column_chunks: bool = False) -> None:
+    """Write ``data`` as ``group[name]``, chunked by ``chunk_rows`` rows with shuffle + gzip
+    (``column_chunks``: each chunk one column of a 2-D array, ``chunk_rows`` rows of it).
 
     The chunks are filtered here, on all cores (zlib releases the GIL), and written as they
     are (``write_direct_chunk``): the same file as h5py's own filter pipeline would make,
@@ -188,20 +189,23 @@ def _dataset(group, name: str, data: np.ndarray, chunk_rows: int, compress: bool
         group.create_dataset(name, data=data, track_times=False)
         return
     rows = min(chunk_rows, data.shape[0])
-    dset = group.create_dataset(name, shape=data.shape, dtype=data.dtype, chunks=(rows,) + data.shape[1:],
+    shape = (rows, 1) if column_chunks else (rows,) + data.shape[1:]
+    dset = group.create_dataset(name, shape=data.shape, dtype=data.dtype, chunks=shape,
                                 compression=COMPRESSION, compression_opts=COMPRESSION_OPTS, shuffle=True,
                                 track_times=False)
-    starts = range(0, data.shape[0], rows)
+    columns = range(data.shape[1]) if column_chunks else [None]
+    starts = [(r0, c) for c in columns for r0 in range(0, data.shape[0], rows)]
 
-    def chunk(r0: int) -> bytes:
-        part = data[r0:r0 + rows]
+    def chunk(start) -> bytes:
+        r0, c = start
+        part = data[r0:r0 + rows] if c is None else data[r0:r0 + rows, c:c + 1]
         if len(part) < rows:
-            part = np.concatenate([part, np.zeros((rows - len(part),) + data.shape[1:], dtype=data.dtype)])
+            part = np.concatenate([part, np.zeros((rows - len(part),) + part.shape[1:], dtype=data.dtype)])
         return _shuffle_deflate(part)
 
     with ThreadPoolExecutor(max_workers=max(1, min(len(starts), os.cpu_count() or 1))) as pool:
-        for r0, payload in zip(starts, pool.map(chunk, starts)):
-            dset.id.write_direct_chunk((r0,) + (0,) * (data.ndim - 1), payload)
+        for (r0, c), payload in zip(starts, pool.map(chunk, starts)):
+            dset.id.write_direct_chunk((r0,) + (0,) * (data.ndim - 1) if c is None else (r0, c), payload)
 
 
 def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number: np.ndarray,
@@ -252,15 +256,14 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
     # gives the same bytes of content as indexing it afresh.
     gli32 = np.asarray(table.gli, dtype=GLI_DTYPE).astype(np.float64)
     cols, _ = mass_from_elements(np.asarray(table.offsets, dtype=np.int64), np.asarray(table.path_pair), gli32)
-    mass = np.empty((n, body.N_PATH_PAIRS), dtype=MASS_DTYPE)
     # A mass beyond float16's range (65504) is stored as +inf, which verify accepts
     # there. No real descriptor comes near it: a path pair's mass is at most about half its
     # cell count (50); only tables made up with huge GLIs, as tests of scale do, reach it.
     with np.errstate(over="ignore"):
-        for r0 in range(0, n, LOAD_CHUNK):
-            mass[r0:r0 + LOAD_CHUNK] = cols[:, r0:r0 + LOAD_CHUNK].T
+        mass_columns = cols.astype(MASS_DTYPE)
     del cols
-    _dataset(fr, "mass", mass, FRAME_CHUNK)
+    # One path pair per chunk: its long runs of zeros deflate to 60 % of row-wise chunks.
+    _dataset(fr, "mass", mass_columns.T, FRAME_CHUNK, column_chunks=True)
 
     el = f.create_group("elements")
     _dataset(el, "offsets", np.asarray(table.offsets, dtype=np.int64), FRAME_CHUNK)

@@ -145,35 +145,41 @@ def test_plain_h5py_layout(small):
         assert list(f["clips/name"].asstr()[()]) == ["walk", "hug"]
         assert f["clips/sha256_a"][0] == b"a" * 64
         assert f["frames/mass"].dtype == np.float16 and f["frames/mass"].shape == (50, 100)
+        assert f["frames/mass"].chunks == (50, 1)      # one path pair per chunk
         assert f["elements/gli"].dtype == np.float32
         assert f["elements/gli"].compression == "gzip" and f["elements/gli"].shuffle
         assert f["params"].attrs["stride"] == 1 and f["params"].attrs["threshold"] == 0.5
         assert list(f["clips/first_row"][()]) == [0, 20]
 
 
-@pytest.mark.parametrize("dtype, shape, chunk", [(np.float32, (1000,), 128), (np.float16, (300, 100), 64),
-                                                  (np.uint8, (50,), 128), (np.int64, (129,), 128)])
-def test_parallel_chunk_writer_matches_the_hdf5_filter_pipeline(tmp_path, dtype, shape, chunk):
+@pytest.mark.parametrize("dtype, shape, chunk, by_column", [
+    (np.float32, (1000,), 128, False), (np.float16, (300, 100), 64, False), (np.uint8, (50,), 128, False),
+    (np.int64, (129,), 128, False), (np.float16, (300, 7), 64, True), (np.float16, (50, 3), 128, True)])
+def test_parallel_chunk_writer_matches_the_hdf5_filter_pipeline(tmp_path, dtype, shape, chunk, by_column):
     """_dataset filters the chunks itself (shuffle + deflate, edge chunks zero-padded) and
     writes them raw: h5py must read the same values back, report the same filters, and
     find chunks that inflate to the same bytes as its own pipeline's (the same shuffled layout;
-    the compressed bytes themselves may depend on the zlib build)."""
+    the compressed bytes themselves may depend on the zlib build). Also with one column per
+    chunk, as the mass summary is stored (its source a column-major view, as the writer has it)."""
     rng = np.random.default_rng(7)
     data = (rng.normal(size=shape) * 100).astype(dtype)
+    source = np.asfortranarray(data) if by_column else data
+    chunks = (min(chunk, shape[0]), 1) if by_column else (min(chunk, shape[0]),) + shape[1:]
     with h5py.File(tmp_path / "ours.h5", "w") as f:
-        ix._dataset(f, "d", data, chunk)
+        ix._dataset(f, "d", source, chunk, column_chunks=by_column)
     with h5py.File(tmp_path / "theirs.h5", "w") as f:
-        f.create_dataset("d", data=data, chunks=(min(chunk, shape[0]),) + shape[1:], compression="gzip",
+        f.create_dataset("d", data=data, chunks=chunks, compression="gzip",
                          compression_opts=ix.COMPRESSION_OPTS, shuffle=True)
     with h5py.File(tmp_path / "ours.h5", "r") as a, h5py.File(tmp_path / "theirs.h5", "r") as b:
         np.testing.assert_array_equal(a["d"][()], data)
         assert (a["d"].compression, a["d"].compression_opts, a["d"].shuffle, a["d"].chunks) == (
             b["d"].compression, b["d"].compression_opts, b["d"].shuffle, b["d"].chunks)
-        n_chunks = -(-shape[0] // a["d"].chunks[0])
-        assert a["d"].id.get_num_chunks() == n_chunks
-        first = (0,) * len(shape)
-        ours, theirs = (zlib.decompress(x["d"].id.read_direct_chunk(first)[1]) for x in (a, b))
-        assert ours == theirs
+        n_chunks = -(-shape[0] // chunks[0]) * (shape[1] if by_column else 1)
+        assert a["d"].id.get_num_chunks() == n_chunks == b["d"].id.get_num_chunks()
+        last = (shape[0] - 1) // chunks[0] * chunks[0]   # the zero-padded edge chunk, and the last column's
+        for where in ((0,) * len(shape), (last,) + ((shape[1] - 1,) if by_column else (0,) * (len(shape) - 1))):
+            ours, theirs = (zlib.decompress(x["d"].id.read_direct_chunk(where)[1]) for x in (a, b))
+            assert ours == theirs
 
 
 def test_doc_example_runs(tmp_path, monkeypatch, capsys):
