@@ -234,7 +234,8 @@ def run(quick: bool, results: dict) -> list[Table]:
         cand = float((path_pair_bound(segment_matrix(pa, pb)) > 0.5).sum(axis=(1, 2)).mean())
         tab.add(n, "CMU 18_02/19_02", 3, t, n / t, n / t_cpu, percent(steal), float((counts > 0).mean()),
                 float(counts.mean()), cand, "")
-        res["cmu"] = {"frames": n, "fps": n / t, "tangled_share": float((counts > 0).mean())}
+        res["cmu"] = {"frames": n, "fps": n / t, "cpu_fps": n / t_cpu, "steal": steal,
+                      "tangled_share": float((counts > 0).mean())}
         notes.append(f"CMU 18_02/19_02 ({len(cmu.pos_a)} real frames, the two subjects in contact "
                      "but never tangled at threshold 0.5): a contact-but-untangled workload, not counted "
                      "for the target.")

@@ -126,11 +126,7 @@ def percent(share: float | None) -> str:
 
 def best_of(fn, repeats: int) -> tuple[float, object]:
     """(minimum wall seconds over ``repeats`` calls of ``fn()``, the last return value)."""
-    best, out = float("inf"), None
-    for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
+    best, _, _, out = best_of_clocks(fn, repeats)
     return best, out
 
 
