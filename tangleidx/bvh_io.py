@@ -265,7 +265,7 @@ def parse_bvh(data: Union[bytes, str], path: Union[str, Path, None] = None) -> M
     head = data if m is None else data[: m.start()]
     skeleton = _cached_hierarchy(head, path) if m is not None else _parse_hierarchy(head, path, False)
     motion_line = head.count(b"\n") + 1
-    frames, frame_time = _parse_motion(data[m.end():], motion_line, skeleton.n_channels, path)
+    frames, frame_time = _parse_motion(data, m.end(), motion_line, skeleton.n_channels, path)
     return Motion(skeleton=skeleton, frames=frames, frame_time=frame_time,
                   path=None if path is None else Path(path))
 
@@ -514,28 +514,31 @@ def _parse_hierarchy(raw: bytes, path, has_motion: bool) -> Skeleton:
                     end_site=np.array(end_site, dtype=bool))
 
 
-def _parse_motion(rest: bytes, motion_line: int, n_channels: int, path):
+def _parse_motion(data: bytes, start: int, motion_line: int, n_channels: int, path):
+    """The frames and frame time of ``data[start:]``, which follows the word MOTION (read in
+    place: slicing a capture's bytes would copy megabytes, twice)."""
     def err(msg):
         return BVHError(msg, path)
 
-    # ``rest`` starts right after the word MOTION; line numbers count from the MOTION line.
+    # line numbers count from the MOTION line
     def line_at(offset: int) -> int:
-        return motion_line + rest.count(b"\n", 0, offset)
+        return motion_line + data.count(b"\n", start, offset)
 
-    m = _FRAMES.match(rest)
+    m = _FRAMES.match(data, start)
     if m is None:
+        rest = data[start:]
         if not rest.strip():
             raise err("truncated: file ends after MOTION (no 'Frames:' line)")
-        raise err(f"line {line_at(len(rest) - len(rest.lstrip()))}: expected 'Frames: N' after MOTION")
+        raise err(f"line {line_at(len(data) - len(rest.lstrip()))}: expected 'Frames: N' after MOTION")
     line = line_at(m.start(1))
     frames_tok = m.group(1).decode("latin-1")
     if not frames_tok.isdigit():
         raise err(f"line {line}: 'Frames:' needs a whole number, found {frames_tok!r}")
     n_header = int(frames_tok)
     end = m.end()
-    m = _FRAME_TIME.match(rest, end)
+    m = _FRAME_TIME.match(data, end)
     if m is None:
-        if not rest[end:].strip():
+        if not data[end:].strip():
             raise err("truncated: file ends after 'Frames:' (no 'Frame Time:' line)")
         raise err(f"line {line + 1}: expected 'Frame Time: seconds' after 'Frames:'")
     line = line_at(m.start(1))
@@ -546,13 +549,12 @@ def _parse_motion(rest: bytes, motion_line: int, n_channels: int, path):
         raise err(f"line {line}: 'Frame Time:' needs a number, found {ft_tok!r}") from None
     if not np.isfinite(frame_time) or frame_time <= 0:
         raise err(f"line {line}: frame time must be a positive number of seconds, found {ft_tok!r}")
-    data = rest[m.end():]
     if n_channels == 0:
         raise err("the hierarchy declares no channels")
-    status, values = _motion_fast(data, n_channels, n_header)
+    status, values = _motion_fast(data, n_channels, n_header, m.end())
     if status != _FAST_OK:
         first = line_at(m.end())  # file line number of data line 0
-        values = _motion_numpy(data, first, n_channels, n_header, path)
+        values = _motion_numpy(data[m.end():], first, n_channels, n_header, path)
     return values, frame_time
 
 
@@ -696,13 +698,14 @@ def _motion_kernel(buf, n_channels, out):
     return _FAST_OK
 
 
-def _motion_fast(data: bytes, n_channels: int, n_header: int):
-    """``(status, values)``: the ``(n_header, n_channels)`` frames if status is _FAST_OK."""
+def _motion_fast(data: bytes, n_channels: int, n_header: int, start: int = 0):
+    """``(status, values)``: the ``(n_header, n_channels)`` frames in ``data[start:]`` if status
+    is _FAST_OK."""
     # a value takes at least 2 bytes with its separator: a bigger header cannot be met
-    if n_header == 0 or n_header * n_channels > (len(data) + 1) // 2:
+    if n_header == 0 or n_header * n_channels > (len(data) - start + 1) // 2:
         return _FAST_ROWS, None
     out = np.empty(n_header * n_channels, dtype=np.float64)
-    status = _motion_kernel(np.frombuffer(data, dtype=np.uint8), n_channels, out)
+    status = _motion_kernel(np.frombuffer(data, dtype=np.uint8, offset=start), n_channels, out)
     if status != _FAST_OK:
         return status, None
     return status, out.reshape(n_header, n_channels)

@@ -24,6 +24,8 @@ vectorised over frames with a Python loop over joints, and the tests hold the tw
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -232,52 +234,107 @@ def _world(skeleton: Skeleton, fr: np.ndarray, want_rotations: bool):
     return positions, np.stack(Gs, axis=1)
 
 
-def _channel_codes(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
-    """Each joint's channels as codes (J, K): 0-2 position X/Y/Z, 3-5 rotation X/Y/Z, -1
-    none; and the frame column of each (J, K)."""
-    width = max([len(c) for c in skeleton.channels] + [1])
-    code = np.full((skeleton.n_joints, width), -1, dtype=np.int64)
-    column = np.zeros((skeleton.n_joints, width), dtype=np.int64)
+def _channel_tables(skeleton: Skeleton) -> tuple[np.ndarray, ...]:
+    """Each joint's channels for the compiled loop, in file order, each (J, W), -1 = none:
+    position channels (axis 0-2, frame column) and rotation channels (frame column, and the
+    two axes other than the rotation's own, i.e. the columns of the world rotation it turns).
+    W is the most channels of one kind on a joint (3 in a BVH file)."""
+    width = max([1] + [sum(name.endswith(kind) for name in chans)
+                       for chans in skeleton.channels for kind in ("position", "rotation")])
+    shape = (skeleton.n_joints, width)
+    pos_axis, pos_column = np.full(shape, -1, dtype=np.int64), np.zeros(shape, dtype=np.int64)
+    rot_column, rot_i, rot_l = (np.full(shape, -1, dtype=np.int64), np.zeros(shape, dtype=np.int64),
+                                np.zeros(shape, dtype=np.int64))
     for j, chans in enumerate(skeleton.channels):
+        n_pos = n_rot = 0
         for c, name in enumerate(chans):
-            code[j, c] = _AXIS[name[0]] + (3 if name.endswith("rotation") else 0)
-            column[j, c] = skeleton.channel_start[j] + c
-    return code, column
+            axis, column = _AXIS[name[0]], skeleton.channel_start[j] + c
+            if name.endswith("position"):
+                pos_axis[j, n_pos], pos_column[j, n_pos] = axis, column
+                n_pos += 1
+            else:
+                rot_column[j, n_rot], rot_i[j, n_rot], rot_l[j, n_rot] = column, (axis + 1) % 3, (axis + 2) % 3
+                n_rot += 1
+    return pos_axis, pos_column, rot_column, rot_i, rot_l
+
+
+# sin and cos of angles in degrees, for the compiled kinematics. libm's sin and cos cannot be
+# vectorised, and with them they were most of forward kinematics' time; this loop has no
+# branches and runs eight at a time (AVX-512), ~0.6 us for a 96-channel frame. The reduction
+# is exact: q = the nearest multiple of 90 degrees, r = d - 90 q, where 90 q is an exact double
+# and the subtraction is exact (Sterbenz: 90 q and d are within a factor of 2 of each other)
+# for any |d| up to ~2^53 degrees; so multiples of 90 degrees give exactly 0 and +-1. On
+# |r| <= pi/4 the Taylor series through x^17 (sin) and x^18 (cos) leave truncation errors
+# below 1e-19, far under float64 rounding; the results are within float64 rounding of numpy's
+# (a test checks both). Angles beyond _TRIG_LIMIT (never met in a capture) are first reduced
+# modulo 360 by np.fmod, which is exact.
+_TRIG_LIMIT = 2.0 ** 31    # degrees
+
+_SIN_TAYLOR = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(9))   # x, x^3, ..., x^17
+_COS_TAYLOR = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(10))      # 1, x^2, ..., x^18
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sin_cos_degrees(values, n, sines, cosines):
+    """sines[i], cosines[i] = sin, cos of values[i] degrees for i < n (|values| <= _TRIG_LIMIT).
+    No branches, so the loop vectorises."""
+    s1, s3, s5, s7, s9, s11, s13, s15, s17 = _SIN_TAYLOR
+    c0, c2, c4, c6, c8, c10, c12, c14, c16, c18 = _COS_TAYLOR
+    for i in range(n):
+        d = values[i]
+        q = np.floor(d * (1.0 / 90.0) + 0.5)
+        x = (d - q * 90.0) * (np.pi / 180.0)
+        z = x * x
+        s = x * (s1 + z * (s3 + z * (s5 + z * (s7 + z * (s9 + z * (s11 + z * (s13 + z * (s15 + z * s17))))))))
+        c = c0 + z * (c2 + z * (c4 + z * (c6 + z * (c8 + z * (c10 + z * (c12 + z * (c14 + z * (c16 + z * c18))))))))
+        quadrant = q - 4.0 * np.floor(q * 0.25)          # 0, 1, 2 or 3 quarter turns
+        odd = (quadrant == 1.0) | (quadrant == 3.0)
+        sin_q = c if odd else s
+        cos_q = s if odd else c
+        sines[i] = -sin_q if quadrant >= 2.0 else sin_q
+        cosines[i] = -cos_q if (quadrant == 1.0) | (quadrant == 2.0) else cos_q
 
 
 @njit(cache=True, nogil=True)
-def _positions_kernel(fr, parents, offsets, code, column, out):
+def _positions_kernel(fr, parents, offsets, pos_axis, pos_column, rot_column, rot_i, rot_l, out):
     """World positions ``out`` (F, J, 3) of every joint: the same arithmetic as :func:`_world`
     (translation in the parent's frame, then each rotation channel turns two columns of the
-    world rotation), one frame at a time."""
-    n_joints, width = code.shape
+    world rotation), one frame at a time; each frame's sines and cosines first, all at once.
+    The channel tables come from :func:`_channel_tables`."""
+    n_joints = parents.shape[0]
+    n_channels = fr.shape[1]
     G = np.zeros((n_joints, 3, 3))
-    t = np.zeros(3)
+    sines = np.zeros(n_channels)
+    cosines = np.zeros(n_channels)
     for f in range(fr.shape[0]):
+        _sin_cos_degrees(fr[f], n_channels, sines, cosines)   # position channels too: cheaper than picking
         for j in range(n_joints):
-            for a in range(3):
-                t[a] = offsets[j, a]
-            for c in range(width):
-                if 0 <= code[j, c] < 3:
-                    t[code[j, c]] = fr[f, column[j, c]]
+            t0, t1, t2 = offsets[j, 0], offsets[j, 1], offsets[j, 2]
+            for c in range(pos_axis.shape[1]):
+                axis = pos_axis[j, c]
+                if axis == 0:
+                    t0 = fr[f, pos_column[j, c]]
+                elif axis == 1:
+                    t1 = fr[f, pos_column[j, c]]
+                elif axis == 2:
+                    t2 = fr[f, pos_column[j, c]]
             p = parents[j]
             if p < 0:
+                out[f, j, 0], out[f, j, 1], out[f, j, 2] = t0, t1, t2
                 for a in range(3):
-                    out[f, j, a] = t[a]
                     for b in range(3):
                         G[j, a, b] = 1.0 if a == b else 0.0
             else:
                 for a in range(3):
-                    out[f, j, a] = out[f, p, a] + (G[p, a, 0] * t[0] + G[p, a, 1] * t[1] + G[p, a, 2] * t[2])
+                    out[f, j, a] = out[f, p, a] + (G[p, a, 0] * t0 + G[p, a, 1] * t1 + G[p, a, 2] * t2)
                     for b in range(3):
                         G[j, a, b] = G[p, a, b]
-            for c in range(width):
-                k = code[j, c] - 3
-                if k < 0:
-                    continue
-                angle = fr[f, column[j, c]] * (np.pi / 180.0)
-                cs, sn = np.cos(angle), np.sin(angle)
-                i, l = (k + 1) % 3, (k + 2) % 3
+            for c in range(rot_column.shape[1]):
+                column = rot_column[j, c]
+                if column < 0:
+                    break
+                cs, sn = cosines[column], sines[column]
+                i, l = rot_i[j, c], rot_l[j, c]
                 for a in range(3):
                     gi, gl = G[j, a, i], G[j, a, l]
                     G[j, a, i] = cs * gi + sn * gl
@@ -296,10 +353,14 @@ def forward_kinematics(skeleton: Skeleton, frames) -> np.ndarray:
         InputError: ``frames`` has the wrong shape or non-finite values.
     """
     fr = _check_frames(skeleton, frames)
-    code, column = _channel_codes(skeleton)
+    tables = _channel_tables(skeleton)
+    if fr.size and max(-fr.min(), fr.max()) > _TRIG_LIMIT:     # (min and max make no temporaries)
+        rotation = tables[2][tables[2] >= 0]
+        fr = fr.copy()
+        fr[:, rotation] = np.fmod(fr[:, rotation], 360.0)
     out = np.empty((fr.shape[0], skeleton.n_joints, 3))
     _positions_kernel(np.ascontiguousarray(fr), skeleton.parents.astype(np.int64),
-                      np.ascontiguousarray(skeleton.offsets, dtype=np.float64), code, column, out)
+                      np.ascontiguousarray(skeleton.offsets, dtype=np.float64), *tables, out)
     return out
 
 

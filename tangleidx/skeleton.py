@@ -408,7 +408,7 @@ def canonical_positions(motion: Motion, mapping: Mapping[str, str]) -> np.ndarra
         raise SkeletonError(f"map names source joints that are not in the skeleton: "
                             f"{', '.join(absent)}", motion.path)
     idx = np.array([sk.index(mapping[c]) for c in body.JOINTS], dtype=np.intp)
-    return forward_kinematics(sk, motion.frames)[:, idx]
+    return np.take(forward_kinematics(sk, motion.frames), idx, axis=1)   # (3x a fancy index here)
 
 
 def unit_hint(skeleton: Skeleton, mapping: Mapping[str, str]) -> str:

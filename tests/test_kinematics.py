@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from numba import njit
 
 from tangleidx.bvh_io import parse_bvh, read_bvh
 from tangleidx.errors import InputError
-from tangleidx.kinematics import (axis_rotation, euler_from_matrices, forward_kinematics,
-                                  frames_from_local, global_transforms, local_rotations,
-                                  local_translations, matrices_from_euler)
+from tangleidx.kinematics import (_TRIG_LIMIT, _sin_cos_degrees, axis_rotation, euler_from_matrices,
+                                  forward_kinematics, frames_from_local, global_transforms,
+                                  local_rotations, local_translations, matrices_from_euler)
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 CMU_A = SHARED / "data" / "cmu" / "18_02.bvh"
@@ -268,8 +269,9 @@ def test_real_capture_kinematics():
 @pytest.mark.parametrize("name", ["hug_A", "walk_assist_B", "headlock_A"])
 def test_compiled_fk_equals_the_numpy_transforms(name):
     """forward_kinematics (compiled, one frame at a time) and global_transforms (numpy over
-    frames) are two codings of the same arithmetic: they differ only where libm's and numpy's
-    sin/cos differ in the last bit, i.e. a few ulps of the largest coordinate."""
+    frames) are two codings of the same arithmetic: they differ only where the compiled sin/cos
+    of degrees and numpy's of radians differ in the last bits, i.e. a few ulps of the largest
+    coordinate."""
     mo = read_bvh(Path(__file__).resolve().parents[1] / "sample_bvh" / f"{name}.bvh")
     P = forward_kinematics(mo.skeleton, mo.frames)
     Q, _ = global_transforms(mo.skeleton, mo.frames)
@@ -304,3 +306,49 @@ def test_fk_matches_a_plain_matrix_composition(order_b, values):
     b = sk.channel_start[2]
     ang = [fr[0, b + order_b.index(a + "rotation")] for a in rot]
     np.testing.assert_allclose(L[2], matrices_from_euler(ang, "".join(rot)), rtol=0, atol=EXACT)
+
+
+@njit(cache=False)
+def _sin_cos_of(values):
+    sines, cosines = np.empty_like(values), np.empty_like(values)
+    _sin_cos_degrees(values, values.shape[0], sines, cosines)
+    return sines, cosines
+
+
+def test_compiled_sin_cos_of_degrees():
+    """The kinematics' own sin/cos of degrees: within float64 rounding of numpy's (both are
+    within ~1 ulp of the truth: |values| <= 1, so 4.5e-16 is two ulps of 1), and exactly 0 and
+    +-1 at multiples of 90 degrees, which numpy's sin(radians(180)) = 1.2e-16 is not."""
+    rng = np.random.default_rng(11)
+    d = np.concatenate([rng.uniform(-720, 720, 200_000), rng.uniform(-1e6, 1e6, 50_000),
+                        np.arange(-3600.0, 3601.0, 0.5),                      # every half degree
+                        45.0 + 90.0 * np.arange(-40, 41), [0.0, -0.0, 1e-300, -1e-300]])
+    s, c = _sin_cos_of(d)
+    # near 1e6 degrees, d itself carries 1.2e-10 degrees (2e-12 rad) of rounding of its own,
+    # which numpy's radians() adds to; so compare relative to the angle's size there
+    tol = 4.5e-16 + 2.3e-16 * np.abs(d) * np.pi / 180
+    np.testing.assert_array_less(np.abs(s - np.sin(np.radians(d))), tol)
+    np.testing.assert_array_less(np.abs(c - np.cos(np.radians(d))), tol)
+    np.testing.assert_array_less(np.abs(s * s + c * c - 1.0), 4.5e-16)
+    quarter = 90.0 * np.arange(-400, 401)
+    s, c = _sin_cos_of(quarter)
+    turns = np.arange(-400, 401) % 4
+    np.testing.assert_array_equal(s, np.select([turns == 1, turns == 3], [1.0, -1.0], 0.0))
+    np.testing.assert_array_equal(c, np.select([turns == 0, turns == 2], [1.0, -1.0], 0.0))
+
+
+def test_huge_rotation_angles_are_reduced_exactly_first():
+    """Past _TRIG_LIMIT the angles are first reduced by fmod (exact): without that, d - 90 q is
+    no longer exact once 90 q passes 2^53, and the sines of 1e20 degrees come out as garbage."""
+    mo = _chain()
+    rng = np.random.default_rng(12)
+    turns = rng.uniform(-180, 180, (4, mo.skeleton.n_channels))
+    turns[:, :3] = rng.uniform(-5, 5, (4, 3))
+    rotation = np.r_[3:12]
+    turns[:, rotation] *= 1e18                              # up to 1.8e20 degrees
+    reduced = turns.copy()
+    reduced[:, rotation] = np.fmod(turns[:, rotation], 360.0)   # the same angles, exactly
+    assert np.abs(turns[:, rotation]).min() > _TRIG_LIMIT
+    # positions ~5 units: a few ulps
+    np.testing.assert_allclose(forward_kinematics(mo.skeleton, turns), forward_kinematics(mo.skeleton, reduced),
+                               rtol=0, atol=1e-13)
