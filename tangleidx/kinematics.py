@@ -259,7 +259,7 @@ def _channel_tables(skeleton: Skeleton) -> tuple[np.ndarray, ...]:
 
 
 # sin and cos of angles in degrees, for the compiled kinematics. libm's sin and cos cannot be
-# vectorised, and with them they were most of forward kinematics' time; this loop has no
+# vectorised, and they were about half of forward kinematics' time; this loop has no
 # branches and runs eight at a time (AVX-512), ~0.6 us for a 96-channel frame. The reduction
 # is exact: q = the nearest multiple of 90 degrees, r = d - 90 q, where 90 q is an exact double
 # and the subtraction is exact (Sterbenz: 90 q and d are within a factor of 2 of each other)
