@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 import numpy as np
+from numba import njit
 
 from . import body
 from .errors import IndexError_, InputError, ReferenceError_
@@ -461,20 +462,82 @@ def _read_clips(f, path: Path) -> list[ClipRecord]:
     return clips
 
 
+_SHUFFLE, _DEFLATE = 2, 1      # HDF5's filter ids (H5Z_FILTER_SHUFFLE, H5Z_FILTER_DEFLATE)
+
+
+@njit(cache=True, nogil=True)
+def _unshuffle(planes, count, out):
+    """HDF5's shuffle filter undone: ``planes`` (itemsize, rows) holds every element's first
+    bytes, then their second bytes, ...; ``out`` gets the first ``count`` elements' bytes in
+    order. (A numpy transpose copy does the same ~5x slower.)"""
+    itemsize = planes.shape[0]
+    for k in range(itemsize):
+        for i in range(count):
+            out[i * itemsize + k] = planes[k, i]
+
+
+def _inflate_chunks(ds, dtype) -> np.ndarray | None:
+    """All of the 1-D dataset ``ds`` as ``dtype``, its chunks inflated on all cores (zlib
+    releases the GIL), the reverse of :func:`_dataset`; None when its layout is not one this
+    module writes (other filters, a chunk missing or stored with a filter skipped), for h5py's
+    own pipeline, which inflates one chunk at a time on one core, to read instead."""
+    n = ds.shape[0] if ds.ndim == 1 else 0
+    if n == 0 or ds.chunks is None:
+        return None
+    rows, stored = ds.chunks[0], ds.dtype
+    starts = range(0, n, rows)
+    try:
+        plist = ds.id.get_create_plist()
+        filters = [plist.get_filter(i)[0] for i in range(plist.get_nfilters())]
+        if filters != [_SHUFFLE, _DEFLATE] or ds.id.get_num_chunks() != len(starts):
+            return None
+    except AttributeError:                 # an h5py or HDF5 without the chunk queries
+        return None
+    out = np.empty(n, dtype=dtype)
+
+    def inflate(start: int, payload: bytes) -> None:
+        planes = np.frombuffer(zlib.decompress(payload), dtype=np.uint8)
+        if planes.size != rows * stored.itemsize:
+            raise ValueError(f"the chunk at {start} inflates to {planes.size} bytes, not {rows * stored.itemsize}")
+        stop = min(n, start + rows)        # (the last chunk is zero-padded)
+        if stored.itemsize == 1:
+            out[start:stop] = planes[:stop - start].view(stored)
+            return
+        values = np.empty((stop - start) * stored.itemsize, dtype=np.uint8)
+        _unshuffle(planes.reshape(stored.itemsize, rows), stop - start, values)
+        out[start:stop] = values.view(stored)
+
+    with ThreadPoolExecutor(max_workers=max(1, min(len(starts), os.cpu_count() or 1))) as pool:
+        pending = []
+        for start in starts:
+            skipped, payload = ds.id.read_direct_chunk((start,))
+            if skipped:
+                return None
+            pending.append(pool.submit(inflate, start, payload))
+        for job in pending:
+            job.result()
+    return out
+
+
+def _read_whole(f, name: str, path: Path, dtype) -> np.ndarray:
+    """All of the 1-D dataset /name as ``dtype``: :func:`_inflate_chunks`, else h5py."""
+    try:
+        ds = f[name]
+        out = _inflate_chunks(ds, dtype)
+        if out is None:
+            out = np.empty(ds.shape, dtype=dtype)
+            if out.size:
+                ds.read_direct(out)        # converted to ``dtype`` while reading
+        return out
+    except (OSError, RuntimeError, ValueError, TypeError, zlib.error) as exc:
+        raise IndexError_(f"damaged index: cannot read /{name} ({' '.join(str(exc).split())})", path) from None
+
+
 def _read_raw_elements(f, path: Path):
     """(offsets int64, path_pair uint8, kind uint8, twist uint8, gli float64) as stored."""
-    gli_ds = f["elements/gli"]
-    gli = np.empty(gli_ds.shape, dtype=np.float64)
-    try:
-        if gli.size:
-            gli_ds.read_direct(gli)   # float32 on disk, converted while reading
-    except (OSError, RuntimeError, ValueError, TypeError) as exc:
-        raise IndexError_(f"damaged index: cannot read /elements/gli ({' '.join(str(exc).split())})", path) from None
-    offsets = _read(f, "elements/offsets", path).astype(np.int64, copy=False)
-    path_pair = _read(f, "elements/path_pair", path).astype(np.uint8, copy=False)
-    kind = _read(f, "elements/kind", path).astype(np.uint8, copy=False)
-    twist = _read(f, "elements/twist", path).astype(np.uint8, copy=False)
-    return offsets, path_pair, kind, twist, gli
+    return (_read_whole(f, "elements/offsets", path, np.int64), _read_whole(f, "elements/path_pair", path, np.uint8),
+            _read_whole(f, "elements/kind", path, np.uint8), _read_whole(f, "elements/twist", path, np.uint8),
+            _read_whole(f, "elements/gli", path, np.float64))   # float32 on disk
 
 
 def _offsets_fault(offsets: np.ndarray, n_elements: int) -> str | None:

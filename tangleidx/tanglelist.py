@@ -43,6 +43,8 @@ The procedure (the decisions where the paper's text stops are argued in docs/ALG
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -412,21 +414,35 @@ def mass_from_elements(offsets: np.ndarray, path_pair: np.ndarray, gli: np.ndarr
     reports them); elements need not be sorted by path pair.
     """
     offsets = np.ascontiguousarray(offsets, dtype=np.int64)
-    n = len(offsets) - 1
-    cols = np.zeros((body.N_PATH_PAIRS, max(n, 0)), dtype=np.float32)
-    total = np.zeros(max(n, 0), dtype=np.float64)
-    if n > 0:
-        _mass_kernel(offsets, np.ascontiguousarray(path_pair, dtype=np.uint8),
-                     np.ascontiguousarray(gli, dtype=np.float64), cols, total)
+    n = max(len(offsets) - 1, 0)
+    cols = np.zeros((body.N_PATH_PAIRS, n), dtype=np.float32)
+    total = np.zeros(n, dtype=np.float64)
+    path_pair = np.ascontiguousarray(path_pair, dtype=np.uint8)
+    gli = np.ascontiguousarray(gli, dtype=np.float64)
+    # Frame ranges on all cores (the kernel releases the GIL): at 10^6 frames the writes
+    # scattered over the (100, N) columns, and the first touch of their pages, cost ~0.3 s.
+    parts = min(os.cpu_count() or 1, n // _MASS_FRAMES_PER_THREAD)
+    if parts <= 1:
+        _mass_kernel(offsets, path_pair, gli, cols, total, 0, n)
+        return cols, total
+    bounds = np.linspace(0, n, parts + 1).astype(np.int64)
+    with ThreadPoolExecutor(max_workers=parts) as pool:
+        for job in [pool.submit(_mass_kernel, offsets, path_pair, gli, cols, total, int(f0), int(f1))
+                    for f0, f1 in zip(bounds[:-1], bounds[1:])]:
+            job.result()
     return cols, total
 
 
+_MASS_FRAMES_PER_THREAD = 1 << 16
+
+
 @njit(cache=True, nogil=True)
-def _mass_kernel(offsets, path_pair, gli, cols, total):
-    """:func:`mass_from_elements`'s loop: one pass over the elements, a frame at a time."""
+def _mass_kernel(offsets, path_pair, gli, cols, total, f0, f1):
+    """:func:`mass_from_elements`'s loop over frames f0..f1 - 1: one pass over their
+    elements, a frame at a time."""
     n_pairs = cols.shape[0]
     acc = np.zeros(n_pairs)
-    for f in range(len(offsets) - 1):
+    for f in range(f0, f1):
         e0, e1 = offsets[f], offsets[f + 1]
         frame_total = 0.0
         for e in range(e0, e1):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import zlib
 from pathlib import Path
@@ -137,6 +138,27 @@ def test_mass_from_elements_equals_a_plain_accumulation(seed, n, sort):
     assert np.array_equal(total, expect_total)
 
 
+def test_mass_from_elements_on_frame_ranges_in_threads(monkeypatch):
+    """Past 2 x 65536 frames the pass runs on frame ranges in threads (three here, whatever
+    the machine has): the same arrays as one pass, to the bit, and as np.add.at."""
+    rng = np.random.default_rng(21)
+    n = 200_003
+    counts = rng.poisson(2.0, n) * (rng.random(n) < 0.6)
+    offsets = np.r_[0, np.cumsum(counts)].astype(np.int64)
+    frame = np.repeat(np.arange(n), counts)
+    pp = rng.integers(0, 110, len(frame)).astype(np.uint8)
+    gli = rng.normal(0.0, 2.0, len(frame))
+    monkeypatch.setattr(os, "cpu_count", lambda: 1)
+    one_cols, one_total = ix.mass_from_elements(offsets, pp, gli)
+    monkeypatch.setattr(os, "cpu_count", lambda: 3)
+    cols, total = ix.mass_from_elements(offsets, pp, gli)
+    assert np.array_equal(cols, one_cols) and np.array_equal(total, one_total)
+    ok = pp < body.N_PATH_PAIRS
+    expect = np.zeros((body.N_PATH_PAIRS, n))
+    np.add.at(expect, (pp[ok].astype(np.intp), frame[ok]), np.abs(gli[ok]))
+    assert np.array_equal(cols, expect.astype(np.float32))
+
+
 def test_plain_h5py_layout(small):
     path, clips, table = small
     with h5py.File(path, "r") as f:
@@ -180,6 +202,52 @@ def test_parallel_chunk_writer_matches_the_hdf5_filter_pipeline(tmp_path, dtype,
         for where in ((0,) * len(shape), (last,) + ((shape[1] - 1,) if by_column else (0,) * (len(shape) - 1))):
             ours, theirs = (zlib.decompress(x["d"].id.read_direct_chunk(where)[1]) for x in (a, b))
             assert ours == theirs
+
+
+@pytest.mark.parametrize("dtype, n, chunk, out_dtype", [
+    (np.float32, 1000, 128, np.float64), (np.uint8, 50, 128, np.uint8), (np.int64, 129, 128, np.int64),
+    (np.dtype(">i4"), 300, 64, np.int64), (np.float32, 256, 128, np.float32)])
+@pytest.mark.parametrize("writer", ["ours", "h5py"])
+def test_parallel_chunk_reader_matches_h5py(tmp_path, dtype, n, chunk, out_dtype, writer):
+    """_inflate_chunks undoes shuffle + deflate chunk by chunk on all cores: the same values as
+    h5py's own pipeline, to the bit, from our writer's files and from h5py's (edge chunks
+    zero-padded, a single short chunk, a foreign byte order, float32 read into float64)."""
+    rng = np.random.default_rng(9)
+    data = (rng.normal(size=n) * 1000).astype(dtype)
+    with h5py.File(tmp_path / "d.h5", "w") as f:
+        if writer == "ours":
+            ix._dataset(f, "d", data, chunk)
+        else:
+            f.create_dataset("d", data=data, chunks=(min(chunk, n),), compression="gzip", shuffle=True)
+    with h5py.File(tmp_path / "d.h5", "r") as f:
+        got = ix._inflate_chunks(f["d"], out_dtype)
+        assert got is not None and got.dtype == out_dtype
+        np.testing.assert_array_equal(got, f["d"][()].astype(out_dtype))
+
+
+def test_chunk_reader_leaves_other_layouts_to_h5py(tmp_path):
+    """Other filters, no chunks, a chunk never written or one stored with a filter skipped:
+    _inflate_chunks declines (None) and _read_whole gets h5py's values."""
+    data = np.arange(300, dtype=np.float32) * 0.5
+    path = tmp_path / "other.h5"
+    with h5py.File(path, "w") as f:
+        f.create_dataset("contiguous", data=data)
+        f.create_dataset("gzip_only", data=data, chunks=(64,), compression="gzip")
+        f.create_dataset("checksummed", data=data, chunks=(64,), compression="gzip", shuffle=True, fletcher32=True)
+        f.create_dataset("lzf", data=data, chunks=(64,), compression="lzf", shuffle=True)
+        partial = f.create_dataset("partial", shape=(300,), dtype=np.float32, chunks=(64,), compression="gzip",
+                                   shuffle=True, fillvalue=-1.0)
+        partial[:64] = data[:64]                       # the other chunks are never written
+        skipped = f.create_dataset("skipped", shape=(64,), dtype=np.float32, chunks=(64,), compression="gzip",
+                                   shuffle=True)
+        shuffled = np.ascontiguousarray(data[:64].view(np.uint8).reshape(64, 4).T).tobytes()
+        skipped.id.write_direct_chunk((0,), shuffled, filter_mask=0b10)   # deflate (filter 1) skipped
+    with h5py.File(path, "r") as f:
+        for name in ("contiguous", "gzip_only", "checksummed", "lzf", "partial", "skipped"):
+            assert ix._inflate_chunks(f[name], np.float64) is None, name
+            np.testing.assert_array_equal(ix._read_whole(f, name, path, np.float64), f[name][()].astype(np.float64))
+        assert ix._read_whole(f, "partial", path, np.float64)[-1] == -1.0
+        np.testing.assert_array_equal(ix._read_whole(f, "skipped", path, np.float32), data[:64])
 
 
 def test_doc_example_runs(tmp_path, monkeypatch, capsys):
