@@ -65,12 +65,14 @@ from . import body
 from .distance import query_variants, similarities
 from .errors import InputError
 from .index import Index
+from .parallel import over_ranges
 from .tanglelist import TangleTable
 
 SLACK_ABS = 1e-6
 SLACK_REL = 3e-5
 OVER_MC = 1e-5       # relative excess of a float32 sum of column masses over the float64 M allowed for
 MASS_BLOCK = 32      # rows per block of the block bound (and per tile of the quantised masses)
+_BLOCKS_PER_THREAD = 1 << 11    # (the summary's kernels run on all cores past 2 x 65536 rows)
 MASS_LEVELS = 65535  # quantised column masses are uint16 multiples of 2^-shift
 FIRST_LEVEL = 2048   # rows (in blocks) mass-bounded in the first level (doubles per level)
 CLASS_BATCH = 1024   # rows class-bounded at a time, best mass bound first
@@ -100,23 +102,22 @@ class Hit:
 # ---------------------------------------------------------------------------------------
 
 @njit(cache=True, nogil=True)
-def _block_top_kernel(mass_bits, total, block, block_top, mass_lo, mass_hi):
+def _block_top_kernel(mass_bits, total, block, block_top, mass_lo, mass_hi, b0, b1):
     """block_top[p, b] = the bits of the largest mass of path pair p over the rows of block
-    b; mass_lo / mass_hi[b] the smallest and largest M of the block.
+    b; mass_lo / mass_hi[b] the smallest and largest M of the block; for blocks b0..b1 - 1.
 
     mass_bits is the float32 (100, N) mass viewed as uint32: for masses >= 0 the bit
     patterns order as the values do, and every infinity or NaN (either sign) is above the
     largest finite one, so an integer max finds the largest mass, or a value that is not
     finite."""
     n_pp, n = mass_bits.shape
-    nb = block_top.shape[1]
     for p in range(n_pp):              # column by column: each read once, in order
-        for b in range(nb):
+        for b in range(b0, b1):
             top = np.uint32(0)
             for r in range(b * block, min(n, b * block + block)):
                 top = max(top, mass_bits[p, r])
             block_top[p, b] = top
-    for b in range(nb):
+    for b in range(b0, b1):
         r0 = b * block
         r1 = min(n, r0 + block)
         lo = total[r0]
@@ -144,21 +145,21 @@ def _quantise_kernel(top_bits, scale, block_max):
 
 
 @njit(cache=True, nogil=True)
-def _tiles_kernel(mass_cols, scale, block_max, tile_start, tiles, tile_pp):
+def _tiles_kernel(mass_cols, scale, block_max, tile_start, tiles, tile_pp, b0, b1):
     """The quantised masses of every (block, path pair) whose block maximum is not 0, block
     by block and by path pair within a block: tiles[k, i] = ceil(scale * m) of row i of the
     block (0 past the last row; MASS_LEVELS at most, also when not finite), tile_pp[k] the
-    path pair. A path pair left out of a block has mass 0 on all its rows."""
+    path pair. A path pair left out of a block has mass 0 on all its rows. For blocks
+    b0..b1 - 1."""
     n_pp, n = mass_cols.shape
-    nb = block_max.shape[1]
     block = tiles.shape[1]
-    filled = np.zeros(nb, dtype=np.int64)
+    filled = np.zeros(b1 - b0, dtype=np.int64)
     for p in range(n_pp):              # column by column, each read once in order; path pairs
-        for b in range(nb):            # ascending, so each block's tiles come in path-pair order
+        for b in range(b0, b1):        # ascending, so each block's tiles come in path-pair order
             if block_max[p, b] == 0:
                 continue
-            k = tile_start[b] + filled[b]
-            filled[b] += 1
+            k = tile_start[b] + filled[b - b0]
+            filled[b - b0] += 1
             tile_pp[k] = p
             r0 = b * block
             w = min(n, r0 + block) - r0
@@ -325,7 +326,8 @@ class _MassSummary:
         nb = -(-n // block)
         top_bits = np.empty((cols.shape[0], nb), dtype=np.uint32)
         self.mass_lo, self.mass_hi = np.empty(nb), np.empty(nb)
-        _block_top_kernel(cols.view(np.uint32), total, block, top_bits, self.mass_lo, self.mass_hi)
+        over_ranges(_block_top_kernel, nb, cols.view(np.uint32), total, block, top_bits, self.mass_lo,
+                    self.mass_hi, min_items=_BLOCKS_PER_THREAD)
         top = top_bits.view(np.float32)
         largest = float(top.max(initial=0.0))
         if not np.isfinite(largest):     # a damaged file (verify reports it): scale by the finite masses
@@ -341,7 +343,8 @@ class _MassSummary:
         np.cumsum(np.count_nonzero(self.block_max, axis=0), out=self.tile_start[1:])
         self.tiles = np.empty((int(self.tile_start[-1]), block), dtype=np.uint16)
         self.tile_pp = np.empty(int(self.tile_start[-1]), dtype=np.uint8)
-        _tiles_kernel(cols, 2.0 ** shift, self.block_max, self.tile_start, self.tiles, self.tile_pp)
+        over_ranges(_tiles_kernel, nb, cols, 2.0 ** shift, self.block_max, self.tile_start, self.tiles,
+                    self.tile_pp, min_items=_BLOCKS_PER_THREAD)
         self.total = total
 
 
@@ -410,17 +413,18 @@ def _element_classes(index: Index) -> np.ndarray:
     if cached is None:
         t = index.table
         cached = np.empty(len(t.gli), dtype=np.uint16)
-        _element_class_kernel(t.path_pair, t.kind, t.twist, t.gli, cached)
+        over_ranges(_element_class_kernel, len(cached), t.path_pair, t.kind, t.twist, t.gli, cached,
+                    min_items=1 << 20)
         index._search_element_class = cached
     return cached
 
 
 @njit(cache=True, nogil=True)
-def _element_class_kernel(path_pair, kind, twist, gli, out):
-    """out[e] = path_pair * N_CLASSES + kind * 6 + twist * 2 + (gli < 0). A damaged element
-    (verify reports it) must match no query class for the bound to stay valid: it gets the
-    key KEY_SPACE, whose LUT entry is always the spare slot."""
-    for e in range(len(out)):
+def _element_class_kernel(path_pair, kind, twist, gli, out, e0, e1):
+    """out[e] = path_pair * N_CLASSES + kind * 6 + twist * 2 + (gli < 0) for e in e0..e1 - 1.
+    A damaged element (verify reports it) must match no query class for the bound to stay
+    valid: it gets the key KEY_SPACE, whose LUT entry is always the spare slot."""
+    for e in range(e0, e1):
         if path_pair[e] < body.N_PATH_PAIRS and kind[e] < 4 and twist[e] < 3:
             out[e] = path_pair[e] * N_CLASSES + kind[e] * 6 + twist[e] * 2 + (1 if gli[e] < 0 else 0)
         else:

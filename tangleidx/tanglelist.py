@@ -43,14 +43,13 @@ The procedure (the decisions where the paper's text stops are argued in docs/ALG
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from . import body
+from .parallel import over_ranges
 from .subtangles import fill_prefix, minimal_subtangles_into, new_workspace, sort_blocks
 
 KIND_NAMES: tuple[str, ...] = ("AB", "BA", "AA", "BB")
@@ -419,21 +418,10 @@ def mass_from_elements(offsets: np.ndarray, path_pair: np.ndarray, gli: np.ndarr
     total = np.zeros(n, dtype=np.float64)
     path_pair = np.ascontiguousarray(path_pair, dtype=np.uint8)
     gli = np.ascontiguousarray(gli, dtype=np.float64)
-    # Frame ranges on all cores (the kernel releases the GIL): at 10^6 frames the writes
-    # scattered over the (100, N) columns, and the first touch of their pages, cost ~0.3 s.
-    parts = min(os.cpu_count() or 1, n // _MASS_FRAMES_PER_THREAD)
-    if parts <= 1:
-        _mass_kernel(offsets, path_pair, gli, cols, total, 0, n)
-        return cols, total
-    bounds = np.linspace(0, n, parts + 1).astype(np.int64)
-    with ThreadPoolExecutor(max_workers=parts) as pool:
-        for job in [pool.submit(_mass_kernel, offsets, path_pair, gli, cols, total, int(f0), int(f1))
-                    for f0, f1 in zip(bounds[:-1], bounds[1:])]:
-            job.result()
+    # On all cores past 2 x 65536 frames: at 10^6 frames the writes scattered over the
+    # (100, N) columns, and the first touch of their pages, cost ~0.25 s on one.
+    over_ranges(_mass_kernel, n, offsets, path_pair, gli, cols, total, min_items=1 << 16)
     return cols, total
-
-
-_MASS_FRAMES_PER_THREAD = 1 << 16
 
 
 @njit(cache=True, nogil=True)

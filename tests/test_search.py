@@ -348,3 +348,29 @@ def test_element_class_keys_and_the_key_of_a_damaged_element():
     keys = S._element_classes(SimpleNamespace(table=table))
     assert keys.dtype == np.uint16
     assert keys.tolist() == [0, 1, 99 * 24 + 18 + 4 + 1, 5 * 24 + 6 + 2, 2400, 2400, 2400]
+
+
+def test_summary_and_class_keys_on_ranges_in_threads(monkeypatch):
+    """Past 2 x 65536 rows (2 x 2^20 elements) the mass summary's and the class keys' kernels
+    run on ranges of blocks (elements) in threads: three here, whatever the machine has, give
+    the same arrays as one pass, to the bit. (A namespace stands in for the opened index:
+    both read only its masses and table.)"""
+    import os
+    from types import SimpleNamespace
+
+    from tangleidx.tanglelist import mass_from_elements
+
+    rng = np.random.default_rng(23)
+    table = random_table(rng, 250_000, mean=12.0)   # ~2.4 million elements
+    cols, total = mass_from_elements(table.offsets, table.path_pair, table.gli)
+
+    def summary_and_classes(cpus):
+        monkeypatch.setattr(os, "cpu_count", lambda: cpus)
+        index = SimpleNamespace(mass_columns=cols, total_mass=total, n_frames=table.n_frames, table=table)
+        return S._MassSummary(index, S.MASS_BLOCK), S._element_classes(index)
+
+    (one, one_keys), (three, three_keys) = summary_and_classes(1), summary_and_classes(3)
+    assert table.n_elements > 2 * (1 << 20) and one.tiles.shape[0] > 0
+    for name in ("tiles", "tile_pp", "tile_start", "block_max", "mass_lo", "mass_hi"):
+        assert np.array_equal(getattr(one, name), getattr(three, name)), name
+    assert np.array_equal(one_keys, three_keys)

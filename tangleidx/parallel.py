@@ -1,0 +1,29 @@
+"""Compiled kernels run over ranges of their items on all cores.
+
+In: a kernel compiled with ``nogil=True`` whose last two arguments are a half-open range
+``lo, hi`` of the items (frames, elements, blocks of rows) it handles, writing only those
+items' parts of its outputs; the number of items. Out: nothing returned; the kernel has
+filled its outputs, range by range, on one thread per core. Threads rather than processes:
+the kernels release the GIL, so the ranges run side by side on the same arrays.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, Callable
+
+import numpy as np
+
+
+def over_ranges(kernel: Callable[..., Any], n: int, *args: Any, min_items: int) -> None:
+    """``kernel(*args, lo, hi)`` over 0..n - 1, cut into one range per core, each of at least
+    ``min_items`` items (fewer items: one call on this thread)."""
+    parts = min(os.cpu_count() or 1, n // max(1, min_items))
+    if parts <= 1:
+        kernel(*args, 0, n)
+        return
+    bounds = np.linspace(0, n, parts + 1).astype(np.int64)
+    with ThreadPoolExecutor(max_workers=parts, thread_name_prefix="tangleidx-kernel") as pool:
+        for job in [pool.submit(kernel, *args, int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]:
+            job.result()
