@@ -36,6 +36,7 @@ from numba import njit
 
 from . import body
 from .errors import IndexError_, InputError, ReferenceError_
+from .parallel import threads
 from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable, mass_from_elements
 
 FORMAT_VERSION = 1
@@ -204,7 +205,7 @@ def _dataset(group, name: str, data: np.ndarray, chunk_rows: int, compress: bool
             part = np.concatenate([part, np.zeros((rows - len(part),) + part.shape[1:], dtype=data.dtype)])
         return _shuffle_deflate(part)
 
-    with ThreadPoolExecutor(max_workers=max(1, min(len(starts), os.cpu_count() or 1))) as pool:
+    with ThreadPoolExecutor(max_workers=threads(len(starts))) as pool:
         for (r0, c), payload in zip(starts, pool.map(chunk, starts)):
             dset.id.write_direct_chunk((r0,) + (0,) * (data.ndim - 1) if c is None else (r0, c), payload)
 
@@ -507,7 +508,7 @@ def _inflate_chunks(ds, dtype) -> np.ndarray | None:
         _unshuffle(planes.reshape(stored.itemsize, rows), stop - start, values)
         out[start:stop] = values.view(stored)
 
-    with ThreadPoolExecutor(max_workers=max(1, min(len(starts), os.cpu_count() or 1))) as pool:
+    with ThreadPoolExecutor(max_workers=threads(len(starts))) as pool:
         pending = []
         for start in starts:
             skipped, payload = ds.id.read_direct_chunk((start,))

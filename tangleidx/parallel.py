@@ -1,10 +1,12 @@
-"""Compiled kernels run over ranges of their items on all cores.
+"""Work spread over the cores in threads.
 
-In: a kernel compiled with ``nogil=True`` whose last two arguments are a half-open range
-``lo, hi`` of the items (frames, elements, blocks of rows) it handles, writing only those
-items' parts of its outputs; the number of items. Out: nothing returned; the kernel has
-filled its outputs, range by range, on one thread per core. Threads rather than processes:
-the kernels release the GIL, so the ranges run side by side on the same arrays.
+:func:`threads`: how many threads a number of independent tasks gets (the index's chunk
+writer and reader use it too). :func:`over_ranges`: in, a kernel compiled with
+``nogil=True`` whose last two arguments are a half-open range ``lo, hi`` of the items
+(frames, elements, blocks of rows) it handles, writing only those items' parts of its
+outputs, and the number of items; out, nothing returned: the kernel has filled its outputs,
+range by range, on one thread per core. Threads rather than processes: the kernels release
+the GIL, so the ranges run side by side on the same arrays.
 """
 
 from __future__ import annotations
@@ -16,10 +18,16 @@ from typing import Any, Callable
 import numpy as np
 
 
+def threads(n_tasks: int) -> int:
+    """How many threads to give ``n_tasks`` independent tasks: one per core, at most one per
+    task, at least one."""
+    return max(1, min(n_tasks, os.cpu_count() or 1))
+
+
 def over_ranges(kernel: Callable[..., Any], n: int, *args: Any, min_items: int) -> None:
     """``kernel(*args, lo, hi)`` over 0..n - 1, cut into one range per core, each of at least
     ``min_items`` items (fewer items: one call on this thread)."""
-    parts = min(os.cpu_count() or 1, n // max(1, min_items))
+    parts = threads(n // max(1, min_items))
     if parts <= 1:
         kernel(*args, 0, n)
         return
