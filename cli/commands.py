@@ -7,7 +7,6 @@ so that ``tangleidx --help`` stays fast.
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -100,8 +99,9 @@ def note_line(message: str) -> None:
               type=click.Path(dir_okay=False, path_type=Path),
               help="The HDF5 index to write or update. Unchanged clips (same file contents) are kept "
                    "as they are; changed ones are indexed again.")
-@click.option("-j", "--jobs", type=click.IntRange(min=0), default=1, show_default=True,
-              help="Worker processes; 0 = one per CPU.")
+@click.option("-j", "--jobs", type=click.IntRange(min=0), default=0,
+              help="Worker processes [default: 0 = one per CPU]; 1 = none, all in this process. "
+                   "The index does not depend on it.")
 @click.option("--stride", type=click.IntRange(min=1), default=None, metavar="K",
               help="Index every K-th frame of each clip (frames 0, K, 2K, ...) [default: the "
                    "existing index's stride, or 1 for a new index].")
@@ -131,6 +131,7 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
     """
     from tangleidx.build import build_index
     from tangleidx.errors import PairingError
+    from tangleidx.parallel import usable_cpus
     from tangleidx.pairing import find_pairs
     from tangleidx.subtangles import DEFAULT_THRESHOLD
 
@@ -149,7 +150,7 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
     if threshold is None:
         threshold = previous.threshold if previous is not None else DEFAULT_THRESHOLD
     report = build_index(
-        sources, index_path, jobs=jobs or (os.cpu_count() or 1), stride=stride, skeleton_map=skeleton_map,
+        sources, index_path, jobs=jobs or usable_cpus(), stride=stride, skeleton_map=skeleton_map,
         strict=strict, prune=prune, threshold=threshold, progress=not quiet, warn=warn_line,
     )
     if not quiet:

@@ -605,7 +605,8 @@ def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progre
     from .tanglelist import TangleTable
 
     n_chunks = sum(max(1, -(-j.expected // CHUNK)) for j in todo)
-    pool = _start_pool(jobs) if jobs > 1 and n_chunks > 1 else None
+    jobs = min(jobs, n_chunks)      # a worker without a chunk would only cost its start
+    pool = _start_pool(jobs) if jobs > 1 else None
     pool_done = False
     bar = tqdm(total=sum(j.expected for j in todo), unit="frame", unit_scale=True, desc="indexing",
                disable=True if not progress else None, file=sys.stderr, dynamic_ncols=True)

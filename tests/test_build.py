@@ -268,6 +268,51 @@ def test_jobs_2_equals_jobs_1(tmp_path, capture, monkeypatch):
     assert same_content(content(tmp_path / "one.h5"), content(tmp_path / "two.h5"))
 
 
+def test_workers_never_outnumber_the_chunks(tmp_path, capture, monkeypatch):
+    """jobs=8 on three one-chunk clips starts three workers; one clip starts none."""
+    _, sources = capture
+    started = []
+    real = B._start_pool
+    monkeypatch.setattr(B, "_start_pool", lambda jobs: started.append(jobs) or real(jobs))
+    build_index(sources, tmp_path / "three.h5", jobs=8, progress=False)
+    build_index(sources[:1], tmp_path / "one.h5", jobs=8, progress=False)
+    assert started == [3]
+
+
+def test_cli_default_is_one_worker_per_usable_cpu(tmp_path, capture, monkeypatch):
+    """`tangleidx build` without --jobs asks for parallel.usable_cpus() workers (two here, made
+    so whatever the machine has); --jobs 1 starts no pool."""
+    from clitools import run
+
+    from tangleidx import parallel
+
+    folder, _ = capture
+    started = []
+    real = B._start_pool
+    monkeypatch.setattr(B, "_start_pool", lambda jobs: started.append(jobs) or real(jobs))
+    monkeypatch.setattr(parallel, "usable_cpus", lambda: 2)
+    assert run(["build", folder, "-o", tmp_path / "auto.h5", "-q"]).exit_code == 0
+    assert run(["build", folder, "-o", tmp_path / "one.h5", "-q", "--jobs", "1"]).exit_code == 0
+    assert started == [2]
+    assert same_content(content(tmp_path / "auto.h5"), content(tmp_path / "one.h5"))
+
+
+def test_usable_cpus_follows_the_affinity_mask(monkeypatch):
+    """A process allowed three of the machine's CPUs (taskset, a container) counts three; where
+    the OS has no affinity call, os.cpu_count() decides, and never less than one."""
+    import os
+
+    from tangleidx import parallel
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 3, 5}, raising=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 64)
+    assert parallel.usable_cpus() == 3 and parallel.threads(10) == 3 and parallel.threads(2) == 2
+    monkeypatch.delattr(os, "sched_getaffinity")
+    assert parallel.usable_cpus() == 64
+    monkeypatch.setattr(os, "cpu_count", lambda: None)
+    assert parallel.usable_cpus() == 1 and parallel.threads(0) == 1
+
+
 def test_interrupted_describe_resumes(tmp_path, capture, monkeypatch):
     """Ctrl-C during the second clip: the old index stays, the first clip is staged, and the
     rerun only does the rest and ends with the content of an uninterrupted build."""

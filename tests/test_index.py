@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import re
 import zlib
 from pathlib import Path
@@ -14,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tangleidx import body, index as ix
+from tangleidx import body, index as ix, parallel
 from tangleidx.errors import IndexError_, InputError, ReferenceError_
 from tangleidx.index import ClipRecord, IndexParams, open_index, verify, write_index
 from tangleidx.tanglelist import TangleTable
@@ -148,9 +147,9 @@ def test_mass_from_elements_on_frame_ranges_in_threads(monkeypatch):
     frame = np.repeat(np.arange(n), counts)
     pp = rng.integers(0, 110, len(frame)).astype(np.uint8)
     gli = rng.normal(0.0, 2.0, len(frame))
-    monkeypatch.setattr(os, "cpu_count", lambda: 1)
+    monkeypatch.setattr(parallel, "usable_cpus", lambda: 1)
     one_cols, one_total = ix.mass_from_elements(offsets, pp, gli)
-    monkeypatch.setattr(os, "cpu_count", lambda: 3)
+    monkeypatch.setattr(parallel, "usable_cpus", lambda: 3)
     cols, total = ix.mass_from_elements(offsets, pp, gli)
     assert np.array_equal(cols, one_cols) and np.array_equal(total, one_total)
     ok = pp < body.N_PATH_PAIRS

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tangleidx import search as S
+from tangleidx import parallel, search as S
 from tangleidx.distance import similarities
 from tangleidx.errors import InputError, ReferenceError_
 from tangleidx.index import ClipRecord, IndexParams, open_index, write_index
@@ -355,7 +355,6 @@ def test_summary_and_class_keys_on_ranges_in_threads(monkeypatch):
     run on ranges of blocks (elements) in threads: three here, whatever the machine has, give
     the same arrays as one pass, to the bit. (A namespace stands in for the opened index:
     both read only its masses and table.)"""
-    import os
     from types import SimpleNamespace
 
     from tangleidx.tanglelist import mass_from_elements
@@ -365,7 +364,7 @@ def test_summary_and_class_keys_on_ranges_in_threads(monkeypatch):
     cols, total = mass_from_elements(table.offsets, table.path_pair, table.gli)
 
     def summary_and_classes(cpus):
-        monkeypatch.setattr(os, "cpu_count", lambda: cpus)
+        monkeypatch.setattr(parallel, "usable_cpus", lambda: cpus)
         index = SimpleNamespace(mass_columns=cols, total_mass=total, n_frames=table.n_frames, table=table)
         return S._MassSummary(index, S.MASS_BLOCK), S._element_classes(index)
 
