@@ -370,7 +370,7 @@ def _write_stage(folder: Path, key: str, table, meta: dict[str, Any]) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     with _ctrl_c_held(), replaced_atomically(folder / f"{key}.npz") as tmp, open(tmp, "wb") as fh:
         np.savez(fh, offsets=table.offsets, path_pair=table.path_pair, kind=table.kind,
-                 twist=table.twist, gli=table.gli, mass=table.mass,
+                 twist=table.twist, gli=table.gli,
                  meta=np.array(json.dumps(meta, sort_keys=True)))
 
 
@@ -385,9 +385,9 @@ def _read_stage(folder: Path, key: str):
         with np.load(path, allow_pickle=False) as z:
             table = TangleTable(offsets=z["offsets"].astype(np.int64), path_pair=z["path_pair"].astype(np.uint8),
                                 kind=z["kind"].astype(np.uint8), twist=z["twist"].astype(np.uint8),
-                                gli=z["gli"].astype(np.float64), mass=z["mass"].astype(np.float32))
+                                gli=z["gli"].astype(np.float64))
             meta = json.loads(str(z["meta"]))
-        if table.offsets[-1] != len(table.gli) or table.mass.shape != (table.n_frames, body.N_PATH_PAIRS):
+        if table.offsets[-1] != len(table.gli):
             return None
         return table, meta
     except Exception:    # a damaged staged file is only a lost cache entry

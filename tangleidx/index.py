@@ -37,7 +37,7 @@ from numba import njit
 from . import body
 from .errors import IndexError_, InputError, ReferenceError_
 from .parallel import threads
-from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable, mass_from_elements
+from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable, mass_from_elements, total_from_elements
 
 FORMAT_VERSION = 1
 FORMAT_ATTR = "tangleidx_format"
@@ -560,10 +560,12 @@ class Index:
     Attributes: ``path``; ``format_version``; ``writer_version`` (tangleidx that wrote it);
     ``params`` (:class:`IndexParams`); ``clips`` (list of :class:`ClipRecord`, row order);
     ``frame_clip`` int32 (N,) clip id per row; ``frame_number`` int64 (N,) frame in the file.
-    Read on first use: ``table`` (TangleTable, float64 gli, float32 mass), ``mass_columns``
-    float32 (100, N) C-contiguous (the same memory as ``table.mass``, which is its transpose),
-    ``total_mass`` float64 (N,); the masses are recomputed from the elements (exact in float32),
-    not read from the float16 ``/frames/mass`` summary (see :meth:`stored_mass`). Close with :meth:`close` or use as a context manager.
+    Read on first use: ``table`` (TangleTable, float64 gli) and ``total_mass`` float64 (N,).
+    Computed from the elements on the first use of either: ``table.mass`` float32 (N, 100)
+    and ``mass_columns``, its transpose, (100, N) C-contiguous (the same memory), 400 bytes a
+    row that the search never needs. The masses are recomputed from the elements (exact in
+    float32), not read from the float16 ``/frames/mass`` summary (see :meth:`stored_mass`).
+    Close with :meth:`close` or use as a context manager.
     """
 
     def __init__(self, path: Path, f):
@@ -583,7 +585,6 @@ class Index:
         self.frame_number = _read(f, "frames/frame", path).astype(np.int64, copy=False)
         self._by_name = {c.name: i for i, c in enumerate(self.clips)}
         self._table: TangleTable | None = None
-        self._mass_columns: np.ndarray | None = None
         self._total_mass: np.ndarray | None = None
         self._frame_seconds: np.ndarray | None = None
 
@@ -628,24 +629,22 @@ class Index:
         fault = _offsets_fault(offsets, len(gli))
         if fault:
             raise IndexError_(f"damaged index: {fault}", self.path)
-        self._mass_columns, self._total_mass = mass_from_elements(offsets, path_pair, gli)
-        self._table = TangleTable(offsets=offsets, path_pair=path_pair, kind=kind, twist=twist,
-                                  gli=gli, mass=self._mass_columns.T)
+        self._total_mass = total_from_elements(offsets, gli)
+        self._table = TangleTable(offsets=offsets, path_pair=path_pair, kind=kind, twist=twist, gli=gli)
 
     @property
     def table(self) -> TangleTable:
-        """The TangleTable of all N rows: gli float64 (of the stored float32), mass float32
-        recomputed from the elements (``table.mass`` is ``mass_columns.T``)."""
+        """The TangleTable of all N rows: gli float64 (of the stored float32); its mass
+        (float32, ``mass_columns.T``) is computed from the elements on first use."""
         if self._table is None:
             self._read_elements()
         return self._table
 
     @property
     def mass_columns(self) -> np.ndarray:
-        """float32 (100, N), C-contiguous: column ``p`` is every frame's mass on path pair ``p``."""
-        if self._mass_columns is None:
-            self._read_elements()
-        return self._mass_columns
+        """float32 (100, N), C-contiguous: column ``p`` is every frame's mass on path pair ``p``
+        (``table.mass.T``, computed on first use)."""
+        return self.table.mass.T
 
     @property
     def total_mass(self) -> np.ndarray:

@@ -808,7 +808,7 @@ def render_timeline(index, clip: str, out: str | Path, size: tuple[int, int] | N
     rows = slice(c.first_row, c.first_row + c.n_indexed)
     if c.n_indexed == 0:
         raise InputError(f"clip {clip!r} has no indexed frames", index.path)
-    mass = index.mass_columns[:, rows].T
+    mass = index.table.take(np.arange(rows.start, rows.stop)).mass     # this clip's rows only
     times = index.frame_number[rows] * c.frame_time
     stride = f", every {index.params.stride}th frame" if index.params.stride > 1 else ""
     fig, shown = timeline_figure(mass, times, index.params.threshold,

@@ -101,25 +101,46 @@ class Hit:
 # Compiled kernels
 # ---------------------------------------------------------------------------------------
 
-@njit(cache=True, nogil=True)
-def _block_top_kernel(mass_bits, total, block, block_top, mass_lo, mass_hi, b0, b1):
-    """block_top[p, b] = the bits of the largest mass of path pair p over the rows of block
-    b; mass_lo / mass_hi[b] the smallest and largest M of the block; for blocks b0..b1 - 1.
+@njit(cache=True, nogil=True, inline="always")
+def _frame_masses(offsets, path_pair, gli, r, acc):
+    """Row r's path-pair masses into acc (float64, zero on entry), summed as
+    tanglelist.mass_from_elements sums them (element order, path pairs past the last
+    ignored); the caller reads and resets the touched entries."""
+    n_pp = acc.shape[0]
+    for e in range(offsets[r], offsets[r + 1]):
+        p = path_pair[e]
+        if p < n_pp:
+            acc[p] += abs(gli[e])
 
-    mass_bits is the float32 (100, N) mass viewed as uint32: for masses >= 0 the bit
-    patterns order as the values do, and every infinity or NaN (either sign) is above the
-    largest finite one, so an integer max finds the largest mass, or a value that is not
-    finite."""
-    n_pp, n = mass_bits.shape
-    for p in range(n_pp):              # column by column: each read once, in order
-        for b in range(b0, b1):
-            top = np.uint32(0)
-            for r in range(b * block, min(n, b * block + block)):
-                top = max(top, mass_bits[p, r])
-            block_top[p, b] = top
+
+@njit(cache=True, nogil=True)
+def _block_top_kernel(offsets, path_pair, gli, total, block, block_top, mass_lo, mass_hi, b0, b1):
+    """block_top[p, b] = the bits of the largest float32 mass of path pair p over the rows
+    of block b; mass_lo / mass_hi[b] the smallest and largest M of the block; for blocks
+    b0..b1 - 1. The masses come from the elements, row by row, as the index's float32 mass
+    columns would hold them.
+
+    A float32 mass >= 0 viewed as uint32: the bit patterns order as the values do, and every
+    infinity or NaN (either sign) is above the largest finite one, so an integer max finds
+    the largest mass, or a value that is not finite."""
+    n_pp = block_top.shape[0]
+    n = len(offsets) - 1
+    acc = np.zeros(n_pp)
+    as32 = np.zeros(1, dtype=np.float32)
+    bits = as32.view(np.uint32)
     for b in range(b0, b1):
         r0 = b * block
         r1 = min(n, r0 + block)
+        for p in range(n_pp):
+            block_top[p, b] = 0
+        for r in range(r0, r1):
+            _frame_masses(offsets, path_pair, gli, r, acc)
+            for e in range(offsets[r], offsets[r + 1]):
+                p = path_pair[e]
+                if p < n_pp and acc[p] != 0.0:
+                    as32[0] = acc[p]
+                    block_top[p, b] = max(block_top[p, b], bits[0])
+                    acc[p] = 0.0
         lo = total[r0]
         hi = total[r0]
         for r in range(r0 + 1, r1):
@@ -145,29 +166,38 @@ def _quantise_kernel(top_bits, scale, block_max):
 
 
 @njit(cache=True, nogil=True)
-def _tiles_kernel(mass_cols, scale, block_max, tile_start, tiles, tile_pp, b0, b1):
+def _tiles_kernel(offsets, path_pair, gli, scale, block_max, tile_start, tiles, tile_pp, b0, b1):
     """The quantised masses of every (block, path pair) whose block maximum is not 0, block
     by block and by path pair within a block: tiles[k, i] = ceil(scale * m) of row i of the
-    block (0 past the last row; MASS_LEVELS at most, also when not finite), tile_pp[k] the
-    path pair. A path pair left out of a block has mass 0 on all its rows. For blocks
-    b0..b1 - 1."""
-    n_pp, n = mass_cols.shape
+    block, m its float32 mass (0 past the last row; MASS_LEVELS at most, also when not
+    finite), tile_pp[k] the path pair. A path pair left out of a block has mass 0 on all
+    its rows. For blocks b0..b1 - 1."""
+    n_pp = block_max.shape[0]
+    n = len(offsets) - 1
     block = tiles.shape[1]
-    filled = np.zeros(b1 - b0, dtype=np.int64)
-    for p in range(n_pp):              # column by column, each read once in order; path pairs
-        for b in range(b0, b1):        # ascending, so each block's tiles come in path-pair order
-            if block_max[p, b] == 0:
-                continue
-            k = tile_start[b] + filled[b - b0]
-            filled[b - b0] += 1
-            tile_pp[k] = p
-            r0 = b * block
-            w = min(n, r0 + block) - r0
-            for i in range(w):
-                # min(L, NaN) is L: a mass that is not finite gets the largest level too.
-                tiles[k, i] = np.int32(min(_LEVELS_F, np.ceil(np.float64(mass_cols[p, r0 + i]) * scale)))
-            for i in range(w, block):
-                tiles[k, i] = 0
+    acc = np.zeros(n_pp)
+    as32 = np.zeros(1, dtype=np.float32)
+    slot = np.full(n_pp, -1, dtype=np.int64)
+    for b in range(b0, b1):
+        k = tile_start[b]
+        for p in range(n_pp):          # path pairs ascending: each block's tiles in that order
+            if block_max[p, b] != 0:
+                tile_pp[k] = p
+                slot[p] = k
+                tiles[k, :] = 0
+                k += 1
+        r0 = b * block
+        for r in range(r0, min(n, r0 + block)):
+            _frame_masses(offsets, path_pair, gli, r, acc)
+            for e in range(offsets[r], offsets[r + 1]):
+                p = path_pair[e]
+                if p < n_pp and acc[p] != 0.0:
+                    as32[0] = acc[p]
+                    # min(L, NaN) is L: a mass that is not finite gets the largest level too.
+                    tiles[slot[p], r - r0] = np.int32(min(_LEVELS_F, np.ceil(np.float64(as32[0]) * scale)))
+                    acc[p] = 0.0
+        for p in range(n_pp):
+            slot[p] = -1
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -311,7 +341,9 @@ def _class_bound_kernel(rows, offsets, element_class, gli, total, lut, qmass, qt
 class _MassSummary:
     """What the mass and block bounds read, computed once per opened index and block size B.
 
-    The column masses rounded up to multiples of ``unit = 2^-shift`` (the finest power of two
+    Every row's path-pair masses (computed here from the elements, block by block, as the
+    index's float32 mass columns would hold them, so those 400 bytes a row are never made)
+    rounded up to multiples of ``unit = 2^-shift`` (the finest power of two
     whose multiples up to the largest mass fit MASS_LEVELS), as uint16 tiles of B rows:
     ``tiles`` (K, B) holds only the (block, path pair) tiles that are not all 0, block after
     block (``tile_start`` (nb + 1,)) and by path pair (``tile_pp`` (K,)) within a block, so a
@@ -321,13 +353,14 @@ class _MassSummary:
     and largest M of each block."""
 
     def __init__(self, index: Index, block: int):
-        cols, total = index.mass_columns, index.total_mass
+        t, total = index.table, index.total_mass
+        elements = (t.offsets, t.path_pair, t.gli)
         n = index.n_frames
         nb = -(-n // block)
-        top_bits = np.empty((cols.shape[0], nb), dtype=np.uint32)
+        top_bits = np.empty((body.N_PATH_PAIRS, nb), dtype=np.uint32)
         self.mass_lo, self.mass_hi = np.empty(nb), np.empty(nb)
-        over_ranges(_block_top_kernel, nb, cols.view(np.uint32), total, block, top_bits, self.mass_lo,
-                    self.mass_hi, min_items=_BLOCKS_PER_THREAD)
+        over_ranges(_block_top_kernel, nb, *elements, total, block, top_bits, self.mass_lo, self.mass_hi,
+                    min_items=_BLOCKS_PER_THREAD)
         top = top_bits.view(np.float32)
         largest = float(top.max(initial=0.0))
         if not np.isfinite(largest):     # a damaged file (verify reports it): scale by the finite masses
@@ -336,14 +369,14 @@ class _MassSummary:
         while largest * 2.0 ** shift > MASS_LEVELS:      # guard the rounding of log2
             shift -= 1
         self.block, self.n, self.shift, self.unit = block, n, shift, 2.0 ** -shift
-        self.block_max = np.empty((cols.shape[0], nb), dtype=np.uint16)
+        self.block_max = np.empty((body.N_PATH_PAIRS, nb), dtype=np.uint16)
         _quantise_kernel(top_bits, 2.0 ** shift, self.block_max)
         del top, top_bits
         self.tile_start = np.zeros(nb + 1, dtype=np.int64)
         np.cumsum(np.count_nonzero(self.block_max, axis=0), out=self.tile_start[1:])
         self.tiles = np.empty((int(self.tile_start[-1]), block), dtype=np.uint16)
         self.tile_pp = np.empty(int(self.tile_start[-1]), dtype=np.uint8)
-        over_ranges(_tiles_kernel, nb, cols, 2.0 ** shift, self.block_max, self.tile_start, self.tiles,
+        over_ranges(_tiles_kernel, nb, *elements, 2.0 ** shift, self.block_max, self.tile_start, self.tiles,
                     self.tile_pp, min_items=_BLOCKS_PER_THREAD)
         self.total = total
 

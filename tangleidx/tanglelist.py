@@ -43,7 +43,7 @@ The procedure (the decisions where the paper's text stops are argued in docs/ALG
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -424,6 +424,26 @@ def mass_from_elements(offsets: np.ndarray, path_pair: np.ndarray, gli: np.ndarr
     return cols, total
 
 
+def total_from_elements(offsets: np.ndarray, gli: np.ndarray) -> np.ndarray:
+    """float64 (N,): M[f] = sum of |gli| over frame f's elements, summed as
+    :func:`mass_from_elements` sums its ``total`` (the same bits), without the (100, N)
+    columns."""
+    offsets = np.ascontiguousarray(offsets, dtype=np.int64)
+    total = np.zeros(max(len(offsets) - 1, 0), dtype=np.float64)
+    over_ranges(_total_kernel, len(total), offsets, np.ascontiguousarray(gli, dtype=np.float64), total,
+                min_items=1 << 18)
+    return total
+
+
+@njit(cache=True, nogil=True)
+def _total_kernel(offsets, gli, total, f0, f1):
+    for f in range(f0, f1):
+        frame_total = 0.0
+        for e in range(offsets[f], offsets[f + 1]):
+            frame_total += abs(gli[e])
+        total[f] = frame_total
+
+
 @njit(cache=True, nogil=True)
 def _mass_kernel(offsets, path_pair, gli, cols, total, f0, f1):
     """:func:`mass_from_elements`'s loop over frames f0..f1 - 1: one pass over their
@@ -446,7 +466,7 @@ def _mass_kernel(offsets, path_pair, gli, cols, total, f0, f1):
                 acc[p] = 0.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class TangleTable:
     """The TangleLists of F frames (100 path pairs each), in ragged arrays.
 
@@ -464,8 +484,10 @@ class TangleTable:
     gli : float64 (E,)
         GLI of the untwisted subtangle (dimensionless).
     mass : float32 (F, 100)
-        Sum of |gli| over each path pair's elements (:func:`mass_from_elements`; usually the
-        transpose of its (100, F) columns, so not C-contiguous).
+        Sum of |gli| over each path pair's elements (:func:`mass_from_elements`; the
+        transpose of its (100, F) columns, so not C-contiguous). Computed from the elements
+        on first use unless given: 400 bytes a frame, which most users of a table (the
+        search, describe in the build) never need.
     """
 
     offsets: np.ndarray
@@ -473,7 +495,20 @@ class TangleTable:
     kind: np.ndarray
     twist: np.ndarray
     gli: np.ndarray
-    mass: np.ndarray
+    _mass: np.ndarray | None = field(default=None, repr=False)
+
+    def __init__(self, offsets: np.ndarray, path_pair: np.ndarray, kind: np.ndarray, twist: np.ndarray,
+                 gli: np.ndarray, mass: np.ndarray | None = None):
+        for name, value in (("offsets", offsets), ("path_pair", path_pair), ("kind", kind), ("twist", twist),
+                            ("gli", gli), ("_mass", mass)):
+            object.__setattr__(self, name, value)
+
+    @property
+    def mass(self) -> np.ndarray:
+        if self._mass is None:
+            columns, _ = mass_from_elements(self.offsets, self.path_pair, self.gli)
+            object.__setattr__(self, "_mass", columns.T)
+        return self._mass
 
     @property
     def n_frames(self) -> int:
@@ -489,11 +524,8 @@ class TangleTable:
         frame = np.asarray(frame, dtype=np.int64)
         offsets = np.zeros(n_frames + 1, dtype=np.int64)
         np.cumsum(np.bincount(frame, minlength=n_frames), out=offsets[1:])
-        path_pair = np.asarray(path_pair, dtype=np.uint8)
-        gli = np.asarray(gli, dtype=np.float64)
-        columns, _ = mass_from_elements(offsets, path_pair, gli)
-        return TangleTable(offsets, path_pair, np.asarray(kind, dtype=np.uint8),
-                           np.asarray(twist, dtype=np.uint8), gli, columns.T)
+        return TangleTable(offsets, np.asarray(path_pair, dtype=np.uint8), np.asarray(kind, dtype=np.uint8),
+                           np.asarray(twist, dtype=np.uint8), np.asarray(gli, dtype=np.float64))
 
     @staticmethod
     def empty(n_frames: int) -> "TangleTable":
@@ -515,7 +547,7 @@ class TangleTable:
         offsets = np.zeros(len(indices) + 1, dtype=np.int64)
         np.cumsum(counts, out=offsets[1:])
         return TangleTable(offsets, self.path_pair[elem], self.kind[elem], self.twist[elem],
-                           self.gli[elem], self.mass[indices])
+                           self.gli[elem], None if self._mass is None else self._mass[indices])
 
     @staticmethod
     def concatenate(tables) -> "TangleTable":
@@ -530,7 +562,7 @@ class TangleTable:
             np.concatenate([t.kind for t in tables]),
             np.concatenate([t.twist for t in tables]),
             np.concatenate([t.gli for t in tables]),
-            np.concatenate([t.mass for t in tables]),
+            np.concatenate([t._mass for t in tables]) if all(t._mass is not None for t in tables) else None,
         )
 
     def frame_elements(self, f: int) -> list[tuple[str, str, float, str]]:

@@ -135,6 +135,27 @@ def test_mass_from_elements_equals_a_plain_accumulation(seed, n, sort):
     assert cols.dtype == np.float32 and cols.shape == (body.N_PATH_PAIRS, n)
     assert np.array_equal(cols, expect_cols.astype(np.float32))
     assert np.array_equal(total, expect_total)
+    assert np.array_equal(ix.total_from_elements(offsets, gli), total)     # the totals alone, same bits
+
+
+def test_table_mass_is_made_on_first_use_only():
+    """A table made without masses computes them on first use, as mass_from_elements does;
+    take and concatenate carry masses already made and make none themselves."""
+    rng = np.random.default_rng(5)
+    counts = rng.poisson(3.0, 40)
+    frame = np.repeat(np.arange(40), counts)
+    pp = np.sort(rng.integers(0, 100, len(frame)))
+    pp = pp[np.lexsort((pp, frame))]
+    t = ix.TangleTable.from_elements(40, frame, pp, np.zeros(len(frame)), np.zeros(len(frame)),
+                                     rng.normal(size=len(frame)))
+    part = t.take([3, 1, 1])
+    both = ix.TangleTable.concatenate([t, part])
+    assert t._mass is None and part._mass is None and both._mass is None
+    cols, _ = ix.mass_from_elements(t.offsets, t.path_pair, t.gli)
+    assert np.array_equal(t.mass, cols.T) and t.mass is t.mass               # made once, kept
+    assert np.array_equal(part.mass, cols.T[[3, 1, 1]])
+    assert np.array_equal(t.take([7]).mass, cols.T[[7]]) and t.take([7])._mass is not None
+    assert np.array_equal(both.mass, np.concatenate([cols.T, cols.T[[3, 1, 1]]]))
 
 
 def test_mass_from_elements_on_frame_ranges_in_threads(monkeypatch):

@@ -164,6 +164,23 @@ def test_medium_index_exact(medium, nth, swap, mirror):
     assert hits[0].row == row and hits[0].similarity == 1.0 and hits[0].distance == 0.0
 
 
+def test_search_never_makes_the_dense_masses(tmp_path):
+    """Opening an index and searching it (plain and with every variant) leaves the table's
+    (N, 100) float32 masses unmade: 400 bytes a row the search does without (the summary
+    works from the elements)."""
+    rng = np.random.default_rng(8)
+    table = random_table(rng, 3000)
+    clip = ClipRecord(name="c", file_a="a", file_b="b", sha256_a="0" * 64, sha256_b="1" * 64, frame_time=0.01,
+                      n_frames_a=3000, n_frames_b=3000, n_frames=3000, n_indexed=3000)
+    path = write_index(tmp_path / "lazy.h5", [clip], table, IndexParams(0.5, 1, "0.1.0"))
+    with open_index(path) as idx:
+        row = int(np.flatnonzero(np.diff(idx.table.offsets) > 0)[5])
+        for swap, mirror in ((False, False), (True, True)):
+            q = idx.table.take([row])
+            assert search(idx, q, k=10, swap=swap, mirror=mirror)[0].row == row
+        assert idx.table._mass is None
+
+
 def test_untangled_query_takes_lowest_rows(medium):
     """Every untangled frame has s = 1 against an untangled query: the first k by row win."""
     q = TangleTable.empty(1)
@@ -350,6 +367,62 @@ def test_element_class_keys_and_the_key_of_a_damaged_element():
     assert keys.tolist() == [0, 1, 99 * 24 + 18 + 4 + 1, 5 * 24 + 6 + 2, 2400, 2400, 2400]
 
 
+def summary_from_columns(cols: np.ndarray, total: np.ndarray, block: int) -> dict[str, np.ndarray]:
+    """The mass summary worked out in numpy from the dense float32 (100, N) mass columns, as
+    _MassSummary defines it (the search built it this way before it worked from the elements)."""
+    levels = float(S.MASS_LEVELS)
+    n = cols.shape[1]
+    nb = -(-n // block)
+    pad = np.zeros((cols.shape[0], nb * block), np.float32)
+    pad[:, :n] = cols
+    tiles3 = pad.reshape(cols.shape[0], nb, block)
+    top = tiles3.view(np.uint32).max(axis=2).view(np.float32)     # non-finite sorts above finite
+    largest = float(top.max())
+    if not np.isfinite(largest):
+        largest = float(top[np.isfinite(top)].max())
+    shift = int(np.floor(np.log2(levels / largest)))
+    while largest * 2.0 ** shift > levels:
+        shift -= 1
+    with np.errstate(invalid="ignore"):
+        q = np.where(np.isfinite(tiles3), np.minimum(levels, np.ceil(tiles3.astype(np.float64) * 2.0 ** shift)),
+                     levels)
+    block_max = q.max(axis=2).astype(np.uint16)
+    keep = block_max.T != 0                                       # (block, path pair), block after block
+    blocks, pairs = np.nonzero(keep)
+    totals = np.full(nb * block, np.nan)
+    totals[:n] = total
+    return {"shift": np.array(shift), "block_max": block_max, "tile_pp": pairs.astype(np.uint8),
+            "tile_start": np.r_[0, np.cumsum(keep.sum(axis=1))], "tiles": q[pairs, blocks].astype(np.uint16),
+            "mass_lo": np.nanmin(totals.reshape(nb, block), axis=1),
+            "mass_hi": np.nanmax(totals.reshape(nb, block), axis=1)}
+
+
+@pytest.mark.parametrize("damaged", [False, True])
+def test_summary_from_elements_equals_the_one_from_dense_columns(damaged):
+    """The summary the search computes from the elements, block by block, is the one the dense
+    float32 mass columns give (every tile, block maximum and bound, exactly), also with
+    masses that are NaN or infinite (a damaged file) and elements on a path pair past the
+    last (ignored by the masses, as verify reports them); 4,999 rows leave a short block."""
+    from types import SimpleNamespace
+
+    from tangleidx.tanglelist import mass_from_elements
+
+    rng = np.random.default_rng(31 + damaged)
+    table = random_table(rng, 4_999)
+    gli = table.gli.copy()
+    pp = table.path_pair.copy()
+    if damaged:
+        gli[rng.choice(len(gli), 5, replace=False)] = [np.nan, np.inf, -np.inf, 3e38, -0.0]
+        pp[rng.choice(len(pp), 3, replace=False)] = [100, 200, 255]
+    table = TangleTable(table.offsets, pp, table.kind, table.twist, gli)
+    cols, total = mass_from_elements(table.offsets, pp, gli)
+    got = S._MassSummary(SimpleNamespace(table=table, total_mass=total, n_frames=table.n_frames), S.MASS_BLOCK)
+    want = summary_from_columns(cols, total, S.MASS_BLOCK)
+    assert got.shift == int(want["shift"]) and got.tiles.shape[0] > 100
+    for name in ("block_max", "tile_pp", "tile_start", "tiles", "mass_lo", "mass_hi"):
+        assert np.array_equal(getattr(got, name), want[name], equal_nan=damaged), name
+
+
 def test_summary_and_class_keys_on_ranges_in_threads(monkeypatch):
     """Past 2 x 65536 rows (2 x 2^20 elements) the mass summary's and the class keys' kernels
     run on ranges of blocks (elements) in threads: three here, whatever the machine has, give
@@ -365,7 +438,7 @@ def test_summary_and_class_keys_on_ranges_in_threads(monkeypatch):
 
     def summary_and_classes(cpus):
         monkeypatch.setattr(parallel, "usable_cpus", lambda: cpus)
-        index = SimpleNamespace(mass_columns=cols, total_mass=total, n_frames=table.n_frames, table=table)
+        index = SimpleNamespace(total_mass=total, n_frames=table.n_frames, table=table)
         return S._MassSummary(index, S.MASS_BLOCK), S._element_classes(index)
 
     (one, one_keys), (three, three_keys) = summary_and_classes(1), summary_and_classes(3)
