@@ -13,7 +13,8 @@ s is the best over them, and each bound is the largest over the variants:
 1. Mass bound of a frame. The edit distance of one path pair is at least the difference of
    the two lists' masses, so ``D >= sum_pp |mq - mc|``; with ``|x - y| = x + y - 2 min(x, y)``
    that is ``Mq + Mc - 2 I``, ``I = sum_pp min(mq, mc)``, and only the query's non-zero path
-   pairs enter the sum. It reads a copy of the index's masses made once per opened index:
+   pairs enter the sum. It reads a copy of the index's masses made once per opened index,
+   straight from the elements (the dense float32 (N, 100) masses are never made for it):
    each mass rounded up to a multiple of ``unit = 2^-shift`` (the finest power of two whose
    multiples up to the largest mass fit uint16: 2^-13 when no mass reaches 8) and cut into
    uint16 tiles of MASS_BLOCK rows of one path pair, stored block after block and only where
