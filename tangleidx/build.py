@@ -580,6 +580,7 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
         t0 = time.perf_counter()
         table = TangleTable.concatenate([entries[n][1] for n in names])
         frame_number = np.concatenate([np.asarray(entries[n][2], dtype=np.int64) for n in names])
+        entries.clear()       # the clips' tables, now copied into ``table``
         write_index(index_path, records, table, params, frame_number=frame_number)
         report.timings["write"] = time.perf_counter() - t0
         report.written = True
@@ -632,6 +633,7 @@ def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progre
 
     def finished(job: _Job) -> None:
         table = TangleTable.concatenate([job.parts[i] for i in range(len(job.parts))])
+        job.parts = {}        # the chunks' tables: the clip's is all that is kept
         meta = _record_meta(job)
         _write_stage(staging, job.key, table, meta)
         base = {"name": job.source.name, "file_a": str(job.source.file_a), "file_b": str(job.source.file_b),

@@ -177,10 +177,8 @@ def _shuffle_deflate(chunk: np.ndarray) -> bytes:
     return zlib.compress(raw.T.tobytes(), COMPRESSION_OPTS)
 
 
-def _dataset(group, name: str, data: np.ndarray, chunk_rows: int, compress: bool = True,
-             column_chunks: bool = False) -> None:
-    """Write ``data`` as ``group[name]``, chunked by ``chunk_rows`` rows with shuffle + gzip
-    (``column_chunks``: each chunk one column of a 2-D array, ``chunk_rows`` rows of it).
+def _dataset(group, name: str, data: np.ndarray, chunk_rows: int, compress: bool = True) -> None:
+    """Write ``data`` as ``group[name]``, chunked by ``chunk_rows`` rows with shuffle + gzip.
 
     The chunks are filtered here, on all cores (zlib releases the GIL), and written as they
     are (``write_direct_chunk``): the same file as h5py's own filter pipeline would make,
@@ -191,23 +189,55 @@ def _dataset(group, name: str, data: np.ndarray, chunk_rows: int, compress: bool
         group.create_dataset(name, data=data, track_times=False)
         return
     rows = min(chunk_rows, data.shape[0])
-    shape = (rows, 1) if column_chunks else (rows,) + data.shape[1:]
-    dset = group.create_dataset(name, shape=data.shape, dtype=data.dtype, chunks=shape,
-                                compression=COMPRESSION, compression_opts=COMPRESSION_OPTS, shuffle=True,
-                                track_times=False)
-    columns = range(data.shape[1]) if column_chunks else [None]
-    starts = [(r0, c) for c in columns for r0 in range(0, data.shape[0], rows)]
+    dset = _chunked_dataset(group, name, data.shape, data.dtype, (rows,) + data.shape[1:])
+    starts = range(0, data.shape[0], rows)
 
-    def chunk(start) -> bytes:
-        r0, c = start
-        part = data[r0:r0 + rows] if c is None else data[r0:r0 + rows, c:c + 1]
+    def chunk(r0: int) -> bytes:
+        part = data[r0:r0 + rows]
         if len(part) < rows:
             part = np.concatenate([part, np.zeros((rows - len(part),) + part.shape[1:], dtype=data.dtype)])
         return _shuffle_deflate(part)
 
     with ThreadPoolExecutor(max_workers=threads(len(starts))) as pool:
-        for (r0, c), payload in zip(starts, pool.map(chunk, starts)):
-            dset.id.write_direct_chunk((r0,) + (0,) * (data.ndim - 1) if c is None else (r0, c), payload)
+        for r0, payload in zip(starts, pool.map(chunk, starts)):
+            dset.id.write_direct_chunk((r0,) + (0,) * (data.ndim - 1), payload)
+
+
+def _chunked_dataset(group, name: str, shape: tuple, dtype, chunks: tuple):
+    return group.create_dataset(name, shape=shape, dtype=dtype, chunks=chunks, compression=COMPRESSION,
+                                compression_opts=COMPRESSION_OPTS, shuffle=True, track_times=False)
+
+
+def _mass_summary_dataset(group, offsets: np.ndarray, path_pair: np.ndarray, gli32: np.ndarray) -> None:
+    """``group["mass"]``: the float16 (N, 100) summary of the elements' |gli| sums, one path
+    pair per chunk of FRAME_CHUNK rows, made range of rows by range of rows on all cores
+    (masses, float16, 100 compressed chunks each), so the (100, N) float32 masses of the
+    whole index (400 bytes a row) are never held at once. Filtered and written as
+    :func:`_dataset` does; edge chunks zero-padded."""
+    n = len(offsets) - 1
+    if n == 0:
+        group.create_dataset("mass", data=np.zeros((0, body.N_PATH_PAIRS), MASS_DTYPE), track_times=False)
+        return
+    rows = min(FRAME_CHUNK, n)
+    dset = _chunked_dataset(group, "mass", (n, body.N_PATH_PAIRS), MASS_DTYPE, (rows, 1))
+    starts = range(0, n, rows)
+
+    def chunks(r0: int) -> list[bytes]:
+        r1 = min(n, r0 + rows)
+        e0, e1 = offsets[r0], offsets[r1]
+        cols, _ = mass_from_elements(offsets[r0:r1 + 1] - e0, path_pair[e0:e1], gli32[e0:e1])
+        padded = np.zeros((body.N_PATH_PAIRS, rows), dtype=MASS_DTYPE)
+        # A mass beyond float16's range (65504) is stored as +inf, which verify accepts
+        # there. No real descriptor comes near it: a path pair's mass is at most about half
+        # its cell count (50); only tables made up with huge GLIs, as tests of scale do, reach it.
+        with np.errstate(over="ignore"):
+            padded[:, :r1 - r0] = cols
+        return [_shuffle_deflate(column) for column in padded]
+
+    with ThreadPoolExecutor(max_workers=threads(len(starts))) as pool:
+        for r0, payloads in zip(starts, pool.map(chunks, starts)):
+            for p, payload in enumerate(payloads):
+                dset.id.write_direct_chunk((r0, p), payload)
 
 
 def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number: np.ndarray,
@@ -256,23 +286,17 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
     # The float16 summary is computed from the GLI as stored (float32), not taken from
     # table.mass, so the file depends on the stored elements only: rewriting a reused clip
     # gives the same bytes of content as indexing it afresh.
-    gli32 = np.asarray(table.gli, dtype=GLI_DTYPE).astype(np.float64)
-    cols, _ = mass_from_elements(np.asarray(table.offsets, dtype=np.int64), np.asarray(table.path_pair), gli32)
-    # A mass beyond float16's range (65504) is stored as +inf, which verify accepts
-    # there. No real descriptor comes near it: a path pair's mass is at most about half its
-    # cell count (50); only tables made up with huge GLIs, as tests of scale do, reach it.
-    with np.errstate(over="ignore"):
-        mass_columns = cols.astype(MASS_DTYPE)
-    del cols
-    # One path pair per chunk: its long runs of zeros deflate to 60 % of row-wise chunks.
-    _dataset(fr, "mass", mass_columns.T, FRAME_CHUNK, column_chunks=True)
+    offsets = np.asarray(table.offsets, dtype=np.int64)
+    path_pair = np.asarray(table.path_pair, dtype=np.uint8)
+    gli32 = np.asarray(table.gli, dtype=GLI_DTYPE)
+    _mass_summary_dataset(fr, offsets, path_pair, gli32)
 
     el = f.create_group("elements")
-    _dataset(el, "offsets", np.asarray(table.offsets, dtype=np.int64), FRAME_CHUNK)
-    _dataset(el, "path_pair", np.asarray(table.path_pair, dtype=np.uint8), ELEMENT_CHUNK)
+    _dataset(el, "offsets", offsets, FRAME_CHUNK)
+    _dataset(el, "path_pair", path_pair, ELEMENT_CHUNK)
     _dataset(el, "kind", np.asarray(table.kind, dtype=np.uint8), ELEMENT_CHUNK)
     _dataset(el, "twist", np.asarray(table.twist, dtype=np.uint8), ELEMENT_CHUNK)
-    _dataset(el, "gli", np.asarray(table.gli, dtype=GLI_DTYPE), ELEMENT_CHUNK)
+    _dataset(el, "gli", gli32, ELEMENT_CHUNK)
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -194,34 +194,60 @@ def test_plain_h5py_layout(small):
         assert list(f["clips/first_row"][()]) == [0, 20]
 
 
-@pytest.mark.parametrize("dtype, shape, chunk, by_column", [
-    (np.float32, (1000,), 128, False), (np.float16, (300, 100), 64, False), (np.uint8, (50,), 128, False),
-    (np.int64, (129,), 128, False), (np.float16, (300, 7), 64, True), (np.float16, (50, 3), 128, True)])
-def test_parallel_chunk_writer_matches_the_hdf5_filter_pipeline(tmp_path, dtype, shape, chunk, by_column):
+def _same_as_h5py(a, b, first, last) -> None:
+    """Datasets ``a`` (ours) and ``b`` (h5py's pipeline) hold the same values, report the same
+    filters and chunks, and the chunks at ``first`` and ``last`` inflate to the same bytes
+    (the compressed bytes themselves may depend on the zlib build)."""
+    np.testing.assert_array_equal(a[()], b[()])
+    assert (a.compression, a.compression_opts, a.shuffle, a.chunks, a.dtype) == (
+        b.compression, b.compression_opts, b.shuffle, b.chunks, b.dtype)
+    assert a.id.get_num_chunks() == b.id.get_num_chunks()
+    for where in (first, last):
+        ours, theirs = (zlib.decompress(x.id.read_direct_chunk(where)[1]) for x in (a, b))
+        assert ours == theirs
+
+
+@pytest.mark.parametrize("dtype, shape, chunk", [
+    (np.float32, (1000,), 128), (np.float16, (300, 100), 64), (np.uint8, (50,), 128), (np.int64, (129,), 128)])
+def test_parallel_chunk_writer_matches_the_hdf5_filter_pipeline(tmp_path, dtype, shape, chunk):
     """_dataset filters the chunks itself (shuffle + deflate, edge chunks zero-padded) and
     writes them raw: h5py must read the same values back, report the same filters, and
-    find chunks that inflate to the same bytes as its own pipeline's (the same shuffled layout;
-    the compressed bytes themselves may depend on the zlib build). Also with one column per
-    chunk, as the mass summary is stored (its source a column-major view, as the writer has it)."""
+    find chunks that inflate to the same bytes as its own pipeline's (the same shuffled layout)."""
     rng = np.random.default_rng(7)
     data = (rng.normal(size=shape) * 100).astype(dtype)
-    source = np.asfortranarray(data) if by_column else data
-    chunks = (min(chunk, shape[0]), 1) if by_column else (min(chunk, shape[0]),) + shape[1:]
     with h5py.File(tmp_path / "ours.h5", "w") as f:
-        ix._dataset(f, "d", source, chunk, column_chunks=by_column)
+        ix._dataset(f, "d", data, chunk)
     with h5py.File(tmp_path / "theirs.h5", "w") as f:
-        f.create_dataset("d", data=data, chunks=chunks, compression="gzip",
+        f.create_dataset("d", data=data, chunks=(min(chunk, shape[0]),) + shape[1:], compression="gzip",
                          compression_opts=ix.COMPRESSION_OPTS, shuffle=True)
     with h5py.File(tmp_path / "ours.h5", "r") as a, h5py.File(tmp_path / "theirs.h5", "r") as b:
-        np.testing.assert_array_equal(a["d"][()], data)
-        assert (a["d"].compression, a["d"].compression_opts, a["d"].shuffle, a["d"].chunks) == (
-            b["d"].compression, b["d"].compression_opts, b["d"].shuffle, b["d"].chunks)
-        n_chunks = -(-shape[0] // chunks[0]) * (shape[1] if by_column else 1)
-        assert a["d"].id.get_num_chunks() == n_chunks == b["d"].id.get_num_chunks()
-        last = (shape[0] - 1) // chunks[0] * chunks[0]   # the zero-padded edge chunk, and the last column's
-        for where in ((0,) * len(shape), (last,) + ((shape[1] - 1,) if by_column else (0,) * (len(shape) - 1))):
-            ours, theirs = (zlib.decompress(x["d"].id.read_direct_chunk(where)[1]) for x in (a, b))
-            assert ours == theirs
+        last = (shape[0] - 1) // chunk * chunk       # the zero-padded edge chunk
+        _same_as_h5py(a["d"], b["d"], (0,) * len(shape), (last,) + (0,) * (len(shape) - 1))
+
+
+@pytest.mark.parametrize("n, chunk", [(300, 64), (50, 128), (128, 64)])
+def test_mass_summary_written_range_by_range_is_the_whole_arrays(tmp_path, monkeypatch, n, chunk):
+    """The float16 summary made range of rows by range of rows (one path pair per chunk) is
+    the float16 of the whole index's masses, laid out as h5py's own pipeline lays out that
+    array with (chunk, 1) chunks; also past float16's range (+inf) and with a short last range."""
+    rng = np.random.default_rng(n)
+    counts = rng.poisson(4.0, n) * (rng.random(n) < 0.7)
+    offsets = np.r_[0, np.cumsum(counts)].astype(np.int64)
+    pp = rng.integers(0, 100, offsets[-1]).astype(np.uint8)
+    gli = (rng.normal(size=offsets[-1]) * 3).astype(np.float32)
+    gli[:3] = 7e4                                                  # masses beyond float16's largest
+    monkeypatch.setattr(ix, "FRAME_CHUNK", chunk)
+    with h5py.File(tmp_path / "ours.h5", "w") as f:
+        ix._mass_summary_dataset(f, offsets, pp, gli)
+    cols, _ = ix.mass_from_elements(offsets, pp, gli.astype(np.float64))
+    with np.errstate(over="ignore"):
+        whole = cols.T.astype(np.float16)
+    with h5py.File(tmp_path / "theirs.h5", "w") as f:
+        f.create_dataset("mass", data=whole, chunks=(min(chunk, n), 1), compression="gzip",
+                         compression_opts=ix.COMPRESSION_OPTS, shuffle=True)
+    with h5py.File(tmp_path / "ours.h5", "r") as a, h5py.File(tmp_path / "theirs.h5", "r") as b:
+        assert np.isinf(a["mass"][()]).any()
+        _same_as_h5py(a["mass"], b["mass"], (0, 0), ((n - 1) // chunk * chunk, 99))
 
 
 @pytest.mark.parametrize("dtype, n, chunk, out_dtype", [
