@@ -22,6 +22,7 @@ from synthetic import write_capture
 
 TARGET_FPS = 10_000
 STAGES = ("hash", "parse", "kinematics", "describe", "write")
+DESCRIBE_PARTS = ("gli", "untangle")   # describe = GLI matrices and bound + subtangles and untangling
 
 
 def _build(capture: Path, index: Path, jobs: int, report: Path, plain: bool = False):
@@ -62,8 +63,8 @@ def run(quick: bool, results: dict) -> list[Table]:
                  "target 10,000/s (slowest)"])
     stg = Table("Build: where the time goes (BuildReport timings; parse/kinematics/describe are CPU "
                 "seconds summed over workers)",
-                ["frames", "jobs"] + [f"{s} s" for s in STAGES] + ["startup+other s", "describe share",
-                                                                    "worker CPU / wall"])
+                ["frames", "jobs", "hash s", "parse s", "kinematics s", "describe s", "of which GLI s",
+                 "of which untangling s", "write s", "startup+other s", "describe share", "worker CPU / wall"])
     foot = Table("Build footprint", ["frames", "jobs", "index bytes/frame", "elements/frame", "tangled share",
                                      "peak RSS main MB", "peak RSS all processes MB"],
                  note="Peak RSS main: VmHWM of the CLI process. All processes: the largest sum of the RSS of "
@@ -99,7 +100,8 @@ def run(quick: bool, results: dict) -> list[Table]:
                 staged = sum(t[s] for s in STAGES)
                 cpu = t["parse"] + t["kinematics"] + t["describe"]
                 other = wall - (t["hash"] + t["write"]) - (cpu if jobs == 1 else 0.0)
-                stg.add(n, jobs, *[t[s] for s in STAGES], other if jobs == 1 else None,
+                stg.add(n, jobs, t["hash"], t["parse"], t["kinematics"], t["describe"],
+                        *[t.get(s) for s in DESCRIBE_PARTS], t["write"], other if jobs == 1 else None,
                         f"{t['describe'] / staged:.0%}", f"{cpu / wall:.2f}" if jobs > 1 else "")
                 with open_index(index) as idx:
                     counts = np.diff(idx.table.offsets)
@@ -125,7 +127,8 @@ def run(quick: bool, results: dict) -> list[Table]:
                 "workers (rusage). Host steal: the share of the time the vCPUs wanted to run but the "
                 "hypervisor ran something else (/proc/stat), which wall time loses and CPU time does not "
                 "count.\n" + thr.note)
-    stg.note = ("startup+other (--jobs 1) = wall - all stages: interpreter start and imports, pairing, "
-                "staging each clip (.npz), concatenation. With --jobs 2, worker CPU / wall near 2 means "
-                "both cores were busy.")
+    stg.note = ("describe = GLI (the segment GLI matrices and the path-pair bound) + untangling (minimal "
+                "subtangles, twist regions, untangling into TangleLists). startup+other (--jobs 1) = wall - "
+                "all stages: interpreter start and imports, pairing, staging each clip (.npz), concatenation. "
+                "With --jobs 2, worker CPU / wall near 2 means both cores were busy.")
     return [thr, stg, foot]

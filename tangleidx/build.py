@@ -114,8 +114,10 @@ class BuildReport:
     ``dropped`` (old clips removed: pruned, or their source failed). ``clips`` / ``frames``:
     what the index now holds; ``frames_indexed``: frames described in this run.
     ``timings`` (seconds): ``hash``, ``parse`` (BVH reading), ``kinematics`` (mapping and
-    forward kinematics), ``describe``, ``write``; parse/kinematics/describe are summed over
-    workers (CPU seconds), so with jobs > 1 they may exceed the wall time ``seconds``.
+    forward kinematics), ``describe`` = ``gli`` (segment GLI matrices and the path-pair
+    bound) + ``untangle`` (minimal subtangles, twist regions, untangling), ``write``;
+    parse/kinematics/describe are summed over workers (each worker's own clock), so with
+    jobs > 1 they may exceed the wall time ``seconds``.
     ``written`` is False when nothing changed and the old index was left as it was.
     """
 
@@ -131,7 +133,8 @@ class BuildReport:
     frames_indexed: int = 0
     seconds: float = 0.0
     timings: dict[str, float] = field(default_factory=lambda: {
-        "hash": 0.0, "parse": 0.0, "kinematics": 0.0, "describe": 0.0, "write": 0.0})
+        "hash": 0.0, "parse": 0.0, "kinematics": 0.0, "describe": 0.0, "gli": 0.0, "untangle": 0.0,
+        "write": 0.0})
     warnings: list[str] = field(default_factory=list)
     written: bool = False
 
@@ -230,12 +233,19 @@ def _load_clip(source: ClipSource, mapping, stride: int) -> dict[str, Any]:
 
 
 def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float):
-    """The TangleTable of one chunk and the seconds it took."""
+    """The TangleTable of one chunk and the seconds it took: ``{"gli": ..., "untangle": ...}``
+    (see :func:`tangleidx.descriptor.describe`)."""
     from .descriptor import describe
 
-    t0 = time.perf_counter()
-    table = describe(pos_a, pos_b, threshold=threshold, batch_frames=CHUNK)
-    return table, time.perf_counter() - t0
+    seconds = {"gli": 0.0, "untangle": 0.0}
+    table = describe(pos_a, pos_b, threshold=threshold, batch_frames=CHUNK, timings=seconds)
+    return table, seconds
+
+
+def _add_describe_time(timings: dict[str, float], seconds: dict[str, float]) -> None:
+    for key in ("gli", "untangle"):
+        timings[key] += seconds[key]
+    timings["describe"] += seconds["gli"] + seconds["untangle"]
 
 
 def _load_and_describe(source: ClipSource, mapping, stride: int, threshold: float, max_chunks: int):
@@ -246,11 +256,12 @@ def _load_and_describe(source: ClipSource, mapping, stride: int, threshold: floa
     result = _load_clip(source, mapping, stride)
     n = len(result["pos_a"])
     if -(-n // CHUNK) <= max_chunks:
-        parts, seconds = [], 0.0
+        parts, seconds = [], {"gli": 0.0, "untangle": 0.0}
         for c0 in range(0, n, CHUNK):
             table, sec = _describe_chunk(result["pos_a"][c0:c0 + CHUNK], result["pos_b"][c0:c0 + CHUNK], threshold)
             parts.append(table)
-            seconds += sec
+            for key in seconds:
+                seconds[key] += sec[key]
         result["parts"], result["describe"] = parts, seconds
         result["pos_a"] = result["pos_b"] = None
         result["rows"] = n
@@ -656,7 +667,7 @@ def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progre
                 for i, (c0, c1) in enumerate(job.chunks()):
                     table, sec = _describe_chunk(result["pos_a"][c0:c1], result["pos_b"][c0:c1], params.threshold)
                     job.parts[i] = table
-                    report.timings["describe"] += sec
+                    _add_describe_time(report.timings, sec)
                     bar.update(c1 - c0)
                 finished(job)
         else:
@@ -698,7 +709,7 @@ def _compute_pool(pool, jobs, todo, mapping, params, report, bar, loaded, failed
                 loaded(job, result)
                 if "parts" in result:            # a small clip, described by the worker
                     job.parts = dict(enumerate(result["parts"]))
-                    report.timings["describe"] += result["describe"]
+                    _add_describe_time(report.timings, result["describe"])
                     bar.update(result["rows"])
                     finished(job)
                     continue
@@ -712,7 +723,7 @@ def _compute_pool(pool, jobs, todo, mapping, params, report, bar, loaded, failed
             else:
                 table, sec = fut.result()
                 job.parts[i] = table
-                report.timings["describe"] += sec
+                _add_describe_time(report.timings, sec)
                 bar.update(table.n_frames)
                 if len(job.parts) == job.n_chunks:
                     finished(job)

@@ -22,6 +22,8 @@ are the numpy statements of the same computations, and the tests hold the two to
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numba import njit
 
@@ -167,12 +169,15 @@ def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_s
     return used
 
 
-def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float):
+def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float, clock: dict[str, float]):
     # Contiguous arrays only, so the batch kernel has one signature: numba compiles (~25 s)
     # and caches one version per memory layout, and np.nonzero's outputs are strided views.
+    t0 = time.perf_counter()
     pos_a, pos_b = np.ascontiguousarray(pos_a), np.ascontiguousarray(pos_b)
     g = segment_matrix(pos_a, pos_b)
     frame, path_a, path_b = (np.ascontiguousarray(x) for x in np.nonzero(path_pair_bound(g) > threshold))
+    t1 = time.perf_counter()
+    clock["gli"] += t1 - t0
     counts = np.zeros(len(frame), dtype=np.int64)
     capacity = 2 * len(frame) + MAX_ELEMENTS
     while True:
@@ -186,12 +191,13 @@ def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float):
         capacity *= 4
     if used == -2:
         raise RuntimeError(f"a tangle has more than {MAX_SUBTANGLES} minimal subtangles")
+    clock["untangle"] += time.perf_counter() - t1
     return (np.repeat(frame, counts), np.repeat(path_a * body.N_PATHS + path_b, counts),
             kinds[:used], twists[:used], glis[:used])
 
 
 def describe(positions_a: np.ndarray, positions_b: np.ndarray, threshold: float = DEFAULT_THRESHOLD,
-             batch_frames: int = 2048) -> TangleTable:
+             batch_frames: int = 2048, *, timings: dict[str, float] | None = None) -> TangleTable:
     """TangleLists of every frame of a pair of characters.
 
     Parameters
@@ -204,6 +210,10 @@ def describe(positions_a: np.ndarray, positions_b: np.ndarray, threshold: float 
         |GLI| above which a block of a GLI matrix is a subtangle (0.5, as in the paper).
     batch_frames : int
         Frames per numpy batch (bounds memory at about 60 kB a frame).
+    timings : dict, optional
+        If given, the seconds spent are added to ``timings["gli"]`` (the segment GLI
+        matrices and the path-pair bound) and ``timings["untangle"]`` (minimal subtangles,
+        twist regions, untangling and the table around them); missing keys start at 0.
 
     Returns
     -------
@@ -214,14 +224,22 @@ def describe(positions_a: np.ndarray, positions_b: np.ndarray, threshold: float 
     pos_b = validate_positions(positions_b, "positions_b")
     if pos_a.shape != pos_b.shape:
         raise ValueError(f"positions_a {pos_a.shape} and positions_b {pos_b.shape} differ in shape")
+    clock = {"gli": 0.0, "untangle": 0.0}
     parts = []
     for start in range(0, len(pos_a), batch_frames):
-        f, *rest = _describe_chunk(pos_a[start:start + batch_frames], pos_b[start:start + batch_frames], threshold)
+        f, *rest = _describe_chunk(pos_a[start:start + batch_frames], pos_b[start:start + batch_frames], threshold,
+                                   clock)
         parts.append((f + start, *rest))
-    if not parts:
-        return TangleTable.empty(0)
-    cols = [np.concatenate(c) for c in zip(*parts)]
-    return TangleTable.from_elements(len(pos_a), *cols)
+    t0 = time.perf_counter()
+    if parts:
+        table = TangleTable.from_elements(len(pos_a), *[np.concatenate(c) for c in zip(*parts)])
+    else:
+        table = TangleTable.empty(0)
+    clock["untangle"] += time.perf_counter() - t0
+    if timings is not None:
+        for key, seconds in clock.items():
+            timings[key] = timings.get(key, 0.0) + seconds
+    return table
 
 
 def format_frame(table: TangleTable, frame: int = 0) -> str:

@@ -81,8 +81,10 @@ def test_build_content(tmp_path, capture):
     assert warnings == []
     assert (report.indexed, report.reused, report.resumed, report.skipped, report.dropped) == (3, 0, 0, 0, 0)
     assert report.clips == 3 and report.frames == report.frames_indexed == 24 + 18 + 12
-    assert report.written and set(report.timings) == {"hash", "parse", "kinematics", "describe", "write"}
-    assert all(v >= 0 for v in report.timings.values()) and report.timings["describe"] > 0
+    t = report.timings
+    assert report.written and set(t) == {"hash", "parse", "kinematics", "describe", "gli", "untangle", "write"}
+    assert all(v >= 0 for v in t.values()) and t["gli"] > 0 and t["untangle"] > 0
+    assert t["describe"] == pytest.approx(t["gli"] + t["untangle"], rel=1e-12)   # the two parts, summed
     assert not staging_dir(tmp_path / "i.h5").exists()
     assert verify(tmp_path / "i.h5") == []
     with open_index(tmp_path / "i.h5") as idx:

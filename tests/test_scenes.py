@@ -257,3 +257,14 @@ def test_exchanging_the_characters_transposes_the_table():
     assert ab.n_elements > 100
     # GLI is symmetric in exact arithmetic; the transposed evaluation rounds differently.
     assert tangleidx.describe(b, a).equals(swapped(ab), atol=1e-12)
+
+
+def test_describe_adds_its_two_stages_seconds_to_timings():
+    """``timings`` gets the seconds of the GLI stage and of the untangling stage added (keys
+    already there are added to, not replaced), and the table is the one describe gives
+    without it."""
+    a, b = S.frames(S.arm_around_neck(320.0), S.apart())
+    timings = {"gli": 5.0}
+    table = tangleidx.describe(a, b, timings=timings)
+    assert set(timings) == {"gli", "untangle"} and timings["gli"] > 5.0 and timings["untangle"] > 0.0
+    assert table.equals(tangleidx.describe(a, b)) and table.n_elements > 0
