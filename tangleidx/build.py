@@ -476,7 +476,6 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     """
     from . import __version__
     from .index import ClipRecord, IndexParams, open_index, stale_temp_files, write_index
-    from .tanglelist import TangleTable
 
     t_start = time.perf_counter()
     sources = list(sources)
@@ -587,11 +586,10 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
                  and [c.name for c in old.clips] == names
                  and all(r == ClipRecord(**{**asdict(oc), "first_row": 0})
                          for r, oc in zip(records, old.clips)))
+    old = None                # the old index's arrays: what is kept of them is in ``entries``
     if not unchanged:
         t0 = time.perf_counter()
-        table = TangleTable.concatenate([entries[n][1] for n in names])
-        frame_number = np.concatenate([np.asarray(entries[n][2], dtype=np.int64) for n in names])
-        entries.clear()       # the clips' tables, now copied into ``table``
+        table, frame_number = _join_clips(entries, names)
         write_index(index_path, records, table, params, frame_number=frame_number)
         report.timings["write"] = time.perf_counter() - t0
         report.written = True
@@ -599,6 +597,33 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
         shutil.rmtree(staging, ignore_errors=True)
     report.seconds = time.perf_counter() - t_start
     return report
+
+
+def _join_clips(entries: dict, names: list[str]):
+    """(TangleTable, frame numbers) of the clips ``entries[name] = (record, table, frame
+    numbers)`` in ``names`` order, taking each clip out of ``entries`` as it is copied: the
+    clips and the whole are never all held at once (the output's pages fill as the clips'
+    are freed)."""
+    from .tanglelist import TangleTable
+
+    n_frames = sum(entries[n][1].n_frames for n in names)
+    n_elements = sum(entries[n][1].n_elements for n in names)
+    offsets = np.empty(n_frames + 1, dtype=np.int64)
+    offsets[0] = 0
+    columns = {"path_pair": np.uint8, "kind": np.uint8, "twist": np.uint8, "gli": np.float64}
+    out = {name: np.empty(n_elements, dtype=dtype) for name, dtype in columns.items()}
+    frame_number = np.empty(n_frames, dtype=np.int64)
+    f = e = 0
+    for name in names:
+        _, clip, numbers = entries.pop(name)
+        nf, ne = clip.n_frames, clip.n_elements
+        offsets[f + 1:f + nf + 1] = clip.offsets[1:] + e
+        for column, array in out.items():
+            array[e:e + ne] = getattr(clip, column)
+        frame_number[f:f + nf] = numbers
+        f, e = f + nf, e + ne
+        del clip, numbers
+    return TangleTable(offsets, out["path_pair"], out["kind"], out["twist"], out["gli"]), frame_number
 
 
 def _record_meta(job: _Job) -> dict[str, Any]:

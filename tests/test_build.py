@@ -270,6 +270,29 @@ def test_jobs_2_equals_jobs_1(tmp_path, capture, monkeypatch):
     assert same_content(content(tmp_path / "one.h5"), content(tmp_path / "two.h5"))
 
 
+def test_join_clips_is_concatenation_and_empties_the_entries():
+    """The index's table joined clip by clip equals TangleTable.concatenate of the clips (and
+    the frame numbers their concatenation), with clips of no elements and of no frames, and
+    each clip taken out of the entries as it is copied."""
+    rng = np.random.default_rng(3)
+    entries = {}
+    for name, n in (("b", 7), ("a", 0), ("c", 12), ("d", 5)):
+        counts = rng.poisson(2.0, n) * (name != "d")            # d: frames, but no elements
+        frame = np.repeat(np.arange(n), counts)
+        t = tangleidx.TangleTable.from_elements(n, frame, rng.integers(0, 100, len(frame)),
+                                                rng.integers(0, 4, len(frame)), rng.integers(0, 3, len(frame)),
+                                                rng.normal(size=len(frame)))
+        entries[name] = ({}, t, np.arange(n) * 3 + len(name))
+    names = ["c", "a", "b", "d"]
+    tables = [entries[n][1] for n in names]
+    numbers = np.concatenate([entries[n][2] for n in names])
+    table, frame_number = B._join_clips(entries, names)
+    assert entries == {}
+    assert table.equals(tangleidx.TangleTable.concatenate(tables)) and table.n_frames == 24
+    assert table.gli.dtype == np.float64 and table.path_pair.dtype == np.uint8
+    assert np.array_equal(frame_number, numbers) and frame_number.dtype == np.int64
+
+
 def test_workers_never_outnumber_the_chunks(tmp_path, capture, monkeypatch):
     """jobs=8 on three one-chunk clips starts three workers; one clip starts none."""
     _, sources = capture
