@@ -437,6 +437,7 @@ def total_from_elements(offsets: np.ndarray, gli: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, nogil=True)
 def _total_kernel(offsets, gli, total, f0, f1):
+    """:func:`total_from_elements`'s loop over frames f0..f1 - 1."""
     for f in range(f0, f1):
         frame_total = 0.0
         for e in range(offsets[f], offsets[f + 1]):
