@@ -67,7 +67,7 @@ from .distance import query_variants, similarities
 from .errors import InputError
 from .index import Index
 from .parallel import over_ranges
-from .tanglelist import TangleTable
+from .tanglelist import TangleTable, frame_masses
 
 SLACK_ABS = 1e-6
 SLACK_REL = 3e-5
@@ -102,18 +102,6 @@ class Hit:
 # Compiled kernels
 # ---------------------------------------------------------------------------------------
 
-@njit(cache=True, nogil=True, inline="always")
-def _frame_masses(offsets, path_pair, gli, r, acc):
-    """Row r's path-pair masses into acc (float64, zero on entry), summed as
-    tanglelist.mass_from_elements sums them (element order, path pairs past the last
-    ignored); the caller reads and resets the touched entries."""
-    n_pp = acc.shape[0]
-    for e in range(offsets[r], offsets[r + 1]):
-        p = path_pair[e]
-        if p < n_pp:
-            acc[p] += abs(gli[e])
-
-
 @njit(cache=True, nogil=True)
 def _block_top_kernel(offsets, path_pair, gli, total, block, block_top, mass_lo, mass_hi, b0, b1):
     """block_top[p, b] = the bits of the largest float32 mass of path pair p over the rows
@@ -135,7 +123,7 @@ def _block_top_kernel(offsets, path_pair, gli, total, block, block_top, mass_lo,
         for p in range(n_pp):
             block_top[p, b] = 0
         for r in range(r0, r1):
-            _frame_masses(offsets, path_pair, gli, r, acc)
+            frame_masses(offsets, path_pair, gli, r, acc)
             for e in range(offsets[r], offsets[r + 1]):
                 p = path_pair[e]
                 if p < n_pp and acc[p] != 0.0:
@@ -189,7 +177,7 @@ def _tiles_kernel(offsets, path_pair, gli, scale, block_max, tile_start, tiles, 
                 k += 1
         r0 = b * block
         for r in range(r0, min(n, r0 + block)):
-            _frame_masses(offsets, path_pair, gli, r, acc)
+            frame_masses(offsets, path_pair, gli, r, acc)
             for e in range(offsets[r], offsets[r + 1]):
                 p = path_pair[e]
                 if p < n_pp and acc[p] != 0.0:

@@ -445,6 +445,23 @@ def _total_kernel(offsets, gli, total, f0, f1):
         total[f] = frame_total
 
 
+@njit(cache=True, nogil=True, inline="always")
+def frame_masses(offsets, path_pair, gli, f, acc):
+    """Frame f's path-pair masses added into ``acc`` (float64 (100,), zero on entry) and its
+    total M returned: |gli| summed in element order, elements on a path pair past the last
+    counted in M only. The one definition of how masses are summed: mass_from_elements and
+    the search's mass summary both go through it, so their float32 masses agree to the bit.
+    The caller reads and resets the entries of the path pairs the frame's elements name."""
+    n_pairs = acc.shape[0]
+    frame_total = 0.0
+    for e in range(offsets[f], offsets[f + 1]):
+        g = abs(gli[e])
+        frame_total += g
+        if path_pair[e] < n_pairs:
+            acc[path_pair[e]] += g
+    return frame_total
+
+
 @njit(cache=True, nogil=True)
 def _mass_kernel(offsets, path_pair, gli, cols, total, f0, f1):
     """:func:`mass_from_elements`'s loop over frames f0..f1 - 1: one pass over their
@@ -452,15 +469,8 @@ def _mass_kernel(offsets, path_pair, gli, cols, total, f0, f1):
     n_pairs = cols.shape[0]
     acc = np.zeros(n_pairs)
     for f in range(f0, f1):
-        e0, e1 = offsets[f], offsets[f + 1]
-        frame_total = 0.0
-        for e in range(e0, e1):
-            g = abs(gli[e])
-            frame_total += g
-            if path_pair[e] < n_pairs:
-                acc[path_pair[e]] += g
-        total[f] = frame_total
-        for e in range(e0, e1):      # write and reset only the pairs this frame touched
+        total[f] = frame_masses(offsets, path_pair, gli, f, acc)
+        for e in range(offsets[f], offsets[f + 1]):      # write and reset only the pairs this frame touched
             p = path_pair[e]
             if p < n_pairs and acc[p] != 0.0:
                 cols[p, f] = acc[p]
