@@ -6,7 +6,7 @@ two processes at once (each process's CPU time), with the slowdown of the pair.
 
 Why: the two vCPUs of the machine these figures come from are shared with whatever else the
 host runs, and its speed drifts by more than many of the changes a run is meant to show
-(docs/PERFORMANCE.md, "Run recorded here"). The same workload timed at both ends of every
+(docs/PERFORMANCE.md, "Read the calibration first"). The same workload timed at both ends of every
 run says how fast the machine was while the run's tables were made, so two runs can be
 compared, and the two-process figure shows how much two busy workers slow each other.
 """
