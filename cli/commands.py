@@ -256,6 +256,9 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
             click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
             status = EXIT_BAD
             continue
+        if q.table.n_elements == 0:
+            note_line(f"{q.label}: the frame has no tangles, so every untangled frame matches it at "
+                      "similarity 1 (in index order)")
         records = [output.hit_record(q.label, rank, h) for rank, h in enumerate(hits, start=1)]
         if fmt == "json":
             for r in records:

@@ -247,14 +247,29 @@ def test_stdin_empty(sample_index):
 
 
 def test_nothing_found_exits_1(sample_index, most_tangled):
-    f = most_tangled["headlock"]
+    f, h = most_tangled["headlock"], most_tangled["hug"]
     for fmt in ("json", "table", "tsv"):
         result = run(["query", sample_index, f"headlock:{f}", "--min-similarity", "1.01", "--format", fmt])
         assert result.exit_code == 1
         assert result.stdout in ("", "query\trank\tclip\tframe\ttime\tsimilarity\tdistance\n")
         assert result.stderr.strip() == f"tangleidx: headlock:{f}: no result with similarity >= 1.01"
-    batch = run(["query", sample_index, "-", "--min-similarity", "1.01"], input=f"headlock:{f}\nhug:3\n")
-    assert batch.exit_code == 1 and len(batch.stderr.splitlines()) == 2
+    batch = run(["query", sample_index, "-", "--min-similarity", "1.01"], input=f"headlock:{f}\nhug:{h}\n")
+    assert batch.exit_code == 1
+    assert batch.stderr.splitlines() == [f"tangleidx: headlock:{f}: no result with similarity >= 1.01",
+                                         f"tangleidx: hug:{h}: no result with similarity >= 1.01"]
+
+
+def test_untangled_query_says_so(sample_index, most_tangled):
+    # The hug clip's first frame is before the embrace: no path pair is tangled, so its
+    # distance to every untangled frame is 0 and the top-k is simply the first untangled rows.
+    result = run(["query", sample_index, "hug:0", "-k", "3", "--format", "json"])
+    assert result.exit_code == 0
+    hits = json_hits(result)
+    assert [h["similarity"] for h in hits] == [1.0, 1.0, 1.0]
+    assert result.stderr.strip() == ("tangleidx: hug:0: the frame has no tangles, so every untangled frame "
+                                     "matches it at similarity 1 (in index order)")
+    tangled = run(["query", sample_index, f"hug:{most_tangled['hug']}", "-k", "3"])
+    assert tangled.exit_code == 0 and tangled.stderr == ""
 
 
 def test_file_pair_ref_matches_its_indexed_frame(sample_index, samples_dir, most_tangled):
