@@ -311,7 +311,10 @@ def test_bad_ref_in_stdin_batch_names_the_line(good_index):
     result = run(["query", good_index, "-", "--format", "json"], input="hug:1\n\nhug:zz\n")
     assert result.exit_code == 2
     assert [json.loads(line)["query"] for line in result.stdout.splitlines()] == ["hug:1"] * 10
-    assert_one_error(result, "stdin line 3", "REF 'hug:zz'")
+    # hug:1 (the first frames are before the embrace) is answered with the untangled-frame note
+    note, error = result.stderr.splitlines()
+    assert note.startswith("tangleidx: hug:1: the frame has no tangles")
+    assert error.startswith("tangleidx: error: stdin line 3: REF 'hug:zz'")
 
 
 def test_bad_option_values(good_index):
