@@ -283,7 +283,7 @@ def run(quick: bool, results: dict) -> list[Table]:
         base.note += "\n" + "\n".join(topo_notes)
 
     # Profile: numba-level stage timing.
-    n_prof, rep_prof = (1_000, 2) if quick else (10_000, 3)
+    n_prof, rep_prof = (1_000, 3) if quick else (10_000, 5)
     pa, pb = perturbed_frames(pool, n_prof, seed=10_000)
     log("descriptor: stage profile")
     try:
@@ -292,9 +292,13 @@ def run(quick: bool, results: dict) -> list[Table]:
         tab.note += f"\nStage profile skipped: {exc}"
         return tables
     prof = Table(f"Descriptor profile: where describe's time goes ({n_prof:,} close-contact frames, "
-                 f"best of {rep_prof} interleaved)",
+                 f"{rep_prof} interleaved rounds)",
                  ["stage", "seconds", "us/frame", "share", "frames/s if alone"],
-                 note="; ".join(f"{k} {v:.3g}" for k, v in facts.items()))
+                 note="; ".join(f"{k}: {v}" if isinstance(v, str) else f"{k} {v:.3g}" for k, v in facts.items())
+                 + ".\nGLI matrix, bound and describe: the best round. Gather: the best round of the loop cut off "
+                   "after it; each later stage: the median over rounds of the difference between the cut-offs "
+                   "before and after it. A stage at or below zero (smaller than the noise between two cut-offs) "
+                   "shows as 0 and is named under 'below the noise'; assembly is describe less the rest.")
     for name in STAGES:
         s = stages[name]
         prof.add(name, s, s / len(pa) * 1e6, f"{s / total:.0%}", len(pa) / s if s > 0 else None)

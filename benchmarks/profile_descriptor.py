@@ -1,6 +1,6 @@
 """Where ``tangleidx.describe`` spends its time, stage by stage, at numba level.
 
-In: joint positions (F, 22, 3) of A and B. Out: seconds (best of repeats) of each stage:
+In: joint positions (F, 22, 3) of A and B. Out: seconds of each stage (whole runs: the best of interleaved rounds; stages between two cut-offs: the median of the rounds' differences):
 
 1. ``segment_matrix`` -- the (F, 21, 21) GLI matrix (compiled, one atan2 per segment pair);
 2. ``path_pair_bound`` -- the per-path-pair bound that skips untangled path pairs;
@@ -92,26 +92,34 @@ def profile_describe(pos_a: np.ndarray, pos_b: np.ndarray, repeats: int = 3, thr
         "bound": lambda: path_pair_bound(g),
         **{f"cut{s}": (lambda s=s: _staged_batch(*args, s, n_subs, n_regions)) for s in range(4)},
     }
-    # Interleaved repeats, the minimum of each: load from other processes on the machine
-    # then disturbs every stage alike instead of whichever ran at a bad moment.
-    best = dict.fromkeys(runs, float("inf"))
+    # Interleaved rounds: load from other processes on the machine then disturbs every stage
+    # alike instead of whichever ran at a bad moment. Whole runs (describe, the GLI matrix, the
+    # bound) take the best round; a stage between two cut-offs takes the median over rounds of
+    # that round's difference, since the minimum of each cut-off may come from different
+    # rounds, and two cut-offs' noise can exceed a small stage.
+    times = {key: [] for key in runs}
     for _ in range(repeats):
         for key, fn in runs.items():
             t0 = time.perf_counter()
             fn()
-            best[key] = min(best[key], time.perf_counter() - t0)
+            times[key].append(time.perf_counter() - t0)
     table = runs["describe"]()
-    t_total, t_g, t_b = best["describe"], best["matrix"], best["bound"]
-    cut = [best[f"cut{s}"] for s in range(4)]
+    t_total, t_g, t_b = (min(times[key]) for key in ("describe", "matrix", "bound"))
+    cuts = np.array([times[f"cut{s}"] for s in range(4)])          # (4 cut-offs, rounds)
     elements = _staged_batch(*args, 3, n_subs, n_regions)
     if elements != table.n_elements:
         raise RuntimeError(f"staged copy made {elements} elements, describe {table.n_elements}: "
                            "the copy no longer matches tangleidx.descriptor._untangle_batch")
-    stages = {
-        STAGES[0]: t_g, STAGES[1]: t_b, STAGES[2]: cut[0], STAGES[3]: cut[1] - cut[0],
-        STAGES[4]: cut[2] - cut[1], STAGES[5]: cut[3] - cut[2],
+    steps = np.median(np.diff(cuts, axis=0), axis=1)
+    measured = {
+        STAGES[0]: t_g, STAGES[1]: t_b, STAGES[2]: float(cuts[0].min()), STAGES[3]: float(steps[0]),
+        STAGES[4]: float(steps[1]), STAGES[5]: float(steps[2]),
     }
-    stages[STAGES[6]] = max(0.0, t_total - sum(stages.values()))
+    measured[STAGES[6]] = t_total - sum(measured.values())
+    # A stage that comes out at or below zero is smaller than the run-to-run noise: it is shown
+    # as 0 and named in the facts, never as a negative time.
+    stages = {name: max(0.0, t) for name, t in measured.items()}
+    noise = [name for name, t in measured.items() if t <= 0.0]
     facts = {
         "frames": F,
         "candidates per frame": len(frame) / F,
@@ -119,5 +127,6 @@ def profile_describe(pos_a: np.ndarray, pos_b: np.ndarray, repeats: int = 3, thr
         "minimal subtangles per candidate": float(n_subs.mean()) if len(frame) else 0.0,
         "regions per candidate": float(n_regions.mean()) if len(frame) else 0.0,
         "elements per frame": table.n_elements / F,
+        "below the noise": ", ".join(noise) if noise else "none",
     }
     return stages, t_total, facts
