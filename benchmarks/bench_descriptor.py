@@ -295,10 +295,11 @@ def run(quick: bool, results: dict) -> list[Table]:
                  f"{rep_prof} interleaved rounds)",
                  ["stage", "seconds", "us/frame", "share", "frames/s if alone"],
                  note="; ".join(f"{k}: {v}" if isinstance(v, str) else f"{k} {v:.3g}" for k, v in facts.items())
-                 + ".\nGLI matrix, bound and describe: the best round. Gather: the best round of the loop cut off "
-                   "after it; each later stage: the median over rounds of the difference between the cut-offs "
+                 + ".\nMedians over the rounds: GLI matrix, bound, describe, and gather (the loop cut off after "
+                   "it), of their times; each later stage, of each round's difference between the cut-offs "
                    "before and after it. A stage at or below zero (smaller than the noise between two cut-offs) "
-                   "shows as 0 and is named under 'below the noise'; assembly is describe less the rest.")
+                   "shows as 0 and is named under 'below the noise'; assembly is describe less the rest. "
+                   "The frames/s of the throughput table above are the verdict; these are its split.")
     for name in STAGES:
         s = stages[name]
         prof.add(name, s, s / len(pa) * 1e6, f"{s / total:.0%}", len(pa) / s if s > 0 else None)

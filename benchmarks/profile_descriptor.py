@@ -1,6 +1,6 @@
 """Where ``tangleidx.describe`` spends its time, stage by stage, at numba level.
 
-In: joint positions (F, 22, 3) of A and B. Out: seconds of each stage (whole runs: the best of interleaved rounds; stages between two cut-offs: the median of the rounds' differences):
+In: joint positions (F, 22, 3) of A and B. Out: seconds of each stage, medians over interleaved rounds (a stage between two cut-offs: the median of the rounds' differences):
 
 1. ``segment_matrix`` -- the (F, 21, 21) GLI matrix (compiled, one atan2 per segment pair);
 2. ``path_pair_bound`` -- the per-path-pair bound that skips untangled path pairs;
@@ -93,10 +93,11 @@ def profile_describe(pos_a: np.ndarray, pos_b: np.ndarray, repeats: int = 3, thr
         **{f"cut{s}": (lambda s=s: _staged_batch(*args, s, n_subs, n_regions)) for s in range(4)},
     }
     # Interleaved rounds: load from other processes on the machine then disturbs every stage
-    # alike instead of whichever ran at a bad moment. Whole runs (describe, the GLI matrix, the
-    # bound) take the best round; a stage between two cut-offs takes the median over rounds of
-    # that round's difference, since the minimum of each cut-off may come from different
-    # rounds, and two cut-offs' noise can exceed a small stage.
+    # alike instead of whichever ran at a bad moment. Every figure is a median over the rounds:
+    # a whole run's (describe, the GLI matrix, the bound, the first cut-off) of its times, a
+    # stage between two cut-offs of each round's difference (the minima of two cut-offs may
+    # come from different rounds, and their noise can exceed a small stage), so the stages
+    # and their total are measured alike.
     times = {key: [] for key in runs}
     for _ in range(repeats):
         for key, fn in runs.items():
@@ -104,7 +105,7 @@ def profile_describe(pos_a: np.ndarray, pos_b: np.ndarray, repeats: int = 3, thr
             fn()
             times[key].append(time.perf_counter() - t0)
     table = runs["describe"]()
-    t_total, t_g, t_b = (min(times[key]) for key in ("describe", "matrix", "bound"))
+    t_total, t_g, t_b = (float(np.median(times[key])) for key in ("describe", "matrix", "bound"))
     cuts = np.array([times[f"cut{s}"] for s in range(4)])          # (4 cut-offs, rounds)
     elements = _staged_batch(*args, 3, n_subs, n_regions)
     if elements != table.n_elements:
@@ -112,7 +113,7 @@ def profile_describe(pos_a: np.ndarray, pos_b: np.ndarray, repeats: int = 3, thr
                            "the copy no longer matches tangleidx.descriptor._untangle_batch")
     steps = np.median(np.diff(cuts, axis=0), axis=1)
     measured = {
-        STAGES[0]: t_g, STAGES[1]: t_b, STAGES[2]: float(cuts[0].min()), STAGES[3]: float(steps[0]),
+        STAGES[0]: t_g, STAGES[1]: t_b, STAGES[2]: float(np.median(cuts[0])), STAGES[3]: float(steps[0]),
         STAGES[4]: float(steps[1]), STAGES[5]: float(steps[2]),
     }
     measured[STAGES[6]] = t_total - sum(measured.values())
