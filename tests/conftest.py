@@ -9,6 +9,27 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def ctrl_c_raises_keyboard_interrupt():
+    """Ctrl-C as an interactive user has it, however the suite was started.
+
+    A shell without job control starts a background command (``make test &``, a CI runner's
+    ``cmd &``) with SIGINT ignored, and Python then keeps it ignored: the interrupt tests' own
+    ``os.kill(SIGINT)`` would do nothing and the CLI processes they start would inherit the
+    ignore. Python's own handler is installed for the session (children started by exec then
+    get the default action, and their interpreter its KeyboardInterrupt), and the original
+    disposition is put back afterwards.
+    """
+    import signal
+
+    before = signal.getsignal(signal.SIGINT)
+    if before == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    if before == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, before)
+
+
 @pytest.fixture(scope="session")
 def samples_dir() -> Path:
     """The committed sample_bvh/ (test_samples.py checks it equals the generator's output)."""
