@@ -250,19 +250,15 @@ def _add_describe_time(timings: dict[str, float], seconds: dict[str, float]) -> 
 
 def _load_and_describe(source: ClipSource, mapping, stride: int, threshold: float, max_chunks: int):
     """A worker's task for one clip: load it; if it has at most ``max_chunks`` chunks, describe
-    them here too (same chunk boundaries as everywhere) and drop the positions, so small clips
-    never travel back and forth; otherwise return the positions for the main process to fan out.
+    them here too (describe batches by CHUNK frames, the same chunk boundaries as everywhere)
+    and drop the positions, so small clips never travel back and forth; otherwise return the
+    positions for the main process to fan out.
     """
     result = _load_clip(source, mapping, stride)
     n = len(result["pos_a"])
     if -(-n // CHUNK) <= max_chunks:
-        parts, seconds = [], {"gli": 0.0, "untangle": 0.0}
-        for c0 in range(0, n, CHUNK):
-            table, sec = _describe_chunk(result["pos_a"][c0:c0 + CHUNK], result["pos_b"][c0:c0 + CHUNK], threshold)
-            parts.append(table)
-            for key in seconds:
-                seconds[key] += sec[key]
-        result["parts"], result["describe"] = parts, seconds
+        table, seconds = _describe_chunk(result["pos_a"], result["pos_b"], threshold)
+        result["parts"], result["describe"] = [table], seconds
         result["pos_a"] = result["pos_b"] = None
         result["rows"] = n
     return result

@@ -261,9 +261,12 @@ def test_refuses_to_overwrite_a_foreign_file(tmp_path, capture):
     assert path.read_text() == "my notes"
 
 
-def test_jobs_2_equals_jobs_1(tmp_path, capture, monkeypatch):
+@pytest.mark.parametrize("chunk", [8, 10])
+def test_jobs_2_equals_jobs_1(tmp_path, capture, monkeypatch, chunk):
+    # 18-frame clips: 3 chunks of 8, spread over the workers; 2 chunks of 10, a small clip
+    # that the worker loading it describes whole
     _, sources = capture
-    monkeypatch.setattr(B, "CHUNK", 8)      # several chunks per clip, spread over the workers
+    monkeypatch.setattr(B, "CHUNK", chunk)
     r1 = build_index(sources, tmp_path / "one.h5", jobs=1, progress=False)
     r2 = build_index(sources, tmp_path / "two.h5", jobs=2, progress=False)
     assert r1.indexed == r2.indexed == 3 and r1.frames == r2.frames == 54
