@@ -13,6 +13,7 @@ from pathlib import Path
 import click
 
 from . import output
+from .archive_options import index_option, open_archive
 
 EXIT_OK, EXIT_NOTHING, EXIT_BAD = 0, 1, 2
 
@@ -204,9 +205,14 @@ def _stdin_refs():
     "",
     "Output columns: query, rank, clip, frame, time (seconds), similarity",
     "(1 - D/(M1+M2): 1 = same tangles), distance D (TangleList edit distance).",
+    "",
+    "Several indexes (the same top-k as one index holding all their clips):",
+    "  tangleidx query --index day1.h5 --index day2.h5 hug:40",
+    "  tangleidx query --index archive/ day1/hug:40   # every archive/*.h5",
+    "  tangleidx query --index indexes.txt - < refs.txt  # one index path per line",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
-@click.argument("ref", metavar="REF")
+@click.argument("operands", nargs=-1, metavar="[INDEX] REF")
+@index_option
 @click.option("-k", "k", type=click.IntRange(min=1), default=10, show_default=True,
               help="Number of results per REF.")
 @click.option("--format", "fmt", type=click.Choice(["table", "json", "tsv"]), default="table",
@@ -224,42 +230,42 @@ def _stdin_refs():
                    "DIR/query-<ref>.png and one DIR/query-<ref>-<rank>.png per result ('<ref>' with "
                    "characters other than letters, digits and . _ @ - turned into _).")
 @click.pass_context
-def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir):
+def query(ctx, operands, indexes, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
-    first (ties by index order).
+    first (ties by index order). With several indexes (--index), the same as one index holding
+    all their clips; a batch on stdin is then answered once every index has been searched.
     """
     from tangleidx.errors import TangleIdxError
-    from tangleidx.refs import resolve_ref
-    from tangleidx.search import search
 
+    archive, (ref,) = open_archive(operands, indexes, rest=1)
     if render_dir is not None:
+        if len(archive) > 1:
+            raise CLIError("--render draws the results of one index; give a single INDEX")
         from tangleidx.render import picture_folder, require_matplotlib
         require_matplotlib()
         picture_folder(render_dir)
-    index = _open(index_path)
     batch = ref == "-"
     refs = _stdin_refs() if batch else [(None, ref)]
     status = EXIT_OK
     seen = 0
     tables = 0
-    for line_no, text in refs:
+    for line_no, q, hits in _answers(archive, refs, skeleton_map, dict(
+            k=k, swap=swap, mirror=mirror, min_similarity=min_similarity, exclude_own_clip=exclude_clip)):
         seen += 1
-        try:
-            q = resolve_ref(index, text, skeleton_map=skeleton_map)
-            hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
-                          exclude_clip=q.clip if exclude_clip else None)
-        except TangleIdxError as exc:
+        if isinstance(q, TangleIdxError):
             if not batch:
-                raise
-            click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
+                raise q
+            click.echo(f"tangleidx: error: stdin line {line_no}: {q}", err=True)
             status = EXIT_BAD
             continue
         if q.table.n_elements == 0:
             note_line(f"{q.label}: the frame has no tangles, so every untangled frame matches it at "
                       "similarity 1 (in index order)")
         records = [output.hit_record(q.label, rank, h) for rank, h in enumerate(hits, start=1)]
+        if len(archive) > 1:     # which file each hit's row is in
+            records = [{**r, "index": h.index} for r, h in zip(records, hits)]
         if fmt == "json":
             for r in records:
                 click.echo(output.json_line(r))
@@ -280,7 +286,7 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
         if render_dir is not None:
             from tangleidx.render import render_query_results
             try:
-                pictures = render_query_results(index, q, hits, render_dir, skeleton_map=skeleton_map)
+                pictures = render_query_results(archive.index(0), q, hits, render_dir, skeleton_map=skeleton_map)
             except TangleIdxError as exc:
                 if not batch:
                     raise
@@ -294,6 +300,24 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     ctx.exit(status)
 
 
+def _answers(archive, refs, skeleton_map, search_args):
+    """(line number, Query, hits) for each (line number, REF) of ``refs``, or (line number,
+    the TangleIdxError, None) for a bad REF. One index: each REF answered as it comes (a batch
+    on a terminal answers line by line). Several: every REF read first, then each index loaded
+    once for all of them."""
+    from tangleidx.errors import TangleIdxError
+
+    groups = ([r] for r in refs) if len(archive) == 1 else [list(refs)]
+    for group in groups:
+        resolved = archive.resolve_many([text for _, text in group], skeleton_map=skeleton_map)
+        found = iter(archive.search([r for r in resolved if not isinstance(r, TangleIdxError)], **search_args))
+        for (line_no, _), r in zip(group, resolved):
+            if isinstance(r, TangleIdxError):
+                yield line_no, r, None
+            else:
+                yield line_no, r.query, next(found)
+
+
 # ------------------------------------------------------------------------------------------ show
 
 @click.command(epilog=epilog(
@@ -304,18 +328,17 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     "REF is CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (see 'tangleidx query --help').",
     "Each TangleList element is (type, GLI, twist): type AB/BA/AA/BB says which ends",
     "were twisted, twist H/V alternates, N marks a non-rational remainder.",
+    "With several indexes (--index, as for query) CLIP may be INDEXSTEM/CLIP.",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
-@click.argument("ref", metavar="REF")
+@click.argument("operands", nargs=-1, metavar="[INDEX] REF")
+@index_option
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
 @click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
               help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
-def show(index_path, ref, fmt, skeleton_map):
+def show(operands, indexes, fmt, skeleton_map):
     """Print the non-empty TangleLists of the frame REF, path pairs by name."""
-    from tangleidx.refs import resolve_ref
-
-    index = _open(index_path)
-    q = resolve_ref(index, ref, skeleton_map=skeleton_map)
+    archive, (ref,) = open_archive(operands, indexes, rest=1)
+    q = archive.resolve(ref, skeleton_map=skeleton_map).query
     if fmt == "json":
         click.echo(output.json_line(output.frame_record(q)))
     else:
@@ -329,17 +352,34 @@ def show(index_path, ref, fmt, skeleton_map):
 @click.command(epilog=epilog(
     "  tangleidx info samples.h5",
     "  tangleidx info samples.h5 --format json | jq '.clips[].name'",
+    "  tangleidx info day1.h5 day2.h5       # or --index archive/: each, then the total",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("operands", nargs=-1, metavar="INDEX...")
+@index_option
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
-def info(index_path, fmt):
-    """Summarise INDEX: clips, frames, share of tangled frames, build parameters, format version."""
-    index = _open(index_path)
-    summary = output.index_summary(index, index_path)
+def info(operands, indexes, fmt):
+    """Summarise INDEX: clips, frames, share of tangled frames, build parameters, format version.
+
+    Several indexes: each in turn, then the total (JSON: one object, their summaries under
+    "indexes").
+    """
+    archive, _ = open_archive(operands, indexes, rest=0)
+    summaries = []
+    for i, member in enumerate(archive.members):     # one index in memory at a time
+        summaries.append(output.index_summary(archive.index(i), member.path))
+    archive.release()
+    if len(summaries) == 1:
+        summary = summaries[0]
+    else:
+        summary = output.archive_summary(summaries)
     if fmt == "json":
         click.echo(output.json_line(summary))
-    else:
+    elif len(summaries) == 1:
         click.echo(output.index_summary_text(summary))
+    else:
+        click.echo("\n\n".join(output.index_summary_text(s) for s in summaries))
+        click.echo()
+        click.echo(output.archive_summary_text(summary))
 
 
 # ---------------------------------------------------------------------------------------- verify

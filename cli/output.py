@@ -175,3 +175,18 @@ def index_summary_text(s: dict) -> str:
     lines.append(aligned(("clip", "frames", "indexed", "tangled", "fps", "seconds", "unit"), rows,
                          right=(False, True, True, True, True, True, False)))
     return "\n".join(lines)
+
+
+def archive_summary(summaries: list[dict]) -> dict:
+    """`info` of several indexes: their summaries (``index_summary``) and the totals."""
+    frames = sum(s["indexed_frames"] for s in summaries)
+    tangled = sum(s["tangled_frames"] for s in summaries)
+    return {"indexes": summaries, "n_indexes": len(summaries), "n_clips": sum(s["n_clips"] for s in summaries),
+            "indexed_frames": frames, "tangled_frames": tangled,
+            "tangled_share": tangled / frames if frames else 0.0,
+            "elements": sum(s["elements"] for s in summaries)}
+
+
+def archive_summary_text(s: dict) -> str:
+    return (f"total           {s['n_indexes']} indexes, {s['n_clips']} clips, {s['indexed_frames']} indexed "
+            f"frames, {s['tangled_frames']} tangled ({100 * s['tangled_share']:.1f}%), {s['elements']} elements")
