@@ -22,6 +22,22 @@ def index_option(f):
                         type=click.Path(path_type=Path), help=INDEX_HELP)(f)
 
 
+def scheduler_option(f):
+    """``--scheduler``: search the indexes on a Dask cluster's workers."""
+    return click.option("--scheduler", metavar="ADDRESS",
+                        help="Search each index on a worker of this Dask cluster (tcp://HOST:PORT, or "
+                             "local:N), which keeps it loaded between queries; only the top k of each "
+                             "come back. Needs tangleidx[dask]; the workers read the index files at the "
+                             "same paths.")(f)
+
+
+def use_scheduler(ctx: click.Context, archive, scheduler: str | None) -> None:
+    """Connect ``archive`` to the cluster at ``scheduler`` for the rest of the command."""
+    if scheduler is not None:
+        from tangleidx.cluster import connect
+        archive.client = ctx.with_resource(connect(scheduler))
+
+
 def open_archive(operands: tuple[str, ...], indexes: tuple[Path, ...], rest: int):
     """(Archive, the last ``rest`` operands). Without ``--index`` the first operand is the
     index (``INDEX REF``, as always); with it, every operand before the last ``rest`` is an

@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 
 from . import output
-from .archive_options import index_option, open_archive
+from .archive_options import index_option, open_archive, scheduler_option, use_scheduler
 
 EXIT_OK, EXIT_NOTHING, EXIT_BAD = 0, 1, 2
 
@@ -87,6 +87,8 @@ def note_line(message: str) -> None:
     "  tangleidx build captures/ -o all.h5 --jobs 4 --stride 2",
     "  tangleidx build /data/cmu -o cmu.h5 --pair 18_02.bvh 19_02.bvh",
     "  tangleidx build captures/ -o all.h5 --prune      # also drop clips whose files are gone",
+    "  tangleidx build /shared/captures -o all.h5 --scheduler tcp://head:8786",
+    "  tangleidx build captures/ -o all.h5 --scheduler local:4   # 4 Dask worker processes",
     "",
     "Pairing (first claim wins, each file in at most one pair):",
     "  1. pairs.csv in any folder: header name,file_a,file_b; paths relative to it",
@@ -121,8 +123,17 @@ def note_line(message: str) -> None:
               help="|GLI| threshold of a subtangle [default: the existing index's threshold, or 0.5 "
                    "for a new index]. Changing --stride, --threshold or --skeleton-map re-indexes "
                    "every clip.")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Load and describe the clips on a Dask cluster (needs tangleidx[dask]): "
+                   "tcp://HOST:PORT of a running 'dask scheduler', or local:N for N worker processes "
+                   "here; --jobs is then unused. The workers read the files at the same paths "
+                   "(see --upload); the index is the same. See docs/CLUSTER.md.")
+@click.option("--upload", is_flag=True,
+              help="With --scheduler: send each clip's files to the worker that loads it, for workers "
+                   "that do not see the capture folder.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
-def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, prune, threshold, quiet):
+def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, prune, threshold, scheduler,
+          upload, quiet):
     """Index the BVH pairs of CAPTURE_DIR into the HDF5 file INDEX.
 
     Each clip is two BVH files, one per character, with the same frame time. Every frame (or
@@ -150,7 +161,15 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
         stride = previous.stride if previous is not None else 1
     if threshold is None:
         threshold = previous.threshold if previous is not None else DEFAULT_THRESHOLD
-    report = build_index(
+    if upload and scheduler is None:
+        raise click.UsageError("--upload goes with --scheduler")
+    run_build = build_index
+    if scheduler is not None:
+        from functools import partial
+
+        from tangleidx.cluster import build_on_cluster
+        run_build = partial(build_on_cluster, scheduler=scheduler, upload=upload)
+    report = run_build(
         sources, index_path, jobs=jobs or usable_cpus(), stride=stride, skeleton_map=skeleton_map,
         strict=strict, prune=prune, threshold=threshold, progress=not quiet, warn=warn_line,
     )
@@ -210,9 +229,11 @@ def _stdin_refs():
     "  tangleidx query --index day1.h5 --index day2.h5 hug:40",
     "  tangleidx query --index archive/ day1/hug:40   # every archive/*.h5",
     "  tangleidx query --index indexes.txt - < refs.txt  # one index path per line",
+    "  tangleidx query --index archive/ hug:40 --scheduler tcp://head:8786",
 ))
 @click.argument("operands", nargs=-1, metavar="[INDEX] REF")
 @index_option
+@scheduler_option
 @click.option("-k", "k", type=click.IntRange(min=1), default=10, show_default=True,
               help="Number of results per REF.")
 @click.option("--format", "fmt", type=click.Choice(["table", "json", "tsv"]), default="table",
@@ -230,7 +251,7 @@ def _stdin_refs():
                    "DIR/query-<ref>.png and one DIR/query-<ref>-<rank>.png per result ('<ref>' with "
                    "characters other than letters, digits and . _ @ - turned into _).")
 @click.pass_context
-def query(ctx, operands, indexes, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir):
+def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -240,6 +261,7 @@ def query(ctx, operands, indexes, k, fmt, swap, mirror, min_similarity, exclude_
     from tangleidx.errors import TangleIdxError
 
     archive, (ref,) = open_archive(operands, indexes, rest=1)
+    use_scheduler(ctx, archive, scheduler)
     if render_dir is not None:
         if len(archive) > 1:
             raise CLIError("--render draws the results of one index; give a single INDEX")

@@ -179,9 +179,11 @@ class Archive:
 
     Opening reads each member's clip table and parameters (not its frames); IndexError_ for a
     member that is not a usable index, InputError when members differ in threshold.
+    ``client``: a ``distributed.Client`` (:func:`tangleidx.cluster.connect`); the members are
+    then searched, and REFs naming their clips resolved, on its workers (set it any time).
     """
 
-    def __init__(self, specs: Sequence[str | os.PathLike], *, keep_open: bool = False):
+    def __init__(self, specs: Sequence[str | os.PathLike], *, keep_open: bool = False, client=None):
         paths = index_paths(specs)
         labels = _labels(paths)
         members = []
@@ -196,6 +198,7 @@ class Archive:
                              f"similarities do not compare; rebuild them with one --threshold")
         self.members: list[Member] = members
         self.keep_open = keep_open
+        self.client = client
         self._open: dict[int, Index] = {}
         owners: dict[str, list[int]] = {}
         for i, m in enumerate(members):
@@ -291,9 +294,13 @@ class Archive:
         return member, clip + parsed.text[cut:]
 
     def _resolved(self, member: int | None, text: str, own_text: str, skeleton_map) -> ArchiveQuery:
-        index = self.index(member if member is not None else next(iter(self._open), 0))
         try:
-            q = resolve_ref(index, own_text, skeleton_map=skeleton_map)
+            if member is not None and self.client is not None:
+                from .cluster import resolve_on_cluster
+                q = resolve_on_cluster(self, self.client, member, own_text)
+            else:
+                index = self.index(member if member is not None else next(iter(self._open), 0))
+                q = resolve_ref(index, own_text, skeleton_map=skeleton_map)
         except ReferenceError_ as exc:     # quote the REF as given, not as the member reads it
             if own_text == text:
                 raise
@@ -346,6 +353,18 @@ class Archive:
         k = int(k)
         queries = list(queries)
         found: list[list[ArchiveHit]] = [[] for _ in queries]
+        if self.client is not None:
+            from .cluster import search_archive
+
+            tables = [q.query.table if isinstance(q, ArchiveQuery) else q for q in queries]
+            excludes = [[q.clip_in_member if exclude_own_clip and isinstance(q, ArchiveQuery) and q.member == m
+                         else None for q in queries] for m in range(len(self.members))]
+            per_member = search_archive(self, self.client, tables, excludes,
+                                        dict(k=k, swap=swap, mirror=mirror, min_similarity=min_similarity))
+            for member, lists in enumerate(per_member):
+                for qi, hits in enumerate(lists):
+                    found[qi] = self.merge(found[qi], [self.archive_hit(member, h) for h in hits], k)
+            return found
         opened = [m for m in self._open]
         order = opened + [m for m in range(len(self.members)) if m not in opened]
         for member in order:

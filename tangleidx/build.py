@@ -320,6 +320,9 @@ def _stop_pool(pool: ProcessPoolExecutor, finished: bool) -> None:
     """After a finished run, let the idle workers exit while the index is written. Otherwise
     (Ctrl-C, or a failure with strict) what the workers are doing is lost anyway (only whole
     clips are staged): cancel what is queued, terminate them and wait."""
+    if not isinstance(pool, ProcessPoolExecutor):     # an executor given to build_index
+        pool.stop(finished)
+        return
     processes = list((getattr(pool, "_processes", None) or {}).values())
     if not finished:
         for proc in processes:
@@ -453,7 +456,8 @@ class _Job:
 def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *, jobs: int = 1,
                 stride: int = 1, skeleton_map: str | os.PathLike | Mapping[str, str] | None = None,
                 strict: bool = False, prune: bool = False, threshold: float = 0.5,
-                progress: bool = True, warn: Callable[[str], None] | None = None) -> BuildReport:
+                progress: bool = True, warn: Callable[[str], None] | None = None,
+                executor=None) -> BuildReport:
     """Index ``sources`` into ``index_path`` (created or updated); see the module docstring.
 
     Parameters
@@ -469,6 +473,10 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     threshold : |GLI| threshold of a subtangle.
     progress : show a tqdm bar over frames (on stderr, only on a terminal).
     warn : receives one line per problem (default: printed on stderr).
+    executor : runs the per-clip tasks instead of a process pool (``jobs`` is then unused):
+        an object with the pool's ``submit(fn, *args)`` returning a concurrent.futures.Future,
+        ``slots`` (tasks in flight) and ``stop(finished)``, e.g.
+        :class:`tangleidx.cluster.DaskExecutor`.
     """
     from . import __version__
     from .index import ClipRecord, IndexParams, open_index, stale_temp_files, write_index
@@ -553,7 +561,7 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     # Compute what is left, staging each finished clip.
     if jobs_todo:
         warm_up.join()      # loaded before the work starts, and before workers are forked
-        _compute(jobs_todo, mapping, params, staging, jobs, progress, report, problem, note, entries)
+        _compute(jobs_todo, mapping, params, staging, jobs, progress, report, problem, note, entries, executor)
 
     # Old clips not among the sources: kept unless pruned; failed sources drop their entry.
     for name, oc in old_by_name.items():
@@ -631,15 +639,18 @@ def _record_meta(job: _Job) -> dict[str, Any]:
 
 
 def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progress: bool,
-             report: BuildReport, problem, note, entries: dict) -> None:
-    """Load and describe the clips of ``todo``; stage and record each finished one."""
+             report: BuildReport, problem, note, entries: dict, executor=None) -> None:
+    """Load and describe the clips of ``todo``; stage and record each finished one (on
+    ``executor``'s workers when given)."""
     from tqdm import tqdm
 
     from .tanglelist import TangleTable
 
     n_chunks = sum(max(1, -(-j.expected // CHUNK)) for j in todo)
     jobs = min(jobs, n_chunks)      # a worker without a chunk would only cost its start
-    pool = _start_pool(jobs) if jobs > 1 else None
+    if executor is not None:
+        jobs = executor.slots
+    pool = executor if executor is not None else (_start_pool(jobs) if jobs > 1 else None)
     pool_done = False
     bar = tqdm(total=sum(j.expected for j in todo), unit="frame", unit_scale=True, desc="indexing",
                disable=True if not progress else None, file=sys.stderr, dynamic_ncols=True)
