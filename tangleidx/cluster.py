@@ -82,7 +82,7 @@ def connect(scheduler: str, timeout: float = CONNECT_TIMEOUT) -> Iterator[Any]:
                 raise ClusterError(f"{scheduler}: a local cluster needs at least one worker (local:N, N >= 1)")
             # One thread per worker process: the kernels use the cores through processes, as --jobs does.
             cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                               dashboard_address=None, silence_logs=logging.ERROR)
+                                               dashboard_address=None, silence_logs=logging.CRITICAL)
             client = distributed.Client(cluster, timeout=timeout)
         else:
             if scheduler.startswith("local"):
