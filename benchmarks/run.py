@@ -14,7 +14,9 @@ which docs/PERFORMANCE.md is written from. Progress goes to stderr.
 Benchmarks: ``descriptor`` (frames/s of tangleidx.describe vs a Python reference and
 Topoly), ``build`` (BVH folder -> index through the CLI, --jobs 1 and 2, stage timings),
 ``query`` (top-10 latency cold and warm, with and without --swap --mirror, vs a brute-force
-scan, checked equal; index footprint and peak memory). Every time is the best of several
+scan, checked equal; index footprint and peak memory), ``cluster`` (build on a Dask
+LocalCluster vs --jobs 2; a query over ten index files vs one index of their frames; needs the
+``dask`` extra). Every time is the best of several
 repeats where repeats are affordable (the count is in the tables): the machine is shared,
 so the run starts and ends with the same fixed workload (:mod:`calibrate`), whose figures
 say how fast the machine was meanwhile.
@@ -55,7 +57,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import ROOT, Table, log, machine_info  # noqa: E402
 
-BENCHMARKS = ("descriptor", "build", "query")
+BENCHMARKS = ("descriptor", "build", "query", "cluster")
 
 
 def main(argv=None) -> int:

@@ -32,6 +32,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from .errors import IndexError_, InputError, ReferenceError_, TangleIdxError
 from .index import ClipRecord, Index, IndexParams, open_index
 from .refs import Query, parse_ref, resolve_ref
@@ -344,41 +346,88 @@ class Archive:
 
     def search(self, queries: Sequence[ArchiveQuery | TangleTable], k: int = 10, swap: bool = False,
                mirror: bool = False, min_similarity: float | None = None,
-               exclude_own_clip: bool = False) -> list[list[ArchiveHit]]:
+               exclude_own_clip: bool = False, **options) -> list[list[ArchiveHit]]:
         """For each query, the k frames of the archive most similar to it, best first (see the
         module docstring for the order). ``exclude_own_clip`` leaves out the frames of each
-        query's own clip (for an :class:`ArchiveQuery` from the archive)."""
-        from .search import search as search_index
+        query's own clip (for an :class:`ArchiveQuery` from the archive); ``options`` go to
+        :func:`tangleidx.search.search` as they are.
 
+        Each query is searched first in its own member (its REF's index; the member open now,
+        or the first, for a query from elsewhere), and then, in the others, only for frames at or
+        above the k-th best similarity found so far (``min_similarity`` of those searches): a
+        frame below it cannot enter the top k, and the bound lets a member without close
+        matches be passed over almost at once. Frames equal to it are kept and go by the
+        merge order, so the result stays exact.
+        """
         k = int(k)
         queries = list(queries)
+        tables = [q.query.table if isinstance(q, ArchiveQuery) else q for q in queries]
+        firsts = self._first_members(queries)
         found: list[list[ArchiveHit]] = [[] for _ in queries]
+        search_args = dict(k=k, swap=swap, mirror=mirror, **options)
+
+        def exclude(qi: int, member: int) -> str | None:
+            q = queries[qi]
+            own = exclude_own_clip and isinstance(q, ArchiveQuery) and q.member == member
+            return q.clip_in_member if own else None
+
+        def floor(qi: int, member: int) -> float | None:
+            if len(found[qi]) < k:
+                return min_similarity
+            kth = found[qi][-1]
+            s_k = kth.similarity
+            if not self._could_tie(member, kth):     # only frames above the k-th can enter
+                s_k = float(np.nextafter(s_k, np.inf))
+            return s_k if min_similarity is None else max(float(min_similarity), s_k)
+
+        def take(member: int, qi: int, hits) -> None:
+            found[qi] = self.merge(found[qi], [self.archive_hit(member, h) for h in hits], k)
+
         if self.client is not None:
             from .cluster import search_archive
 
-            tables = [q.query.table if isinstance(q, ArchiveQuery) else q for q in queries]
-            excludes = [[q.clip_in_member if exclude_own_clip and isinstance(q, ArchiveQuery) and q.member == m
-                         else None for q in queries] for m in range(len(self.members))]
-            per_member = search_archive(self, self.client, tables, excludes,
-                                        dict(k=k, swap=swap, mirror=mirror, min_similarity=min_similarity))
-            for member, lists in enumerate(per_member):
-                for qi, hits in enumerate(lists):
-                    found[qi] = self.merge(found[qi], [self.archive_hit(member, h) for h in hits], k)
+            # Two rounds on the workers: each query in its first member, then in all the others at once.
+            for first_round in (True, False):
+                work = {m: [qi for qi in range(len(queries)) if (firsts[qi] == m) == first_round]
+                        for m in range(len(self.members))}
+                jobs = {m: [(tables[qi], exclude(qi, m), floor(qi, m)) for qi in qis] for m, qis in work.items() if qis}
+                for m, lists in search_archive(self, self.client, jobs, search_args).items():
+                    for qi, hits in zip(work[m], lists):
+                        take(m, qi, hits)
             return found
-        opened = [m for m in self._open]
-        order = opened + [m for m in range(len(self.members)) if m not in opened]
-        for member in order:
-            if self.members[member].n_frames == 0:
-                continue
-            index = self.index(member)
-            for qi, q in enumerate(queries):
-                table = q.query.table if isinstance(q, ArchiveQuery) else q
-                exclude = (q.clip_in_member if exclude_own_clip and isinstance(q, ArchiveQuery)
-                           and q.member == member else None)
-                hits = search_index(index, table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
-                                    exclude_clip=exclude)
-                found[qi] = self.merge(found[qi], [self.archive_hit(member, h) for h in hits], k)
+
+        from .search import search as search_index
+
+        # Two rounds, as on the workers: a member is loaded at most twice (a member already
+        # loaded goes first in each round, so one query's members are each loaded once).
+        for first_round in (True, False):
+            opened = list(self._open)
+            for member in sorted(range(len(self.members)), key=lambda m: (m not in opened, m)):
+                todo = [qi for qi in range(len(queries)) if (firsts[qi] == member) == first_round]
+                if not todo or self.members[member].n_frames == 0:
+                    continue
+                index = self.index(member)
+                for qi in todo:
+                    take(member, qi, search_index(index, tables[qi], min_similarity=floor(qi, member),
+                                                  exclude_clip=exclude(qi, member), **search_args))
         return found
+
+    def _could_tie(self, member: int, kth: ArchiveHit) -> bool:
+        """Whether a frame of ``member`` at the k-th hit's similarity could come before it in
+        the merge order (a member whose clips all sort after the k-th hit's cannot)."""
+        if not self._name_ties:
+            return member < kth.member
+        names = self.members[member].clips
+        if not names:
+            return False
+        first = names[0].name          # name-ordered: the smallest
+        kth_name = self._by_display[kth.clip][1]
+        return (first, member) < (kth_name, kth.member)
+
+    def _first_members(self, queries) -> list[int]:
+        """The member each query is searched in first: its REF's, else the one open now, else 0."""
+        default = next(iter(self._open), 0)
+        return [q.member if isinstance(q, ArchiveQuery) and q.member is not None else default for q in queries]
 
     def archive_hit(self, member: int, hit) -> ArchiveHit:
         """The :class:`ArchiveHit` of a :class:`~tangleidx.search.Hit` of member ``member``."""

@@ -271,13 +271,13 @@ def _worker_index(path: str):
         return index
 
 
-def _search_member(path: str, tables: list, excludes: list, search_args: dict):
-    """A worker's task: the top k of each query ``tables[i]`` (excluding clip ``excludes[i]``
-    when not None) in the index at ``path``, as plain Hits."""
+def _search_member(path: str, jobs: list, search_args: dict):
+    """A worker's task: for each (query table, clip to exclude or None, min_similarity or
+    None) of ``jobs``, the top k in the index at ``path``, as plain Hits."""
     from .search import search
 
     index = _worker_index(path)
-    return [search(index, t, exclude_clip=ex, **search_args) for t, ex in zip(tables, excludes)]
+    return [search(index, table, exclude_clip=ex, min_similarity=floor, **search_args) for table, ex, floor in jobs]
 
 
 def _resolve_member(path: str, text: str):
@@ -313,16 +313,16 @@ def resolve_on_cluster(archive, client, member: int, text: str):
     return _run(future, str(path))
 
 
-def search_archive(archive, client, tables: Sequence, excludes: Sequence[list], search_args: dict) -> list[list]:
-    """Per member of ``archive`` (in order), the hits of each query, searched on the workers
-    (see the module docstring). ``excludes[m][i]``: the clip of member m left out for query i."""
+def search_archive(archive, client, jobs: dict[int, list], search_args: dict) -> dict[int, list]:
+    """For each member m of ``archive`` in ``jobs``, the hits of each of its ``jobs[m]``
+    (query table, clip to exclude, min_similarity), searched on the worker that holds m (see
+    the module docstring); all members at once."""
     addresses = workers(client)
     if not addresses:
         raise ClusterError("the Dask cluster has no workers")
-    futures = []
-    for m, member in enumerate(archive.members):
-        where = _member_worker(addresses, m)
-        futures.append(client.submit(_search_member, str(Path(member.path).resolve()), list(tables),
-                                     list(excludes[m]), dict(search_args), workers=[where],
-                                     allow_other_workers=True, pure=False))
-    return [_run(future, str(member.path)) for member, future in zip(archive.members, futures)]
+    futures = {}
+    for m, member_jobs in jobs.items():
+        path = str(Path(archive.members[m].path).resolve())
+        futures[m] = client.submit(_search_member, path, member_jobs, dict(search_args),
+                                   workers=[_member_worker(addresses, m)], allow_other_workers=True, pure=False)
+    return {m: _run(f, str(archive.members[m].path)) for m, f in futures.items()}
