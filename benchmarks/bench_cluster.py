@@ -147,9 +147,9 @@ def run(quick: bool, results: dict) -> list[Table]:
             refs = [f"{idx.clips[int(idx.frame_clip[r])].name}:{int(idx.frame_number[r])}" for r in rows]
 
         def timed(archive):
-            t0 = time.perf_counter()          # REFs resolved (their index read) and searched
-            hits = archive.search(archive.resolve_many(refs), k=K, swap=True)
-            return time.perf_counter() - t0, [[(h.clip, h.frame, h.similarity) for h in hs] for hs in hits]
+            t0 = time.perf_counter()          # REFs resolved (their index read) and searched, as `query` does
+            answered = archive.query(refs, k=K, swap=True)
+            return time.perf_counter() - t0, [[(h.clip, h.frame, h.similarity) for h in hs] for _, hs in answered]
 
         base_s, want = timed(Archive([whole]))       # loads the index, searches the batch
         rows_out = [("one index (loaded once)", base_s, want)]

@@ -326,18 +326,14 @@ def _answers(archive, refs, skeleton_map, search_args):
     """(line number, Query, hits) for each (line number, REF) of ``refs``, or (line number,
     the TangleIdxError, None) for a bad REF. One index: each REF answered as it comes (a batch
     on a terminal answers line by line). Several: every REF read first, then each index loaded
-    once for all of them."""
+    at most twice for all of them (:meth:`tangleidx.archive.Archive.query`)."""
     from tangleidx.errors import TangleIdxError
 
     groups = ([r] for r in refs) if len(archive) == 1 else [list(refs)]
     for group in groups:
-        resolved = archive.resolve_many([text for _, text in group], skeleton_map=skeleton_map)
-        found = iter(archive.search([r for r in resolved if not isinstance(r, TangleIdxError)], **search_args))
-        for (line_no, _), r in zip(group, resolved):
-            if isinstance(r, TangleIdxError):
-                yield line_no, r, None
-            else:
-                yield line_no, r.query, next(found)
+        answered = archive.query([text for _, text in group], skeleton_map=skeleton_map, **search_args)
+        for (line_no, _), (r, hits) in zip(group, answered):
+            yield (line_no, r, None) if isinstance(r, TangleIdxError) else (line_no, r.query, hits)
 
 
 # ------------------------------------------------------------------------------------------ show

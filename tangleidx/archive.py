@@ -321,22 +321,12 @@ class Archive:
         """:meth:`resolve` of every REF, each member opened once (REFs grouped by member); a
         bad REF gives its error in its place."""
         out: list[ArchiveQuery | TangleIdxError | None] = [None] * len(texts)
-        targets: list[tuple[int, int | None, str]] = []
-        for pos, text in enumerate(texts):
-            try:
-                member, own = self._target(str(text).strip())
-            except TangleIdxError as exc:
-                out[pos] = exc
-                continue
-            targets.append((pos, member, own))
-        opened = next(iter(self._open), None)
-        # The member already open first, then the others in order; pairs of files last.
-        rank = {m: (0 if m == opened else 1, -1 if m is None else m) for _, m, _ in targets}
-        for pos, member, own in sorted(targets, key=lambda t: (t[1] is None, rank[t[1]], t[0])):
-            try:
-                out[pos] = self._resolved(member, str(texts[pos]).strip(), own, skeleton_map)
-            except TangleIdxError as exc:
-                out[pos] = exc
+        for member, group in self._grouped_targets(texts, out):
+            for pos, own in group:
+                try:
+                    out[pos] = self._resolved(member, str(texts[pos]).strip(), own, skeleton_map)
+                except TangleIdxError as exc:
+                    out[pos] = exc
         return out        # type: ignore[return-value]
 
     # -- search ----------------------------------------------------------------------------
@@ -357,60 +347,65 @@ class Archive:
         above the k-th best similarity found so far (``min_similarity`` of those searches): a
         frame below it cannot enter the top k, and the bound lets a member without close
         matches be passed over almost at once. Frames equal to it are kept and go by the
-        merge order, so the result stays exact.
+        merge order (and left out where none could come first), so the result stays exact.
         """
-        k = int(k)
-        queries = list(queries)
-        tables = [q.query.table if isinstance(q, ArchiveQuery) else q for q in queries]
-        firsts = self._first_members(queries)
-        found: list[list[ArchiveHit]] = [[] for _ in queries]
-        search_args = dict(k=k, swap=swap, mirror=mirror, **options)
+        run = _Rounds(self, list(queries), k, min_similarity, exclude_own_clip,
+                      dict(k=int(k), swap=swap, mirror=mirror, **options))
+        run.rounds((True, False))
+        return run.found
 
-        def exclude(qi: int, member: int) -> str | None:
-            q = queries[qi]
-            own = exclude_own_clip and isinstance(q, ArchiveQuery) and q.member == member
-            return q.clip_in_member if own else None
-
-        def floor(qi: int, member: int) -> float | None:
-            if len(found[qi]) < k:
-                return min_similarity
-            kth = found[qi][-1]
-            s_k = kth.similarity
-            if not self._could_tie(member, kth):     # only frames above the k-th can enter
-                s_k = float(np.nextafter(s_k, np.inf))
-            return s_k if min_similarity is None else max(float(min_similarity), s_k)
-
-        def take(member: int, qi: int, hits) -> None:
-            found[qi] = self.merge(found[qi], [self.archive_hit(member, h) for h in hits], k)
-
+    def query(self, texts: Sequence[str], skeleton_map=None, k: int = 10, swap: bool = False,
+              mirror: bool = False, min_similarity: float | None = None, exclude_own_clip: bool = False,
+              **options) -> list[tuple[ArchiveQuery | TangleIdxError, list[ArchiveHit] | None]]:
+        """:meth:`resolve_many` and :meth:`search` of REFs ``texts`` in one go: (query, hits) for
+        each, or (its TangleIdxError, None). In this process each member is then loaded at most
+        twice (its REFs resolved and searched in it at once, then the others' searches); on a
+        cluster as :meth:`search`."""
+        search_args = dict(k=int(k), swap=swap, mirror=mirror, **options)
         if self.client is not None:
-            from .cluster import search_archive
+            resolved = self.resolve_many(texts, skeleton_map)
+            good = [r for r in resolved if not isinstance(r, TangleIdxError)]
+            hits = iter(self.search(good, k, swap, mirror, min_similarity, exclude_own_clip, **options))
+            return [(r, None) if isinstance(r, TangleIdxError) else (r, next(hits)) for r in resolved]
+        resolved: list = [None] * len(texts)
+        first_done: list[int] = []
+        run = _Rounds(self, resolved, k, min_similarity, exclude_own_clip, search_args)
 
-            # Two rounds on the workers: each query in its first member, then in all the others at once.
-            for first_round in (True, False):
-                work = {m: [qi for qi in range(len(queries)) if (firsts[qi] == m) == first_round]
-                        for m in range(len(self.members))}
-                jobs = {m: [(tables[qi], exclude(qi, m), floor(qi, m)) for qi in qis] for m, qis in work.items() if qis}
-                for m, lists in search_archive(self, self.client, jobs, search_args).items():
-                    for qi, hits in zip(work[m], lists):
-                        take(m, qi, hits)
-            return found
+        def searched_here(positions: list[int]) -> None:     # round one, in the member open now
+            for pos in positions:
+                if not isinstance(resolved[pos], TangleIdxError):
+                    here = resolved[pos].member
+                    if here is None:         # a pair of files: the member open now goes first
+                        here = run.first_of[pos] = next(iter(self._open), 0)
+                    run.search_in(here, pos)
+                    first_done.append(pos)
 
-        from .search import search as search_index
+        for member, group in self._grouped_targets(texts, resolved):
+            for pos, own in group:
+                try:
+                    resolved[pos] = self._resolved(member, str(texts[pos]).strip(), own, skeleton_map)
+                except TangleIdxError as exc:
+                    resolved[pos] = exc
+            searched_here([pos for pos, _ in group])
+        run.done_first = set(first_done)
+        run.rounds((False,))
+        return [(r, None) if isinstance(r, TangleIdxError) else (r, run.found[i]) for i, r in enumerate(resolved)]
 
-        # Two rounds, as on the workers: a member is loaded at most twice (a member already
-        # loaded goes first in each round, so one query's members are each loaded once).
-        for first_round in (True, False):
-            opened = list(self._open)
-            for member in sorted(range(len(self.members)), key=lambda m: (m not in opened, m)):
-                todo = [qi for qi in range(len(queries)) if (firsts[qi] == member) == first_round]
-                if not todo or self.members[member].n_frames == 0:
-                    continue
-                index = self.index(member)
-                for qi in todo:
-                    take(member, qi, search_index(index, tables[qi], min_similarity=floor(qi, member),
-                                                  exclude_clip=exclude(qi, member), **search_args))
-        return found
+    def _grouped_targets(self, texts, out: list):
+        """[(member or None, [(position, REF as the member reads it)])] for REFs ``texts``, the
+        member open now first and pairs of files last; a REF that names no clip has its error
+        put in ``out`` at its position."""
+        groups: dict[int | None, list[tuple[int, str]]] = {}
+        for pos, text in enumerate(texts):
+            try:
+                member, own = self._target(str(text).strip())
+            except TangleIdxError as exc:
+                out[pos] = exc
+                continue
+            groups.setdefault(member, []).append((pos, own))
+        opened = next(iter(self._open), None)
+        order = sorted(groups, key=lambda m: (m is None, m != opened, -1 if m is None else m))
+        return [(m, groups[m]) for m in order]
 
     def _could_tie(self, member: int, kth: ArchiveHit) -> bool:
         """Whether a frame of ``member`` at the k-th hit's similarity could come before it in
@@ -424,11 +419,6 @@ class Archive:
         kth_name = self._by_display[kth.clip][1]
         return (first, member) < (kth_name, kth.member)
 
-    def _first_members(self, queries) -> list[int]:
-        """The member each query is searched in first: its REF's, else the one open now, else 0."""
-        default = next(iter(self._open), 0)
-        return [q.member if isinstance(q, ArchiveQuery) and q.member is not None else default for q in queries]
-
     def archive_hit(self, member: int, hit) -> ArchiveHit:
         """The :class:`ArchiveHit` of a :class:`~tangleidx.search.Hit` of member ``member``."""
         return ArchiveHit(row=hit.row, clip=self.clip_name(member, hit.clip), frame=hit.frame, time=hit.time,
@@ -438,3 +428,84 @@ class Archive:
     def merge(self, a: Sequence[ArchiveHit], b: Sequence[ArchiveHit], k: int) -> list[ArchiveHit]:
         """The first k of two members' hit lists in the archive's order."""
         return sorted([*a, *b], key=self._key)[:k]
+
+
+class _Rounds:
+    """The two rounds of :meth:`Archive.search` over ``queries`` (ArchiveQuery or
+    TangleTable; positions holding an error are left out): each query in its first member,
+    then in the others above the k-th best so far. ``found[i]``: query i's hits so far."""
+
+    def __init__(self, archive: Archive, queries: list, k: int, min_similarity, exclude_own_clip: bool,
+                 search_args: dict):
+        self.archive, self.queries, self.k = archive, queries, int(k)
+        self.min_similarity, self.exclude_own_clip, self.search_args = min_similarity, exclude_own_clip, search_args
+        self.found: list[list[ArchiveHit]] = [[] for _ in queries]
+        self.done_first: set[int] = set()
+        self.first_of: dict[int, int] = {}
+        self._default = next(iter(archive._open), 0)
+
+    def _live(self) -> list[int]:
+        return [i for i, q in enumerate(self.queries) if isinstance(q, (ArchiveQuery, TangleTable))]
+
+    def first(self, qi: int) -> int:
+        """The member query qi is searched in first (its REF's; else set, or the one open at the start)."""
+        if qi in self.first_of:
+            return self.first_of[qi]
+        q = self.queries[qi]
+        return q.member if isinstance(q, ArchiveQuery) and q.member is not None else self._default
+
+    def _table(self, qi: int) -> TangleTable:
+        q = self.queries[qi]
+        return q.query.table if isinstance(q, ArchiveQuery) else q
+
+    def _exclude(self, qi: int, member: int) -> str | None:
+        q = self.queries[qi]
+        own = self.exclude_own_clip and isinstance(q, ArchiveQuery) and q.member == member
+        return q.clip_in_member if own else None
+
+    def _floor(self, qi: int, member: int) -> float | None:
+        found, floor = self.found[qi], self.min_similarity
+        if len(found) < self.k:
+            return floor
+        kth = found[-1]
+        s_k = kth.similarity
+        if not self.archive._could_tie(member, kth):     # only frames above the k-th can enter
+            s_k = float(np.nextafter(s_k, np.inf))
+        return s_k if floor is None else max(float(floor), s_k)
+
+    def _take(self, member: int, qi: int, hits) -> None:
+        a = self.archive
+        self.found[qi] = a.merge(self.found[qi], [a.archive_hit(member, h) for h in hits], self.k)
+
+    def search_in(self, member: int, qi: int) -> None:
+        """Query qi in member ``member``, in this process."""
+        from .search import search as search_index
+
+        if self.archive.members[member].n_frames == 0:
+            return
+        hits = search_index(self.archive.index(member), self._table(qi), min_similarity=self._floor(qi, member),
+                            exclude_clip=self._exclude(qi, member), **self.search_args)
+        self._take(member, qi, hits)
+
+    def rounds(self, which: tuple[bool, ...]) -> None:
+        """Round one (True: each query in its first member, unless in ``done_first``) and/or
+        two (False: in every other member)."""
+        a = self.archive
+        live = self._live()
+        for first_round in which:
+            work = {m: [qi for qi in live if (self.first(qi) == m) == first_round
+                        and not (first_round and qi in self.done_first)] for m in range(len(a.members))}
+            if a.client is not None:
+                from .cluster import search_archive
+
+                jobs = {m: [(self._table(qi), self._exclude(qi, m), self._floor(qi, m)) for qi in qis]
+                        for m, qis in work.items() if qis}
+                for m, lists in search_archive(a, a.client, jobs, self.search_args).items():
+                    for qi, hits in zip(work[m], lists):
+                        self._take(m, qi, hits)
+                continue
+            # A member already loaded goes first: one query's members are each loaded once.
+            opened = list(a._open)
+            for member in sorted(work, key=lambda m: (m not in opened, m)):
+                for qi in work[member]:
+                    self.search_in(member, qi)

@@ -86,6 +86,30 @@ def test_exclude_and_min_similarity_across_indexes(split):
             assert int(member.frame_number[h.row]) == h.frame
 
 
+def test_query_equals_resolve_and_search(split, samples_dir, monkeypatch):
+    import tangleidx.archive as archive_module
+
+    whole_path, parts = split
+    pair = f"{samples_dir / 'hug_A.bvh'},{samples_dir / 'hug_B.bvh'}:10"
+    refs = ["headlock:40", "nope:1", "apart:3", pair, "walk_assist:8", "headlock:41"]
+    archive = Archive(parts)
+    opened: list[Path] = []
+    real_open = archive_module.open_index
+    monkeypatch.setattr(archive_module, "open_index", lambda p: (opened.append(Path(p)), real_open(p))[1])
+    answered = archive.query(refs, k=12, swap=True, exclude_own_clip=True)
+    # each member read at most twice: its REFs resolved and searched, then the others' searches
+    assert sorted(set(opened)) == sorted(parts) and max(opened.count(p) for p in parts) <= 2
+    assert isinstance(answered[1][0], ReferenceError_) and answered[1][1] is None
+    with open_index(whole_path) as whole:
+        for ref, (q, hits) in zip(refs, answered):
+            if ref == "nope:1":
+                continue
+            assert q.query.label == ref
+            want = search(whole, q.query.table, k=12, swap=True, exclude_clip=q.query.clip)
+            assert as_tuples(hits) == as_tuples(want)
+    assert len(archive._open) <= 1
+
+
 def test_colliding_clip_names(split, tmp_path):
     _, parts = split
     other = tmp_path / "site2"
