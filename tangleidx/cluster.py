@@ -243,9 +243,15 @@ def build_on_cluster(sources: Sequence, index_path: str | os.PathLike, *, schedu
     ignored: the cluster's workers do the work). Returns the BuildReport."""
     from .build import build_index
 
+    from .build import _warm_up
+
     build_args.pop("jobs", None)
     with connect(scheduler) as client:
-        return build_index(sources, index_path, executor=DaskExecutor(client, upload=upload), **build_args)
+        executor = DaskExecutor(client, upload=upload)
+        # Each worker loads the compiled kernels while the client hashes the files (the
+        # futures are kept: a released one would be cancelled).
+        executor.warming = [client.submit(_warm_up, workers=[w], pure=False) for w in workers(client)]
+        return build_index(sources, index_path, executor=executor, **build_args)
 
 
 # ----------------------------------------------------------------------------------------- query
