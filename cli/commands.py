@@ -2,7 +2,7 @@
 
 In: parsed options. Out: text on stdout (results) and stderr (progress, warnings, notes);
 the exit status through ``ctx.exit`` / ``CLIError``. The library is imported inside each command
-so that ``tangleidx --help`` stays fast.
+so that ``tangleidx --help`` stays fast; what the commands share is in :mod:`.common`.
 """
 
 from __future__ import annotations
@@ -13,71 +13,9 @@ from pathlib import Path
 import click
 
 from . import output
-
-EXIT_OK, EXIT_NOTHING, EXIT_BAD = 0, 1, 2
-
-EXIT_TEXT = (
-    "Exit status:",
-    "  0    success",
-    "  1    ran but found nothing (query: some REF had no result at or above",
-    "       --min-similarity; the others are still printed)",
-    "  2    bad usage or bad input (unreadable or malformed file, bad REF,",
-    "       foreign or damaged index, verify found a fault)",
-    "  130  interrupted (Ctrl-C); an interrupted build leaves the index as it was",
-)
-
-
-def epilog(*lines: str) -> str:
-    """A --help epilog: the given lines (an empty string starts a new block; the first block is
-    titled 'Examples:'), then the exit codes; every block is laid out verbatim (click's \\b)."""
-    blocks: list[list[str]] = [[]]
-    for line in lines:
-        if line == "":
-            blocks.append([])
-        else:
-            blocks[-1].append(line)
-    blocks = [b for b in blocks if b]
-    if blocks:
-        blocks[0].insert(0, "Examples:")
-    blocks.append(list(EXIT_TEXT))
-    return "\n\n".join("\b\n" + "\n".join(b) for b in blocks)
-
-
-class CLIError(click.ClickException):
-    """A one-line error: ``tangleidx: error: <message>`` on stderr, then exit ``exit_code``."""
-
-    def __init__(self, message: str, exit_code: int = EXIT_BAD):
-        super().__init__(" ".join(str(message).split()))
-        self.exit_code = exit_code
-
-    prefix = "error: "
-
-    def show(self, file=None) -> None:
-        click.echo(f"tangleidx: {self.prefix}{self.message}", err=True)
-
-
-class Interrupted(CLIError):
-    """Ctrl-C: ``tangleidx: interrupted ...`` on stderr, exit 130."""
-
-    prefix = ""
-
-    def __init__(self, command: str | None):
-        what = "interrupted"
-        if command == "build":
-            what += " (the index is as it was before this build; run the build again to finish it)"
-        super().__init__(what, exit_code=130)
-
-
-def warn_line(message: str) -> None:
-    """One warning line on stderr (through tqdm, so that a progress bar on screen stays intact)."""
-    from tqdm import tqdm
-
-    tqdm.write("tangleidx: warning: " + " ".join(str(message).split()), file=sys.stderr)
-
-
-def note_line(message: str) -> None:
-    click.echo("tangleidx: " + " ".join(str(message).split()), err=True)
-
+from .common import (CLIError, epilog, index_argument, note_line, open_index, progress_bar,
+                     skeleton_map_option, warn_line)
+from .exit_codes import EXIT_BAD, EXIT_NOTHING, EXIT_OK
 
 # ----------------------------------------------------------------------------------------- build
 
@@ -105,9 +43,8 @@ def note_line(message: str) -> None:
 @click.option("--stride", type=click.IntRange(min=1), default=None, metavar="K",
               help="Index every K-th frame of each clip (frames 0, K, 2K, ...) [default: the "
                    "existing index's stride, or 1 for a new index].")
-@click.option("--skeleton-map", type=click.Path(dir_okay=False, path_type=Path), metavar="FILE",
-              help="TOML or JSON file mapping canonical joint names to the files' joint names, "
-                   "for skeletons whose naming is not recognised automatically.")
+@skeleton_map_option(help="TOML or JSON file mapping canonical joint names to the files' joint names, "
+                         "for skeletons whose naming is not recognised automatically.", must_exist=False)
 @click.option("--pair", "pairs", nargs=2, multiple=True, metavar="A.bvh B.bvh",
               type=click.Path(dir_okay=False, path_type=Path),
               help="Index these two files as one clip (A is character A). Repeatable.")
@@ -129,11 +66,10 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
     one line each on stderr and skipped (unless --strict). An interrupted build (Ctrl-C or a
     kill) leaves INDEX as it was; running it again finishes the work.
     """
-    from tangleidx.build import build_index
+    from tangleidx.build import build_index, build_params
     from tangleidx.errors import PairingError
     from tangleidx.parallel import usable_cpus
     from tangleidx.pairing import find_pairs
-    from tangleidx.subtangles import DEFAULT_THRESHOLD
 
     def pairing_warn(message: str) -> None:
         if strict:
@@ -144,38 +80,17 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
         raise CLIError(f"{index_path}: cannot write the index: {index_path.parent} is not a folder")
     sources = find_pairs(capture_dir, explicit_pairs=pairs, warn=pairing_warn)
     index_path.parent.mkdir(parents=True, exist_ok=True)   # like `mkdir -p`, once there is work to do
-    previous = _existing_params(index_path)
-    if stride is None:
-        stride = previous.stride if previous is not None else 1
-    if threshold is None:
-        threshold = previous.threshold if previous is not None else DEFAULT_THRESHOLD
-    report = build_index(
-        sources, index_path, jobs=jobs or usable_cpus(), stride=stride, skeleton_map=skeleton_map,
-        strict=strict, prune=prune, threshold=threshold, progress=not quiet, warn=warn_line,
-    )
+    stride, threshold = build_params(index_path, stride, threshold)
+    with progress_bar("indexing", unit="frame", unit_scale=True, quiet=quiet) as progress:
+        report = build_index(
+            sources, index_path, jobs=jobs or usable_cpus(), stride=stride, skeleton_map=skeleton_map,
+            strict=strict, prune=prune, threshold=threshold, progress=progress, warn=warn_line,
+        )
     if not quiet:
         click.echo(output.build_summary(report))
 
 
-def _existing_params(index_path: Path):
-    """Build parameters of the index already at ``index_path``, or None (absent or unusable)."""
-    from tangleidx.errors import IndexError_
-    from tangleidx.index import read_params
-
-    if not index_path.exists():
-        return None
-    try:
-        return read_params(index_path)
-    except IndexError_:
-        return None     # build_index refuses to overwrite it, with the reason
-
-
 # ----------------------------------------------------------------------------------------- query
-
-def _open(index_path):
-    from tangleidx.index import open_index
-    return open_index(index_path)
-
 
 def _stdin_refs():
     """(line number, REF) for each non-blank, non-comment line of stdin."""
@@ -205,7 +120,7 @@ def _stdin_refs():
     "Output columns: query, rank, clip, frame, time (seconds), similarity",
     "(1 - D/(M1+M2): 1 = same tangles), distance D (TangleList edit distance).",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.argument("ref", metavar="REF")
 @click.option("-k", "k", type=click.IntRange(min=1), default=10, show_default=True,
               help="Number of results per REF.")
@@ -217,8 +132,7 @@ def _stdin_refs():
 @click.option("--min-similarity", type=float, default=0.0, show_default=True, metavar="S",
               help="Leave out results with similarity below S.")
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
-@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
-              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+@skeleton_map_option()
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
                    "DIR/query-<ref>.png and one DIR/query-<ref>-<rank>.png per result ('<ref>' with "
@@ -238,7 +152,7 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
         from tangleidx.render import picture_folder, require_matplotlib
         require_matplotlib()
         picture_folder(render_dir)
-    index = _open(index_path)
+    index = open_index(index_path)
     batch = ref == "-"
     refs = _stdin_refs() if batch else [(None, ref)]
     status = EXIT_OK
@@ -305,16 +219,15 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     "Each TangleList element is (type, GLI, twist): type AB/BA/AA/BB says which ends",
     "were twisted, twist H/V alternates, N marks a non-rational remainder.",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.argument("ref", metavar="REF")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
-@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
-              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+@skeleton_map_option()
 def show(index_path, ref, fmt, skeleton_map):
     """Print the non-empty TangleLists of the frame REF, path pairs by name."""
     from tangleidx.refs import resolve_ref
 
-    index = _open(index_path)
+    index = open_index(index_path)
     q = resolve_ref(index, ref, skeleton_map=skeleton_map)
     if fmt == "json":
         click.echo(output.json_line(output.frame_record(q)))
@@ -330,12 +243,12 @@ def show(index_path, ref, fmt, skeleton_map):
     "  tangleidx info samples.h5",
     "  tangleidx info samples.h5 --format json | jq '.clips[].name'",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
 def info(index_path, fmt):
     """Summarise INDEX: clips, frames, share of tangled frames, build parameters, format version."""
-    index = _open(index_path)
-    summary = output.index_summary(index, index_path)
+    index = open_index(index_path)
+    summary = index.summary()
     if fmt == "json":
         click.echo(output.json_line(summary))
     else:
@@ -347,7 +260,7 @@ def info(index_path, fmt):
 @click.command(epilog=epilog(
     "  tangleidx verify samples.h5 && echo ok",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 def verify(index_path):
     """Check the integrity of INDEX: layout, array shapes and ranges, offsets, per-frame masses.
 

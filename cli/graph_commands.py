@@ -9,17 +9,27 @@ input (index, graph file, options) is one line on stderr and exit 2. The work is
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
 
 from . import output
-from .commands import CLIError, _open, epilog
+from .common import LibraryDefault, epilog, index_argument, open_index, progress_bar
 
-# The defaults of tangleidx.graph, literal so that --help need not import numpy
-# (tests/test_graph.py checks they agree).
-GRAPH_DEFAULTS = {"min_similarity": 0.8, "max_pose_distance": 0.06, "min_clip_gap": 15, "blend": 0.3}
+
+def _graph_default(name: str):
+    """The library's default of GraphParams field ``name``, read when click needs it."""
+    def default():
+        from tangleidx import graph as G
+        return getattr(G.GraphParams(), name)
+    return default
+
+
+def graph_defaults() -> dict:
+    """The defaults of the `graph` command's thresholds, as click gives them."""
+    ctx = click.Context(graph)
+    return {p.name: p.get_default(ctx) for p in graph.params
+            if p.name in ("min_similarity", "max_pose_distance", "min_clip_gap", "blend")}
 
 
 def stats_text(stats: dict, params: dict, json_path: Path, graphml_path: Path) -> str:
@@ -67,21 +77,21 @@ def stats_text(stats: dict, params: dict, json_path: Path, graphml_path: Path) -
     "files share a skeleton hierarchy are joined. The largest strongly connected",
     "component is kept, so a walk never dead-ends. See docs/MOTION_GRAPH.md.",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.option("-o", "--output", "graph_path", required=True, metavar="GRAPH",
               type=click.Path(dir_okay=False, path_type=Path),
               help="The node-link JSON to write (networkx.node_link_graph reads it).")
 @click.option("--graphml", "graphml_path", metavar="FILE", type=click.Path(dir_okay=False, path_type=Path),
               help="Where the GraphML goes [default: GRAPH with the suffix .graphml].")
-@click.option("--min-similarity", type=click.FloatRange(0, 1), default=GRAPH_DEFAULTS["min_similarity"],
-              show_default=True, metavar="S",
+@click.option("--min-similarity", type=click.FloatRange(0, 1), default=_graph_default("min_similarity"),
+              cls=LibraryDefault, show_default=True, metavar="S",
               help="Least TangleList similarity between any two frames of a transition's window.")
-@click.option("--max-pose-distance", type=click.FloatRange(min=0), default=GRAPH_DEFAULTS["max_pose_distance"],
-              show_default=True, metavar="D", help="Largest pose distance of a transition, in body heights.")
-@click.option("--min-clip-gap", type=click.IntRange(min=1), default=GRAPH_DEFAULTS["min_clip_gap"],
-              show_default=True, metavar="F", help="Frames a transition inside one clip must jump.")
-@click.option("--blend", type=click.FloatRange(min=0, min_open=True), default=GRAPH_DEFAULTS["blend"],
-              show_default=True, metavar="SECONDS",
+@click.option("--max-pose-distance", type=click.FloatRange(min=0), default=_graph_default("max_pose_distance"),
+              cls=LibraryDefault, show_default=True, metavar="D", help="Largest pose distance of a transition, in body heights.")
+@click.option("--min-clip-gap", type=click.IntRange(min=1), default=_graph_default("min_clip_gap"),
+              cls=LibraryDefault, show_default=True, metavar="F", help="Frames a transition inside one clip must jump.")
+@click.option("--blend", type=click.FloatRange(min=0, min_open=True), default=_graph_default("window"),
+              cls=LibraryDefault, show_default=True, metavar="SECONDS",
               help="The blend window the transitions are checked over (synth may blend less, not more).")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
               help="How to print the statistics.")
@@ -92,46 +102,18 @@ def graph(index_path, graph_path, graphml_path, min_similarity, max_pose_distanc
     """
     from tangleidx import graph as G
 
-    if not graph_path.parent.is_dir():
-        raise CLIError(f"{graph_path}: cannot write the graph: folder {graph_path.parent} does not exist")
-    graphml_path = graphml_path or G.graphml_path_for(graph_path)
-    if graphml_path.resolve() == graph_path.resolve():
-        raise CLIError(f"{graph_path}: the GraphML would overwrite the JSON graph; give GRAPH a .json name")
+    graph_path, graphml_path = G.graph_paths(graph_path, graphml_path)    # before any work
     params = G.GraphParams(min_similarity=min_similarity, max_pose_distance=max_pose_distance,
                            min_clip_gap=min_clip_gap, window=blend)
-    index = _open(index_path)
-    bar = _progress("clip pairs")
-    try:
-        g = G.build_graph(index, params, progress=bar.update if bar else None)
-    finally:
-        if bar:
-            bar.close()
+    index = open_index(index_path)
+    with progress_bar("clip pairs", unit="pair", leave=False) as progress:
+        g = G.build_graph(index, params, progress=progress)
     G.write_graph(g, graph_path, graphml_path)
     if fmt == "json":
         click.echo(output.json_line({"graph": str(graph_path), "graphml": str(graphml_path),
                                      "params": G.node_link_data(g)["graph"]["params"], **g.stats}))
     else:
         click.echo(stats_text(g.stats, G.node_link_data(g)["graph"]["params"], graph_path, graphml_path))
-
-
-class _Bar:
-    """A tqdm bar on stderr (only on a terminal) driven by (done, total) calls."""
-
-    def __init__(self, desc: str):
-        from tqdm import tqdm
-        self._bar = tqdm(total=0, desc=desc, unit="pair", file=sys.stderr, leave=False)
-
-    def update(self, done: int, total: int) -> None:
-        self._bar.total = total
-        self._bar.n = done
-        self._bar.refresh()
-
-    def close(self) -> None:
-        self._bar.close()
-
-
-def _progress(desc: str):
-    return _Bar(desc) if sys.stderr.isatty() else None
 
 
 @click.command(epilog=epilog(
@@ -147,7 +129,7 @@ def _progress(desc: str):
     "NAME_A.bvh and NAME_B.bvh (the source skeletons), NAME.walk.json (the walk and",
     "the output frames of every blend window). Same seed, same bytes.",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.argument("graph_path", metavar="GRAPH", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--seconds", type=click.FloatRange(min=0, min_open=True), required=True, metavar="T",
               help="Length of the motion to make.")
@@ -164,7 +146,7 @@ def synth(index_path, graph_path, seconds, seed, out_dir, blend, name):
     from tangleidx.synth import synthesize, write_synthesis
 
     g = read_graph(graph_path)
-    index = _open(index_path)
+    index = open_index(index_path)
     s = synthesize(index, g, seconds, seed=seed, blend=blend)
     pa, pb, pj = write_synthesis(s, out_dir, name, extra={"graph": str(graph_path), "index": str(index_path)})
     clips = sorted({r["clip"] for r in s.runs})

@@ -2,7 +2,7 @@
 
 In: command-line arguments (and REFs on stdin for ``query INDEX -``). Out: results on stdout;
 progress bars, warnings and errors on stderr; the exit status 0 (success), 1 (ran but found
-nothing), 2 (bad usage or bad input), 130 (interrupted).
+nothing), 2 (bad usage or bad input), 130 (interrupted) (:mod:`.exit_codes`).
 
 This module only parses options, calls the library and formats what comes back (and, before
 a sub-command runs, loads numba without its BLAS probe: see
@@ -20,8 +20,8 @@ import sys
 import click
 
 from . import commands, graph_commands, viz_commands
-
-EXIT_OK, EXIT_NOTHING, EXIT_BAD, EXIT_INTERRUPTED = 0, 1, 2, 130
+from .common import CLIError, Interrupted, epilog
+from .exit_codes import EXIT_BROKEN_PIPE
 
 
 class _TangleGroup(click.Group):
@@ -35,17 +35,17 @@ class _TangleGroup(click.Group):
         try:
             return super().invoke(ctx)
         except TangleIdxError as exc:
-            raise commands.CLIError(str(exc)) from None
+            raise CLIError(str(exc)) from None
         except KeyboardInterrupt:
-            raise commands.Interrupted(ctx.invoked_subcommand) from None
+            raise Interrupted(ctx.invoked_subcommand) from None
         except BrokenPipeError:
             _quiet_stdout()
-            ctx.exit(141)
+            ctx.exit(EXIT_BROKEN_PIPE)
         except OSError as exc:
             # The system refused (missing folder, permission, disk full): one line, like the rest.
             where = exc.filename if exc.filename is not None else ""
             reason = exc.strerror or str(exc)
-            raise commands.CLIError(f"{where}: {reason}" if where else reason) from None
+            raise CLIError(f"{where}: {reason}" if where else reason) from None
 
 
 def _load_numba_without_blas_probe() -> None:
@@ -77,7 +77,7 @@ def _quiet_stdout() -> None:
         pass
 
 
-@click.group(cls=_TangleGroup, epilog=commands.epilog(
+@click.group(cls=_TangleGroup, epilog=epilog(
     "  tangleidx build sample_bvh -o samples.h5",
     "  tangleidx query samples.h5 headlock:40 -k 5",
     "  tangleidx show samples.h5 headlock:40",

@@ -124,38 +124,8 @@ def frame_record(q) -> dict:
 
 # ------------------------------------------------------------------------------------ info
 
-def index_summary(index, path) -> dict:
-    """Everything `info` prints, as a JSON-ready dict."""
-    import numpy as np
-
-    offsets = index.table.offsets
-    tangled = np.diff(offsets) > 0
-    per_clip = np.bincount(index.frame_clip[tangled], minlength=index.n_clips) if index.n_clips else []
-    clips = []
-    for i, c in enumerate(index.clips):
-        clips.append({
-            "name": c.name, "file_a": c.file_a, "file_b": c.file_b,
-            "frames": c.n_frames, "indexed_frames": c.n_indexed,
-            "tangled_frames": int(per_clip[i]),
-            "frame_time": c.frame_time, "duration": c.duration,
-            "length_unit": c.length_unit,
-        })
-    n = index.n_frames
-    return {
-        "index": str(path),
-        "format_version": index.format_version,
-        "written_by": f"tangleidx {index.writer_version}",
-        "clips": clips,
-        "n_clips": index.n_clips,
-        "indexed_frames": n,
-        "tangled_frames": int(tangled.sum()),
-        "tangled_share": float(tangled.mean()) if n else 0.0,
-        "elements": int(offsets[-1]) if len(offsets) else 0,
-        "params": index.params.as_dict(),
-    }
-
-
 def index_summary_text(s: dict) -> str:
+    """The human form of :meth:`tangleidx.index.Index.summary`."""
     p = s["params"]
     lines = [
         f"index           {s['index']}",

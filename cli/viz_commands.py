@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from .commands import _open, epilog, note_line
+from .common import epilog, index_argument, note_line, open_index, skeleton_map_option
 
 REF_TEXT = "REF is CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (see 'tangleidx query --help')."
 FORMAT_TEXT = "The picture is PNG, SVG or PDF by the extension of FILE (PNG when it has none)."
@@ -27,17 +27,6 @@ def _size(ctx, param, value):
         return parse_size(value)
     except InputError as exc:
         raise click.BadParameter(str(exc)) from None
-
-
-def _check_output(path: Path) -> None:
-    """Extension and folder of the picture, before any work (one-line errors, exit 2)."""
-    from tangleidx.render import output_format, require_matplotlib
-    from tangleidx.errors import InputError
-
-    require_matplotlib()
-    output_format(path)
-    if not path.parent.is_dir():
-        raise InputError(f"cannot write the picture: folder {path.parent} does not exist", path)
 
 
 @click.command(epilog=epilog(
@@ -55,7 +44,7 @@ def _check_output(path: Path) -> None:
     "at elevations 0-45 degrees) in which A's and B's tangled segments overlap",
     "least on screen; see docs/VIZ.md.",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.argument("ref", metavar="REF")
 @click.option("-o", "--output", "out", required=True, metavar="FILE",
               type=click.Path(dir_okay=False, path_type=Path), help="The picture to write (.png, .svg or .pdf).")
@@ -64,8 +53,7 @@ def _check_output(path: Path) -> None:
                    "top: from above; auto: where the tangled segments overlap least.")
 @click.option("--size", callback=_size, metavar="WxH", default=None,
               help="Picture size in pixels [default: 1000x1000].")
-@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
-              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+@skeleton_map_option()
 def render(index_path, ref, out, view, size, skeleton_map):
     """Draw the frame REF: both skeletons in 3-D, the tangled segments marked, the TangleLists
     as a caption.
@@ -73,10 +61,10 @@ def render(index_path, ref, out, view, size, skeleton_map):
     The joint positions come from the clip's BVH files, reloaded from the paths in the index
     (they must not have moved or changed since the build).
     """
-    from tangleidx.render import DEFAULT_POSTURE_SIZE, render_ref
+    from tangleidx.render import DEFAULT_POSTURE_SIZE, check_output, render_ref
 
-    _check_output(out)
-    index = _open(index_path)
+    check_output(out)          # before the index is opened: a bad FILE costs no work
+    index = open_index(index_path)
     drawn = render_ref(index, ref, out, view=view, size=size or DEFAULT_POSTURE_SIZE,
                        skeleton_map=skeleton_map)
     n = sum(d.tangled for d in drawn)
@@ -93,7 +81,7 @@ def render(index_path, ref, out, view, size, skeleton_map):
     "mass (sum over its TangleList); grey below the threshold, yellow to red",
     "above it, white where the path pair has no element.",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.argument("clip", metavar="CLIP")
 @click.option("-o", "--output", "out", required=True, metavar="FILE",
               type=click.Path(dir_okay=False, path_type=Path), help="The picture to write (.png, .svg or .pdf).")
@@ -102,10 +90,10 @@ def render(index_path, ref, out, view, size, skeleton_map):
 def timeline(index_path, clip, out, size):
     """Draw which path pairs of CLIP are tangled when: a heat map of the path pairs' |GLI| mass
     over the clip's frames, with the threshold marked on the colour bar."""
-    from tangleidx.render import render_timeline
+    from tangleidx.render import check_output, render_timeline
 
-    _check_output(out)
-    index = _open(index_path)
+    check_output(out)
+    index = open_index(index_path)
     rows = render_timeline(index, clip, out, size=size)
     note_line(f"wrote {out} ({len(rows)} path pair{'s' if len(rows) != 1 else ''} tangled in some frame)")
 

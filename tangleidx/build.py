@@ -4,12 +4,12 @@ In: a list of :class:`ClipSource` (clip name, BVH file of character A, of charac
 index path and the build parameters. Out: the index file (:mod:`tangleidx.index`) and a
 :class:`BuildReport` (what was indexed, reused, skipped, dropped; frames; time per stage).
 
-Per clip: the sha256 of both files; both files read (:func:`tangleidx.bvh_io.read_bvh`),
-mapped onto the canonical body (detected, or from ``skeleton_map``: a TOML/JSON map file or a
-dict, used for both files) and their joint positions computed for every ``stride``-th frame
-(0, stride, 2 stride, ...); frame times that differ refuse the pair (PairingError); frame
-counts that differ use the common prefix, with a warning; then
-:func:`tangleidx.describe` (``threshold``) in fixed chunks of :data:`CHUNK` frames.
+Per clip: the sha256 of both files and the pair loaded by :func:`tangleidx.sources.load_pair`
+(mapped onto the canonical body, detected or from ``skeleton_map``: a TOML/JSON map file or a
+dict, used for both files; joint positions of every ``stride``-th frame 0, stride, 2 stride,
+...; frame times that differ refuse the pair, PairingError); frame counts that differ use the
+common prefix, with a warning; then :func:`tangleidx.describe` (``threshold``) in fixed
+chunks of :data:`CHUNK` frames.
 
 Updating. When ``index_path`` already holds an index built with the same parameters
 (threshold, stride, skeleton map, tangleidx version), a clip with the same name and the same
@@ -18,10 +18,13 @@ whose names are not among ``sources`` are kept, or dropped with ``prune=True``. 
 fails (bad file) is reported and skipped, and its old entry, if any, is dropped: the index
 never describes files it could not read. Different parameters make every clip stale.
 
-Bad input: each failing clip gives one warning line (``warn``, naming the file and what is
-wrong) and is skipped; with ``strict=True`` the first failure is raised instead. If nothing
+Reporting: the library prints nothing. ``progress(done, total)`` is called as frames are
+described (``total`` is corrected as the files are parsed); each failing clip gives one
+warning line (``warn``, naming the file and what is wrong; also in ``BuildReport.warnings``)
+and is skipped; with ``strict=True`` the first failure is raised instead. If nothing
 at all is left to index, InputError. An existing file at ``index_path`` that is not a usable
-index is never overwritten (IndexError_).
+index is never overwritten (IndexFileError). :func:`build_params` holds the rule for the
+parameters of a rebuild (an existing index's stride and threshold are kept unless given).
 
 Parallelism: ``jobs > 1`` uses a process pool. While the sources are hashed (on two threads),
 a third loads the compiled kernels (numba's first call in a process costs 0.4-0.7 s); then the
@@ -64,7 +67,6 @@ import hashlib
 import json
 import multiprocessing
 import os
-import re
 import shutil
 import signal
 import sys
@@ -80,28 +82,15 @@ from typing import Any
 import numpy as np
 
 from . import body
-from .errors import BVHError, IndexError_, InputError, PairingError, TangleIdxError
+from .errors import BVHError, IndexFileError, InputError, PairingError, TangleIdxError
 from .index import replaced_atomically
+from .sources import ClipSource, LoadedClip, hash_and_peek, load_pair
+
+__all__ = ["ClipSource", "BuildReport", "build_index", "build_params", "staging_dir", "CHUNK"]
 
 CHUNK = 2048                  # frames per describe call (fixed: results do not depend on jobs)
 SMALL_CLIP_CHUNKS = 2         # clips of at most this many chunks are described by the worker that loads them
 STAGE_FORMAT = 1              # bump when the staged .npz layout changes
-FRAME_TIME_RTOL = 1e-4        # frame times closer than this (relative) are the same clock
-_HASH_BLOCK = 1 << 20
-_FRAMES_LINE = re.compile(rb"Frames:[ \t]*(\d+)\s")
-
-
-@dataclass(frozen=True)
-class ClipSource:
-    """One two-character clip: its name and the BVH files of character A and character B."""
-
-    name: str
-    file_a: Path
-    file_b: Path
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "file_a", Path(self.file_a))
-        object.__setattr__(self, "file_b", Path(self.file_b))
 
 
 @dataclass
@@ -147,37 +136,12 @@ class BuildReport:
 # Per-clip work (module level: picklable for the spawn start method)
 # ---------------------------------------------------------------------------------------
 
-def _hash_and_peek(path: Path) -> tuple[str, int | None]:
-    """(sha256 hex, the ``Frames:`` count of a BVH file or None), reading the file once.
-
-    The count only sizes the progress bar (it is corrected once the file is parsed), so it is
-    looked for in the first few MB only.
-    """
-    h = hashlib.sha256()
-    frames = None
-    tail = b""
-    searched = 0
-    with open(path, "rb") as fh:
-        while True:
-            block = fh.read(_HASH_BLOCK)
-            if not block:
-                break
-            h.update(block)
-            if frames is None and searched < 4:
-                found = _FRAMES_LINE.search(tail + block)
-                if found:
-                    frames = int(found.group(1))
-                tail = block[-64:]
-                searched += 1
-    return h.hexdigest(), frames
-
-
 def _hash_sources(sources: Sequence[ClipSource]) -> list[tuple[Any, Any]]:
-    """:func:`_hash_and_peek` of both files of every source, on two threads (hashlib releases
+    """:func:`tangleidx.sources.hash_and_peek` of both files of every source, on two threads (hashlib releases
     the GIL); each result is the pair or the OSError that reading the file raised."""
     def one(path: Path):
         try:
-            return _hash_and_peek(path)
+            return hash_and_peek(path)
         except OSError as exc:
             return exc
 
@@ -185,51 +149,6 @@ def _hash_sources(sources: Sequence[ClipSource]) -> list[tuple[Any, Any]]:
     with ThreadPoolExecutor(max_workers=2, thread_name_prefix="tangleidx-hash") as pool:
         found = list(pool.map(one, files))
     return list(zip(found[0::2], found[1::2]))
-
-
-def _load_one(path: Path, mapping, stride: int, limit: int | None):
-    """Read one BVH file and map it: (positions (ceil(n/stride), 22, 3), frame_time, mapping,
-    unit hint, frames in file, parse seconds, kinematics seconds)."""
-    from .bvh_io import Motion, read_bvh
-    from .skeleton import canonical_positions, detect_mapping, unit_hint, validate_mapping
-
-    t0 = time.perf_counter()
-    try:
-        motion = read_bvh(path)
-    except OSError as exc:
-        raise BVHError(f"cannot read the file: {exc.strerror or exc}", path) from None
-    t1 = time.perf_counter()
-    sk = motion.skeleton
-    if mapping is None:
-        full = detect_mapping(sk, path)
-    elif all(c in mapping for c in body.JOINTS):
-        full = {c: mapping[c] for c in body.JOINTS}
-        validate_mapping(sk, full, path)
-    else:
-        full = detect_mapping(sk, path, partial=dict(mapping))
-    n = len(motion.frames) if limit is None else min(limit, len(motion.frames))
-    sub = Motion(skeleton=sk, frames=motion.frames[:n:stride], frame_time=motion.frame_time, path=motion.path)
-    positions = canonical_positions(sub, full)
-    t2 = time.perf_counter()
-    return positions, motion.frame_time, full, unit_hint(sk, full), len(motion.frames), t1 - t0, t2 - t1
-
-
-def _load_clip(source: ClipSource, mapping, stride: int) -> dict[str, Any]:
-    """Both files of a clip, checked as a pair. Raises TangleIdxError for bad input."""
-    a = _load_one(source.file_a, mapping, stride, None)
-    b = _load_one(source.file_b, mapping, stride, None)
-    (pos_a, ft_a, map_a, unit_a, n_a, pa, ka), (pos_b, ft_b, map_b, unit_b, n_b, pb, kb) = a, b
-    if abs(ft_a - ft_b) > FRAME_TIME_RTOL * max(ft_a, ft_b):
-        raise PairingError(f"frame time {ft_a:g} s, but {ft_b:g} s in {source.file_b}: "
-                           f"the two files of clip {source.name!r} do not share a clock", source.file_a)
-    n = min(n_a, n_b)
-    if n == 0:
-        raise InputError(f"no frames (clip {source.name!r})", source.file_a if n_a == 0 else source.file_b)
-    rows = -(-n // stride)
-    unit = unit_a if unit_a == unit_b else f"{unit_a} / {unit_b}"
-    return {"pos_a": pos_a[:rows], "pos_b": pos_b[:rows], "frame_time": ft_a, "mapping_a": map_a,
-            "mapping_b": map_b, "length_unit": unit, "n_frames_a": n_a, "n_frames_b": n_b,
-            "n_frames": n, "parse": pa + pb, "kinematics": ka + kb}
 
 
 def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float):
@@ -248,20 +167,22 @@ def _add_describe_time(timings: dict[str, float], seconds: dict[str, float]) -> 
     timings["describe"] += seconds["gli"] + seconds["untangle"]
 
 
+def _load(source: ClipSource, mapping, stride: int) -> LoadedClip:
+    return load_pair(source.file_a, source.file_b, mapping, stride=stride, name=source.name)
+
+
 def _load_and_describe(source: ClipSource, mapping, stride: int, threshold: float, max_chunks: int):
-    """A worker's task for one clip: load it; if it has at most ``max_chunks`` chunks, describe
-    them here too (describe batches by CHUNK frames, the same chunk boundaries as everywhere)
-    and drop the positions, so small clips never travel back and forth; otherwise return the
-    positions for the main process to fan out.
+    """A worker's task for one clip: (the loaded clip, its (table, seconds) or None). A clip of
+    at most ``max_chunks`` chunks is described here too (describe batches by CHUNK frames, the
+    same chunk boundaries as everywhere) and its positions dropped, so small clips never travel
+    back and forth; a bigger one's positions go back for the main process to fan out.
     """
-    result = _load_clip(source, mapping, stride)
-    n = len(result["pos_a"])
-    if -(-n // CHUNK) <= max_chunks:
-        table, seconds = _describe_chunk(result["pos_a"], result["pos_b"], threshold)
-        result["parts"], result["describe"] = [table], seconds
-        result["pos_a"] = result["pos_b"] = None
-        result["rows"] = n
-    return result
+    clip = _load(source, mapping, stride)
+    if -(-clip.n_rows // CHUNK) > max_chunks:
+        return clip, None
+    described = _describe_chunk(clip.pos_a, clip.pos_b, threshold)
+    clip.pos_a = clip.pos_b = None
+    return clip, described
 
 
 def _watch_parent(parent: int) -> None:
@@ -405,12 +326,6 @@ def _read_stage(folder: Path, key: str):
 # The build
 # ---------------------------------------------------------------------------------------
 
-def _default_warn(message: str) -> None:
-    from tqdm import tqdm
-
-    tqdm.write(f"warning: {message}", file=sys.stderr)
-
-
 def _skeleton_map(skeleton_map) -> tuple[dict[str, str] | None, str]:
     """(mapping dict or None, its canonical JSON for the build parameters)."""
     if skeleton_map is None:
@@ -441,19 +356,45 @@ class _Job:
 
     def __init__(self, source: ClipSource, sha_a: str, sha_b: str, key: str, expected: int):
         self.source, self.sha_a, self.sha_b, self.key, self.expected = source, sha_a, sha_b, key, expected
-        self.loaded: dict[str, Any] | None = None
+        self.loaded: LoadedClip | None = None
         self.parts: dict[int, Any] = {}
         self.n_chunks = 0
 
     def chunks(self) -> list[tuple[int, int]]:
-        n = len(self.loaded["pos_a"])
+        n = self.loaded.n_rows
         return [(c0, min(n, c0 + CHUNK)) for c0 in range(0, n, CHUNK)]
+
+
+def build_params(index_path: str | os.PathLike, stride: int | None = None,
+                 threshold: float | None = None) -> tuple[int, float]:
+    """(stride, threshold) for a build into ``index_path``: those given; for one left None,
+    the existing index's (a rebuild keeps its parameters, so its clips stay reusable), or 1 /
+    :data:`tangleidx.subtangles.DEFAULT_THRESHOLD` for a new index. A file there that is not a
+    usable index counts as none (:func:`build_index` refuses to overwrite it, with the reason)."""
+    from .index import read_params
+    from .subtangles import DEFAULT_THRESHOLD
+
+    previous = None
+    if (stride is None or threshold is None) and Path(index_path).exists():
+        try:
+            previous = read_params(index_path)
+        except IndexFileError:
+            previous = None
+    if stride is None:
+        stride = previous.stride if previous is not None else 1
+    if threshold is None:
+        threshold = previous.threshold if previous is not None else DEFAULT_THRESHOLD
+    return stride, threshold
+
+
+ProgressCallback = Callable[[int, int], None]
 
 
 def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *, jobs: int = 1,
                 stride: int = 1, skeleton_map: str | os.PathLike | Mapping[str, str] | None = None,
                 strict: bool = False, prune: bool = False, threshold: float = 0.5,
-                progress: bool = True, warn: Callable[[str], None] | None = None) -> BuildReport:
+                progress: ProgressCallback | None = None,
+                warn: Callable[[str], None] | None = None) -> BuildReport:
     """Index ``sources`` into ``index_path`` (created or updated); see the module docstring.
 
     Parameters
@@ -467,8 +408,9 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     strict : raise the first bad clip's error instead of skipping it.
     prune : drop old clips whose names are not among ``sources``.
     threshold : |GLI| threshold of a subtangle.
-    progress : show a tqdm bar over frames (on stderr, only on a terminal).
-    warn : receives one line per problem (default: printed on stderr).
+    progress : called as ``progress(frames done, frames in total)`` while clips are described
+        (the total is corrected as files are parsed); None (or False) for none.
+    warn : receives one line per problem (they are in ``BuildReport.warnings`` too).
     """
     from . import __version__
     from .index import ClipRecord, IndexParams, open_index, stale_temp_files, write_index
@@ -476,13 +418,14 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     t_start = time.perf_counter()
     sources = list(sources)
     _check_args(sources, jobs, stride, threshold)
-    warn = warn or _default_warn
+    progress = progress if callable(progress) else None
     index_path = Path(index_path)
     report = BuildReport(index_path=index_path)
 
     def note(message: str) -> None:
         report.warnings.append(message)
-        warn(message)
+        if warn is not None:
+            warn(message)
 
     def problem(exc: TangleIdxError) -> None:
         if strict:
@@ -505,10 +448,10 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
         try:
             old = open_index(index_path)
             old.load()
-        except IndexError_ as exc:
+        except IndexFileError as exc:
             if old is not None:
                 old.close()
-            raise IndexError_(f"{str(exc).split(': ', 1)[-1]}; not overwriting it", index_path) from None
+            raise IndexFileError(f"{str(exc).split(': ', 1)[-1]}; not overwriting it", index_path) from None
         old.close()
     old_by_name = {c.name: c for c in old.clips} if old is not None else {}
     old_usable = old is not None and old.params == params
@@ -624,42 +567,55 @@ def _join_clips(entries: dict, names: list[str]):
 
 def _record_meta(job: _Job) -> dict[str, Any]:
     d = job.loaded
-    return {"frame_time": float(d["frame_time"]), "n_frames_a": int(d["n_frames_a"]),
-            "n_frames_b": int(d["n_frames_b"]), "n_frames": int(d["n_frames"]),
-            "n_indexed": int(d["rows"] if "rows" in d else len(d["pos_a"])), "mapping_a": d["mapping_a"], "mapping_b": d["mapping_b"],
-            "length_unit": d["length_unit"]}
+    return {"frame_time": float(d.frame_time), "n_frames_a": int(d.n_frames_a), "n_frames_b": int(d.n_frames_b),
+            "n_frames": int(d.n_frames), "n_indexed": int(d.n_rows), "mapping_a": d.mapping_a,
+            "mapping_b": d.mapping_b, "length_unit": d.length_unit}
 
 
-def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progress: bool,
+class _Progress:
+    """Frames done / in total, passed on to the caller's ``progress(done, total)``."""
+
+    def __init__(self, callback: ProgressCallback | None, total: int):
+        self.callback, self.done, self.total = callback, 0, total
+        self._tell()
+
+    def _tell(self) -> None:
+        if self.callback is not None:
+            self.callback(self.done, self.total)
+
+    def update(self, frames: int) -> None:
+        self.done += frames
+        self._tell()
+
+    def resize(self, change: int) -> None:
+        self.total = max(0, self.total + change)
+        self._tell()
+
+
+def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progress: ProgressCallback | None,
              report: BuildReport, problem, note, entries: dict) -> None:
     """Load and describe the clips of ``todo``; stage and record each finished one."""
-    from tqdm import tqdm
-
     from .tanglelist import TangleTable
 
     n_chunks = sum(max(1, -(-j.expected // CHUNK)) for j in todo)
     jobs = min(jobs, n_chunks)      # a worker without a chunk would only cost its start
     pool = _start_pool(jobs) if jobs > 1 else None
     pool_done = False
-    bar = tqdm(total=sum(j.expected for j in todo), unit="frame", unit_scale=True, desc="indexing",
-               disable=True if not progress else None, file=sys.stderr, dynamic_ncols=True)
+    bar = _Progress(progress, sum(j.expected for j in todo))
 
-    def loaded(job: _Job, result: dict) -> None:
-        job.loaded = result
-        report.timings["parse"] += result["parse"]
-        report.timings["kinematics"] += result["kinematics"]
-        n = result["rows"] if "rows" in result else len(result["pos_a"])
-        if n != job.expected:   # the Frames: peek was off (or the pair is shorter): fix the bar
-            bar.total = max(0, bar.total + n - job.expected)
-            bar.refresh()
-            job.expected = n
-        if result["n_frames_a"] != result["n_frames_b"]:
-            note(f"{job.source.file_a}: {result['n_frames_a']} frames, but {result['n_frames_b']} in "
-                 f"{job.source.file_b}: indexing the first {result['n_frames']} of clip {job.source.name!r}")
+    def loaded(job: _Job, clip: LoadedClip) -> None:
+        job.loaded = clip
+        report.timings["parse"] += clip.parse
+        report.timings["kinematics"] += clip.kinematics
+        if clip.n_rows != job.expected:   # the Frames: peek was off (or the pair is shorter): fix the total
+            bar.resize(clip.n_rows - job.expected)
+            job.expected = clip.n_rows
+        if clip.n_frames_a != clip.n_frames_b:
+            note(f"{job.source.file_a}: {clip.n_frames_a} frames, but {clip.n_frames_b} in "
+                 f"{job.source.file_b}: indexing the first {clip.n_frames} of clip {job.source.name!r}")
 
     def failed(job: _Job, exc: TangleIdxError) -> None:
-        bar.total = max(0, bar.total - job.expected)
-        bar.refresh()
+        bar.resize(-job.expected)
         report.skipped += 1
         problem(exc)
 
@@ -680,13 +636,13 @@ def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progre
         if pool is None:
             for job in todo:
                 try:
-                    result = _load_clip(job.source, mapping, params.stride)
+                    clip = _load(job.source, mapping, params.stride)
                 except TangleIdxError as exc:
                     failed(job, exc)
                     continue
-                loaded(job, result)
+                loaded(job, clip)
                 for i, (c0, c1) in enumerate(job.chunks()):
-                    table, sec = _describe_chunk(result["pos_a"][c0:c1], result["pos_b"][c0:c1], params.threshold)
+                    table, sec = _describe_chunk(clip.pos_a[c0:c1], clip.pos_b[c0:c1], params.threshold)
                     job.parts[i] = table
                     _add_describe_time(report.timings, sec)
                     bar.update(c1 - c0)
@@ -695,7 +651,6 @@ def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progre
             _compute_pool(pool, jobs, todo, mapping, params, report, bar, loaded, failed, finished)
             pool_done = True
     finally:
-        bar.close()
         if pool is not None:
             _stop_pool(pool, pool_done)
 
@@ -723,22 +678,23 @@ def _compute_pool(pool, jobs, todo, mapping, params, report, bar, loaded, failed
             kind, job, i = running.pop(fut)
             if kind == "load":
                 try:
-                    result = fut.result()
+                    clip, described = fut.result()
                 except TangleIdxError as exc:
                     failed(job, exc)
                     continue
-                loaded(job, result)
-                if "parts" in result:            # a small clip, described by the worker
-                    job.parts = dict(enumerate(result["parts"]))
-                    _add_describe_time(report.timings, result["describe"])
-                    bar.update(result["rows"])
+                loaded(job, clip)
+                if described is not None:        # a small clip, described by the worker
+                    table, sec = described
+                    job.parts = {0: table}
+                    _add_describe_time(report.timings, sec)
+                    bar.update(clip.n_rows)
                     finished(job)
                     continue
                 in_memory += 1
                 chunks = job.chunks()
                 job.n_chunks = len(chunks)
                 for ci, (c0, c1) in enumerate(chunks):
-                    f = pool.submit(_describe_chunk, result["pos_a"][c0:c1], result["pos_b"][c0:c1],
+                    f = pool.submit(_describe_chunk, clip.pos_a[c0:c1], clip.pos_b[c0:c1],
                                     params.threshold)
                     running[f] = ("chunk", job, ci)
             else:

@@ -29,13 +29,18 @@ class PairingError(TangleIdxError):
     """Two files cannot form a pair (frame times differ, partner missing, bad manifest)."""
 
 
-class IndexError_(TangleIdxError):
+class IndexFileError(TangleIdxError):
     """An index file is missing, not HDF5, foreign, of another version, or damaged."""
 
 
-class ReferenceError_(TangleIdxError):
+class RefError(TangleIdxError):
     """A frame reference (CLIP:FRAME, CLIP@SECONDS, A.bvh,B.bvh:FRAME) is malformed or unknown."""
 
 
 class InputError(TangleIdxError):
     """Array input to the library has the wrong shape or non-finite values."""
+
+
+# The names before 0.2 (they needed an underscore not to shadow the built-ins); kept for a release.
+IndexError_ = IndexFileError
+ReferenceError_ = RefError

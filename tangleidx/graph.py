@@ -8,7 +8,7 @@ clip continuations and transitions), written as node-link JSON (the layout
 :func:`read_graph`. docs/MOTION_GRAPH.md explains the choices; the steps:
 
 1. Per clip, the canonical joint positions of both characters at the indexed frames
-   (:func:`tangleidx.skeleton.load_character` with the clip's stored mapping), and each
+   (:func:`tangleidx.sources.read_clip`: the files checked unchanged, the stored mappings), and each
    character's height (head end above the lowest foot joint in the rest pose, file units).
    Clips are grouped by *hierarchy* (joint names, parents, channels and End Sites of A's
    file and of B's file) and frame time; only clips of one group are compared, so every walk
@@ -46,7 +46,6 @@ Frame numbers are 0-based file frames; lengths and translations are in the files
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import xml.etree.ElementTree as ET
@@ -66,9 +65,8 @@ __all__ = ["GraphParams", "ClipData", "Transition", "MotionGraph", "GRAPH_FORMAT
            "DEFAULT_MIN_SIMILARITY", "DEFAULT_MAX_POSE_DISTANCE", "DEFAULT_MIN_CLIP_GAP",
            "DEFAULT_WINDOW", "load_clip_data", "hierarchy_key", "window_frames",
            "pose_distance_grid", "local_minima", "mass_bound_grid", "pair_bound", "find_transitions",
-           "check_source",
            "strongly_connected_components", "build_graph", "node_link_data", "graphml_text",
-           "write_graph", "read_graph", "graphml_path_for"]
+           "write_graph", "read_graph", "graphml_path_for", "graph_paths"]
 
 GRAPH_FORMAT = 1                     # "tangleidx_motion_graph" in the JSON's graph attributes
 DEFAULT_MIN_SIMILARITY = 0.8
@@ -196,24 +194,6 @@ def hierarchy_key(skeleton) -> tuple:
             tuple(tuple(c) for c in skeleton.channels), tuple(bool(e) for e in skeleton.end_site))
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def check_source(path: Path, sha256: str, clip: str, role: str) -> None:
-    """One-line InputError unless ``path`` exists and still has the indexed content."""
-    if not path.is_file():
-        raise InputError(f"BVH file of character {role} of clip {clip!r} is missing (moved or deleted "
-                         f"since the index was built?); rebuild the index where the files are now", path)
-    if _sha256(path) != sha256:
-        raise InputError(f"BVH file of character {role} of clip {clip!r} changed since the index was "
-                         f"built (sha256 differs); rebuild the index", path)
-
-
 def _rest_height(character) -> float:
     """Head end above the lowest foot joint in the rest pose (file units); InputError unless
     the rest pose stands along +Y."""
@@ -234,20 +214,13 @@ def load_clip_data(index: Index, clip_id: int) -> ClipData:
 
     Raises InputError (one line) when a file is gone or changed since the index was built.
     """
-    from .skeleton import load_character
+    from .sources import read_clip
 
     rec = index.clips[clip_id]
     rows = np.arange(rec.first_row, rec.first_row + rec.n_indexed, dtype=np.int64)
     frames = index.frame_number[rows].astype(np.int64)
     chars, keys, heights = [], [], []
-    for role, path, sha, mapping in (("A", rec.file_a, rec.sha256_a, rec.mapping_a),
-                                     ("B", rec.file_b, rec.sha256_b, rec.mapping_b)):
-        path = Path(path)
-        check_source(path, sha, rec.name, role)
-        ch = load_character(path, mapping or None)
-        if ch.n_frames < rec.n_frames:
-            raise InputError(f"has {ch.n_frames} frames but the index of clip {rec.name!r} used "
-                             f"{rec.n_frames}; rebuild the index", path)
+    for ch in read_clip(rec):
         chars.append(ch.positions[frames])
         keys.append(hierarchy_key(ch.motion.skeleton))
         heights.append(_rest_height(ch))
@@ -798,15 +771,25 @@ def _write_atomic(path: Path, text: str) -> None:
         fh.write(text)
 
 
-def write_graph(graph: MotionGraph, json_path: str | os.PathLike,
+def graph_paths(json_path: str | os.PathLike,
                 graphml_path: str | os.PathLike | None = None) -> tuple[Path, Path]:
-    """Write the node-link JSON and the GraphML (default: :func:`graphml_path_for`), each
-    atomically; returns both paths."""
+    """(JSON path, GraphML path) of a graph to write, checked before any work: the JSON's
+    folder exists and the GraphML (default: :func:`graphml_path_for`) is another file.
+    Raises InputError (one line)."""
     json_path = Path(json_path)
+    if not json_path.parent.is_dir():
+        raise InputError(f"cannot write the graph: folder {json_path.parent} does not exist", json_path)
     graphml = Path(graphml_path) if graphml_path is not None else graphml_path_for(json_path)
     if graphml.resolve() == json_path.resolve():
-        raise InputError("the GraphML file would overwrite the JSON graph; give the graph a .json name",
-                         json_path)
+        raise InputError("the GraphML would overwrite the JSON graph; give the graph a .json name", json_path)
+    return json_path, graphml
+
+
+def write_graph(graph: MotionGraph, json_path: str | os.PathLike,
+                graphml_path: str | os.PathLike | None = None) -> tuple[Path, Path]:
+    """Write the node-link JSON and the GraphML (see :func:`graph_paths`), each atomically;
+    returns both paths."""
+    json_path, graphml = graph_paths(json_path, graphml_path)
     _write_atomic(json_path, json.dumps(node_link_data(graph), indent=1, sort_keys=False) + "\n")
     _write_atomic(graphml, graphml_text(graph))
     return json_path, graphml

@@ -759,6 +759,33 @@ class Index:
             k -= 1
         return c.first_row + k
 
+    # -- summary ----------------------------------------------------------------------------
+    def summary(self) -> dict[str, Any]:
+        """What the index holds, as a JSON-ready dict (what ``tangleidx info`` shows): its path,
+        format and writer, per clip (name, files, frames, indexed and tangled frames, frame time,
+        duration, length unit), the totals (frames, tangled frames and share, elements) and the
+        build parameters."""
+        offsets = self.table.offsets
+        tangled = np.diff(offsets) > 0
+        per_clip = np.bincount(self.frame_clip[tangled], minlength=self.n_clips) if self.n_clips else []
+        clips = [{"name": c.name, "file_a": c.file_a, "file_b": c.file_b, "frames": c.n_frames,
+                  "indexed_frames": c.n_indexed, "tangled_frames": int(per_clip[i]),
+                  "frame_time": c.frame_time, "duration": c.duration, "length_unit": c.length_unit}
+                 for i, c in enumerate(self.clips)]
+        n = self.n_frames
+        return {
+            "index": str(self.path),
+            "format_version": self.format_version,
+            "written_by": f"tangleidx {self.writer_version}",
+            "clips": clips,
+            "n_clips": self.n_clips,
+            "indexed_frames": n,
+            "tangled_frames": int(tangled.sum()),
+            "tangled_share": float(tangled.mean()) if n else 0.0,
+            "elements": int(offsets[-1]) if len(offsets) else 0,
+            "params": self.params.as_dict(),
+        }
+
 
 def open_index(path: str | os.PathLike) -> Index:
     """Open and validate an index file; IndexError_ (one line) when it is not a usable index."""

@@ -1,7 +1,7 @@
 """Pair the BVH files of a capture folder into two-character clips.
 
 In: a capture folder (searched recursively) and optional explicit pairs of file paths.
-Out: ``list[ClipSource]`` (``tangleidx.build.ClipSource(name, file_a, file_b)``), one per clip,
+Out: ``list[ClipSource]`` (``tangleidx.sources.ClipSource(name, file_a, file_b)``), one per clip,
 with absolute paths; no file is read here beyond an optional ``pairs.csv`` manifest.
 
 Pairs come from three sources and every ``.bvh`` file belongs to at most one pair. Manifests and
@@ -21,7 +21,8 @@ comes back in the order manifests, suffix convention, explicit pairs.
    first, then in the current directory. The clip is named after the common stem of the two file
    names (see :func:`common_stem`).
 
-Any other ``.bvh`` file has no partner: it is named in a warning and skipped. Hidden files and
+Any other ``.bvh`` file has no partner: it is named in a warning (the ``warn`` callback, as
+for :func:`tangleidx.build.build_index`) and skipped. Hidden files and
 folders (names starting with ``.``) are ignored. Clip names always use ``/`` as the folder separator.
 
 Errors (``PairingError``): a missing or empty capture folder, no pair at all, a duplicate clip
@@ -33,12 +34,11 @@ from __future__ import annotations
 import csv
 import os
 import re
-import warnings
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
-from .build import ClipSource
 from .errors import PairingError
+from .sources import ClipSource
 
 MANIFEST_NAME = "pairs.csv"
 MANIFEST_COLUMNS = ("name", "file_a", "file_b")
@@ -48,10 +48,6 @@ _SUFFIX = re.compile(r"^(?P<base>.+)_(?P<role>[AaBb12])$")
 _FIRST_ROLES = {"A": "letter", "a": "letter", "1": "digit"}
 _SECOND_ROLES = {"B": "letter", "b": "letter", "2": "digit"}
 _SEPARATORS = "_-. "
-
-
-def _default_warn(message: str) -> None:
-    warnings.warn(message, UserWarning, stacklevel=3)
 
 
 def common_stem(file_a: str | os.PathLike, file_b: str | os.PathLike) -> str:
@@ -173,11 +169,10 @@ def find_pairs(
     """Pair the BVH files of ``capture_dir`` (see the module docstring for the rules).
 
     ``explicit_pairs``: ``(file_a, file_b)`` tuples (``--pair``). ``warn`` receives one line per
-    file that has no partner (default: ``warnings.warn``); such files are left out. Returns the clips in the order
+    file that has no partner (None: not reported); such files are left out. Returns the clips in the order
     manifests (row order), suffix convention (sorted by name), explicit pairs (given order).
     Raises ``PairingError``.
     """
-    warn = _default_warn if warn is None else warn
     root = Path(capture_dir).expanduser()
     if not root.exists():
         raise PairingError("capture folder does not exist", root)
@@ -253,7 +248,7 @@ def find_pairs(
         raise PairingError(
             f"no pairs among {len(bvh_files)} .bvh files ({shown}{more}): name them <name>_A.bvh and "
             "<name>_B.bvh, list them in pairs.csv, or give --pair A.bvh B.bvh", root)
-    for path in sorted(loose):
+    for path in sorted(loose) if warn is not None else ():
         warn(f"{path}: no partner file (expected <name>_A.bvh with <name>_B.bvh, _a/_b or _1/_2)")
     # Stable sort: manifests, then the suffix convention, then explicit pairs.
     return [clip for _rank, clip in sorted(clips, key=lambda rc: rc[0])]

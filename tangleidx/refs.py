@@ -11,12 +11,13 @@ may contain ``:``, ``@`` and ``/``; frame numbers and seconds never do):
   error lists the nearest indexed frames.
 * ``CLIP@SECONDS``: the indexed frame of ``CLIP`` nearest to that time (ties: the earlier).
 * ``A.bvh,B.bvh:FRAME`` (or ``A.bvh,B.bvh@SECONDS``): a pair of files that need not be in the
-  index; both are loaded, mapped onto the canonical body (automatically, or with a skeleton
-  map) and that frame is described with the index's threshold. The text before the separator
+  index; both are loaded by :func:`tangleidx.sources.load_pair` (mapped onto the canonical
+  body automatically or with a skeleton map; frame times must agree as for a build) and that
+  frame is described with the index's threshold. The text before the separator
   is read as a pair when it is not the name of an indexed clip and it splits at a ``,`` into
   two paths ending in ``.bvh`` (any case); paths are relative to the current directory.
 
-Every problem is a :class:`~tangleidx.errors.ReferenceError_` with one line that quotes the
+Every problem is a :class:`~tangleidx.errors.RefError` with one line that quotes the
 REF: malformed (shows the expected forms), unknown clip (nearest names and a few known ones),
 frame or time out of range (gives the range), not an indexed frame (the nearest ones).
 """
@@ -31,12 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import PairingError, ReferenceError_
+from .errors import RefError
+from .sources import load_pair
 from .tanglelist import TangleTable
 
 FORMS = "expected CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (e.g. hug:12, hug@0.4)"
 _WHOLE = re.compile(r"^[+-]?\d+$")
-FRAME_TIME_RTOL = 1e-6   # relative difference of two frame times still taken as equal
 
 
 @dataclass(frozen=True)
@@ -66,8 +67,8 @@ class Query:
     row: int | None
 
 
-def _bad(text: str, what: str) -> ReferenceError_:
-    return ReferenceError_(f"REF {text!r}: {what}")
+def _bad(text: str, what: str) -> RefError:
+    return RefError(f"REF {text!r}: {what}")
 
 
 def _split_pair(target: str) -> tuple[str, str] | None:
@@ -109,7 +110,7 @@ def parse_ref(text: str, clip_names=()) -> ParsedRef:
     return ParsedRef(text, parsed_target, seconds=seconds)
 
 
-def _unknown_clip(text: str, clip: str, index) -> ReferenceError_:
+def _unknown_clip(text: str, clip: str, index) -> RefError:
     names = [c.name for c in index.clips]
     close = difflib.get_close_matches(clip, names, n=3, cutoff=0.6)
     hint = f"did you mean {', '.join(close)}? " if close else ""
@@ -127,7 +128,7 @@ def _indexed_query(index, parsed: ParsedRef) -> Query:
     text, clip = parsed.text, parsed.target
     try:
         c = index.clip(clip)
-    except ReferenceError_:
+    except RefError:
         raise _unknown_clip(text, clip, index) from None
     frames = index.frame_number[c.first_row:c.first_row + c.n_indexed]
     if c.n_indexed == 0:
@@ -136,11 +137,11 @@ def _indexed_query(index, parsed: ParsedRef) -> Query:
         f = parsed.frame
         if not 0 <= f < c.n_frames:
             raise _bad(text, f"frame {f} is out of range: clip {clip!r} has frames 0..{c.n_frames - 1}")
-        k = int(np.searchsorted(frames, f))
-        if k == len(frames) or frames[k] != f:
+        try:
+            row = index.row_of(clip, f)
+        except RefError:
             raise _bad(text, f"frame {f} of clip {clip!r} is not indexed (stride {index.params.stride}); "
-                             f"nearest indexed frames: {_nearby(frames, f)}")
-        row = c.first_row + k
+                             f"nearest indexed frames: {_nearby(frames, f)}") from None
     else:
         s = parsed.seconds
         half = 0.5 * c.frame_time
@@ -158,25 +159,21 @@ def _files_query(index, parsed: ParsedRef, skeleton_map) -> Query:
         if not p.is_file():
             raise _bad(text, f"file {str(p)!r} not found")
     from .descriptor import describe
-    from .skeleton import load_character
 
-    a, b = (load_character(p, skeleton_map) for p in paths)
-    if not math.isclose(a.frame_time, b.frame_time, rel_tol=FRAME_TIME_RTOL):
-        raise PairingError(f"frame times differ: {a.frame_time:g} s in {paths[0]} and "
-                           f"{b.frame_time:g} s in {paths[1]}", paths[1])
-    n = min(len(a.positions), len(b.positions))
+    pair = load_pair(paths[0], paths[1], skeleton_map)
+    n, frame_time = pair.n_frames, pair.frame_time
     if parsed.frame is not None:
         f = parsed.frame
         if not 0 <= f < n:
             raise _bad(text, f"frame {f} is out of range: the pair has frames 0..{n - 1}")
     else:
         s = parsed.seconds
-        duration = (n - 1) * a.frame_time
-        if s < -0.5 * a.frame_time or s > duration + 0.5 * a.frame_time:
+        duration = (n - 1) * frame_time
+        if s < -0.5 * frame_time or s > duration + 0.5 * frame_time:
             raise _bad(text, f"{s:g} s is out of range: the pair lasts 0..{duration:.6g} s")
-        f = int(min(max(math.floor(s / a.frame_time + 0.5 - 1e-9), 0), n - 1))
-    table = describe(a.positions[f:f + 1], b.positions[f:f + 1], threshold=index.params.threshold)
-    return Query(table=table, label=text, clip=None, frame=f, time=f * a.frame_time, row=None)
+        f = int(min(max(math.floor(s / frame_time + 0.5 - 1e-9), 0), n - 1))
+    table = describe(pair.pos_a[f:f + 1], pair.pos_b[f:f + 1], threshold=index.params.threshold)
+    return Query(table=table, label=text, clip=None, frame=f, time=f * frame_time, row=None)
 
 
 def resolve_ref(index, text: str, skeleton_map: dict[str, str] | str | Path | None = None) -> Query:
@@ -184,7 +181,7 @@ def resolve_ref(index, text: str, skeleton_map: dict[str, str] | str | Path | No
 
     ``skeleton_map``: canonical -> file joint names, or a TOML/JSON map file (as for
     :func:`tangleidx.skeleton.load_character`); used for ``A.bvh,B.bvh`` refs only.
-    Raises ReferenceError_ (bad REF), or BVHError / SkeletonError / PairingError for the files.
+    Raises RefError (bad REF), or BVHError / SkeletonError / PairingError for the files.
     """
     parsed = parse_ref(text, clip_names=[c.name for c in index.clips])
     if isinstance(parsed.target, tuple):

@@ -9,9 +9,10 @@ clip's path-pair masses (F, 100) and frame times (F,) in seconds. Out: matplotli
 everything works headless) and, from :func:`save_figure`, PNG/SVG/PDF files.
 
 The drawing functions are pure: they validate their input and draw; nothing is read from disk.
-The functions at the end (:class:`PositionSource`, :func:`render_ref`, :func:`render_timeline`,
+The functions at the end (:func:`render_ref`, :func:`render_timeline`,
 :func:`render_query_results`) are the I/O edge used by the CLI: they reload a clip's BVH files
-(paths from the index's clips table), run forward kinematics, and write the pictures.
+(:class:`tangleidx.sources.PositionSource`: paths from the index's clips table, checked
+unchanged), and write the pictures (:func:`check_output` checks where, before any work).
 
 matplotlib is an optional dependency (``pip install 'tangleidx[viz]'``); importing this module
 does not need it, drawing does (:func:`require_matplotlib` raises :class:`VizUnavailable`).
@@ -24,7 +25,6 @@ take part in).
 
 from __future__ import annotations
 
-import hashlib
 import math
 import re
 from dataclasses import dataclass, field
@@ -35,6 +35,7 @@ import numpy as np
 
 from . import body
 from .errors import InputError, TangleIdxError
+from .sources import PositionSource  # noqa: F401  (the positions of what is drawn; re-exported)
 from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable
 
 # ---------------------------------------------------------------------------------- constants
@@ -684,6 +685,19 @@ def timeline_figure(mass, times, threshold: float = 0.5, title: str = "",
     return fig, rows
 
 
+def check_output(path: str | Path, viz: bool = True) -> Path:
+    """``path`` as a Path, if a picture can be written there: a .png/.svg/.pdf name (or none)
+    in a folder that exists, and (``viz``) matplotlib installed. Checked once, here, before
+    any work; raises InputError / VizUnavailable (one line)."""
+    path = Path(path)
+    if viz:
+        require_matplotlib()
+    output_format(path)
+    if not path.parent.is_dir():
+        raise InputError(f"cannot write the picture: folder {path.parent} does not exist", path)
+    return path
+
+
 def save_figure(fig, path: str | Path) -> Path:
     """Write ``fig`` to ``path`` as PNG, SVG or PDF (by extension) at its own pixel size.
 
@@ -692,8 +706,7 @@ def save_figure(fig, path: str | Path) -> Path:
     """
     path = Path(path)
     fmt = output_format(path)
-    if not path.parent.is_dir():
-        raise InputError(f"cannot write the picture: folder {path.parent} does not exist", path)
+    check_output(path, viz=False)
     metadata: dict[str, Any] = {"png": {"Software": "tangleidx"}, "svg": {"Date": None},
                                 "pdf": {"CreationDate": None, "ModDate": None}}[fmt]
     import matplotlib
@@ -703,67 +716,6 @@ def save_figure(fig, path: str | Path) -> Path:
 
 
 # ---------------------------------------------------------------------- I/O edge: positions
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-class PositionSource:
-    """Joint positions of frames of an index's clips or of pairs of BVH files.
-
-    Reloads a clip's two BVH files (paths as stored in the index's clips table, mapped with the
-    stored joint maps), checks that their contents are what was indexed (sha256), and runs the
-    forward kinematics once per clip (cached).
-    """
-
-    def __init__(self, index, skeleton_map=None):
-        self.index = index
-        self.skeleton_map = skeleton_map
-        self._clips: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-
-    @staticmethod
-    def _load(path: Path, mapping, what: str) -> np.ndarray:
-        from .skeleton import load_character
-
-        if not path.is_file():
-            raise InputError(f"{what}: file not found (moved or deleted since the index was built? "
-                             f"rebuild the index)", path)
-        return load_character(path, mapping or None).positions
-
-    def clip_frame(self, clip: str, frame: int) -> tuple[np.ndarray, np.ndarray]:
-        """(22, 3) positions of A and B at frame ``frame`` (0-based, as in the files) of ``clip``."""
-        c = self.index.clip(clip)
-        if clip not in self._clips:
-            loaded = []
-            for side in ("a", "b"):
-                path = Path(getattr(c, f"file_{side}"))
-                what = f"file {side.upper()} of clip {clip!r}"
-                if path.is_file() and _sha256(path) != getattr(c, f"sha256_{side}"):
-                    raise InputError(f"{what}: contents changed since the index was built "
-                                     f"(sha256 differs); rebuild the index", path)
-                loaded.append(self._load(path, getattr(c, f"mapping_{side}"), what))
-            self._clips[clip] = (loaded[0], loaded[1])
-        pa, pb = self._clips[clip]
-        if not 0 <= frame < min(len(pa), len(pb)):
-            raise InputError(f"frame {frame} is outside clip {clip!r} (0..{min(len(pa), len(pb)) - 1})")
-        return pa[frame], pb[frame]
-
-    def query_frame(self, query) -> tuple[np.ndarray, np.ndarray]:
-        """Positions of a resolved REF (:class:`tangleidx.refs.Query`)."""
-        if query.clip is not None:
-            return self.clip_frame(query.clip, query.frame)
-        from .refs import parse_ref
-
-        parsed = parse_ref(query.label, clip_names=[c.name for c in self.index.clips])
-        files = [Path(p).expanduser() for p in parsed.target]
-        pa, pb = (self._load(p, self.skeleton_map, f"file {s} of REF {query.label!r}")
-                  for p, s in zip(files, "AB"))
-        return pa[query.frame], pb[query.frame]
-
 
 def _tangles(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float):
     from .descriptor import tangled_segments
@@ -786,10 +738,7 @@ def render_ref(index, ref: str, out: str | Path, view: str = "auto",
     """
     from .refs import resolve_ref
 
-    out = Path(out)
-    output_format(out)
-    if not out.parent.is_dir():
-        raise InputError(f"cannot write the picture: folder {out.parent} does not exist", out)
+    out = check_output(out)
     q = resolve_ref(index, ref, skeleton_map=skeleton_map)
     pa, pb = PositionSource(index, skeleton_map).query_frame(q)
     fig, drawn = posture_figure(pa, pb, q.table, _tangles(pa, pb, index.params.threshold),
@@ -800,10 +749,7 @@ def render_ref(index, ref: str, out: str | Path, view: str = "auto",
 
 def render_timeline(index, clip: str, out: str | Path, size: tuple[int, int] | None = None) -> np.ndarray:
     """Draw the timeline of ``clip`` (indexed frames only) to ``out``; return the path pairs shown."""
-    out = Path(out)
-    output_format(out)
-    if not out.parent.is_dir():
-        raise InputError(f"cannot write the picture: folder {out.parent} does not exist", out)
+    out = check_output(out)
     c = index.clip(clip)
     rows = slice(c.first_row, c.first_row + c.n_indexed)
     if c.n_indexed == 0:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import re
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Union
@@ -462,21 +463,27 @@ class Character:
         return int(self.positions.shape[0])
 
 
-def load_character(path: PathLike, mapping: Union[Mapping[str, str], PathLike, None] = None
-                   ) -> Character:
+def load_character(path: PathLike, mapping: Union[Mapping[str, str], PathLike, None] = None,
+                   stride: int = 1, timings: dict[str, float] | None = None) -> Character:
     """Read a BVH file and reduce it to the canonical body.
 
     Args:
         path: the ``.bvh`` file.
         mapping: ``None`` (detect), a canonical -> source dict, or a TOML/JSON map file;
             a partial map fixes those joints and the rest is detected.
+        stride: positions of every ``stride``-th frame only (0, stride, ...); ``motion``
+            keeps every frame.
+        timings: if given, ``timings["parse"]`` and ``timings["kinematics"]`` grow by the
+            seconds spent reading the file and mapping it (detection, forward kinematics).
     Returns:
         a :class:`Character`.
     Raises:
         BVHError: the file is bad. SkeletonError: the skeleton cannot be mapped.
     """
     path = Path(path)
+    t0 = time.perf_counter()
     motion = read_bvh(path)
+    t1 = time.perf_counter()
     sk = motion.skeleton
     if mapping is None:
         full = detect_mapping(sk, path)
@@ -491,5 +498,11 @@ def load_character(path: PathLike, mapping: Union[Mapping[str, str], PathLike, N
             full = {c: partial[c] for c in body.JOINTS}
         else:
             full = detect_mapping(sk, path, partial=partial)
-    return Character(positions=canonical_positions(motion, full), frame_time=motion.frame_time,
-                     mapping=full, motion=motion, path=path, unit_hint=unit_hint(sk, full))
+    sampled = motion if stride == 1 else Motion(skeleton=sk, frames=motion.frames[::stride],
+                                                frame_time=motion.frame_time, path=motion.path)
+    positions = canonical_positions(sampled, full)
+    if timings is not None:
+        timings["parse"] = timings.get("parse", 0.0) + (t1 - t0)
+        timings["kinematics"] = timings.get("kinematics", 0.0) + (time.perf_counter() - t1)
+    return Character(positions=positions, frame_time=motion.frame_time, mapping=full, motion=motion,
+                     path=path, unit_hint=unit_hint(sk, full))

@@ -44,10 +44,11 @@ from typing import Any
 import numpy as np
 
 from .bvh_io import Motion, Skeleton, read_bvh, write_bvh
-from .errors import InputError, ReferenceError_
-from .graph import MotionGraph, check_source, hierarchy_key, window_frames
+from .errors import InputError, RefError
+from .graph import MotionGraph, hierarchy_key, window_frames
 from .index import Index
 from .kinematics import forward_kinematics, frames_from_local, local_rotations, local_translations
+from .sources import check_unchanged
 
 __all__ = ["Synthesis", "synthesize", "write_synthesis", "walk_graph", "slerp",
            "quaternions_from_matrices", "matrices_from_quaternions", "blend_weights"]
@@ -215,8 +216,7 @@ class _Source:
     """One character of one clip: local rotations and translations of every frame."""
 
     def __init__(self, path: Path, sha256: str, clip: str, role: str):
-        check_source(path, sha256, clip, role)
-        self.motion = read_bvh(path)
+        self.motion = read_bvh(check_unchanged(path, sha256, clip, role))
         self.key = hierarchy_key(self.motion.skeleton)
         self.rot = local_rotations(self.motion.skeleton, self.motion.frames)
         self.trans = local_translations(self.motion.skeleton, self.motion.frames)
@@ -289,7 +289,7 @@ def _check_graph_against_index(index: Index, graph: MotionGraph) -> None:
     for c in graph.clips:
         try:
             rec = index.clip(c["name"])
-        except ReferenceError_:
+        except RefError:
             raise InputError(f"the graph's clip {c['name']!r} is not in this index: build the graph from "
                              f"this index", index.path) from None
         if rec.sha256_a != c["sha256_a"] or rec.sha256_b != c["sha256_b"] or rec.n_frames != c["n_frames"]:

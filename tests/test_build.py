@@ -408,6 +408,9 @@ def test_damaged_staging_file_is_recomputed(tmp_path, capture, monkeypatch):
 
 
 def test_progress_bar_counts_frames(tmp_path, capture, monkeypatch):
+    """The CLI's bar, driven by build_index's progress(done, total) callback."""
+    from tangleidx_cli.common import progress_bar
+
     _, sources = capture
     seen = {}
     import tqdm as tqdm_module
@@ -423,10 +426,12 @@ def test_progress_bar_counts_frames(tmp_path, capture, monkeypatch):
             super().close()
 
     monkeypatch.setattr(tqdm_module, "tqdm", Bar)
-    build_index(sources, tmp_path / "i.h5", progress=True, stride=4)
+    with progress_bar("indexing", unit="frame", unit_scale=True) as progress:
+        build_index(sources, tmp_path / "i.h5", progress=progress, stride=4)
     # ceil(24/4) + ceil(18/4) + ceil(12/4) frames; disable=None: tqdm shows it on a terminal only.
     assert seen == {"disable": None, "total": 6 + 5 + 3, "n": 6 + 5 + 3, "unit": "frame"}
-    build_index(sources, tmp_path / "i.h5", progress=False, stride=3)
+    with progress_bar("indexing", unit="frame", unit_scale=True, quiet=True) as progress:
+        build_index(sources, tmp_path / "i.h5", progress=progress, stride=3)
     assert seen["disable"] is True and seen["total"] == seen["n"] == 8 + 6 + 4
 
 

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from tangleidx import graph as G
 from tangleidx.distance import similarities
 from tangleidx.errors import InputError
-from tangleidx_cli.graph_commands import GRAPH_DEFAULTS
+from tangleidx_cli.graph_commands import graph_defaults
 
 REPO = Path(__file__).resolve().parents[1]
 N_SAMPLE_CLIPS = 9
@@ -54,7 +54,7 @@ def names_of(index, transitions):
 # ------------------------------------------------------------------------------ grids
 
 def test_cli_defaults_are_the_library_defaults():
-    assert GRAPH_DEFAULTS == {"min_similarity": G.DEFAULT_MIN_SIMILARITY,
+    assert graph_defaults() == {"min_similarity": G.DEFAULT_MIN_SIMILARITY,
                               "max_pose_distance": G.DEFAULT_MAX_POSE_DISTANCE,
                               "min_clip_gap": G.DEFAULT_MIN_CLIP_GAP, "blend": G.DEFAULT_WINDOW}
 

@@ -133,3 +133,30 @@ def test_resolve_errors(index, text, fragment):
 def test_forms_text_lists_all_forms():
     for form in ("CLIP:FRAME", "CLIP@SECONDS", "A.bvh,B.bvh:FRAME"):
         assert form in FORMS
+
+
+def test_a_pair_that_builds_resolves_as_a_file_ref(samples_dir, tmp_path):
+    """The build and an A.bvh,B.bvh REF take two frame times as one clock by the same rule.
+
+    B's frame time written to 6 digits (0.033333 s against A's 0.0333333333 s, 1e-5 apart,
+    relatively) is one clock for the build; the REF refused the same pair (it used 1e-6).
+    """
+    from tangleidx.build import ClipSource, build_index
+    from tangleidx.bvh_io import Motion, read_bvh, write_bvh
+
+    file_a = samples_dir / "headlock_A.bvh"
+    mb = read_bvh(samples_dir / "headlock_B.bvh")
+    file_b = tmp_path / "headlock_B.bvh"
+    write_bvh(file_b, Motion(skeleton=mb.skeleton, frames=mb.frames, frame_time=0.033333))
+    path = tmp_path / "one.h5"
+    report = build_index([ClipSource("headlock", file_a, file_b)], path, progress=False)
+    assert (report.indexed, report.skipped) == (1, 0)
+    with open_index(path) as idx:
+        q = resolve_ref(idx, f"{file_a},{file_b}:40")
+        stored = idx.table.take([idx.row_of("headlock", 40)])
+        assert q.table.n_elements > 0            # a tangled frame, so the comparison says something
+        assert q.frame == 40 and q.row is None
+        # The same files and threshold give the same TangleList; the index keeps gli as float32.
+        assert np.array_equal(q.table.path_pair, stored.path_pair)
+        assert np.array_equal(q.table.kind, stored.kind) and np.array_equal(q.table.twist, stored.twist)
+        assert np.allclose(q.table.gli, stored.gli, rtol=1e-6, atol=1e-7)
