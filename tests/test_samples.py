@@ -103,12 +103,14 @@ def test_committed_samples_are_what_the_generator_makes(generated):
 
 
 def test_command_line_writes_the_samples(tmp_path, capsys):
-    assert samples.main([str(tmp_path), "hug", "apart"]) == 0
+    from tangleidx.samples.__main__ import main
+
+    assert main([str(tmp_path), "hug", "apart"]) == 0
     assert sorted(p.name for p in tmp_path.glob("*.bvh")) == [
         "apart_A.bvh", "apart_B.bvh", "hug_A.bvh", "hug_B.bvh"]
     assert "hug_A.bvh" in capsys.readouterr().out
     with pytest.raises(SystemExit):
-        samples.main([str(tmp_path), "no_such_scene"])
+        main([str(tmp_path), "no_such_scene"])
 
 
 def test_samples_folder_is_small():

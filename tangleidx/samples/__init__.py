@@ -3,7 +3,7 @@
 In: nothing but the choreography written in this module (no randomness, no outside data).
 Out: pairs of BVH files ``<name>_A.bvh`` / ``<name>_B.bvh`` sharing one world frame and one
 clock (30 fps, centimetres, Y up), written by :func:`generate` or by
-``python -m tangleidx.samples OUT_DIR``. The same code gives the same bytes on every run.
+``python -m tangleidx.samples OUT_DIR`` (its ``__main__``). The same code gives the same bytes on every run.
 
 Clips (:data:`SCENES`): ``apart``, ``handshake``, ``headlock``, ``headlock_b``,
 ``headlock_swapped``, ``piggyback``, ``walk_assist`` (CMU/cgspeed skeleton naming) and
@@ -33,20 +33,17 @@ How a clip is made:
 
 from __future__ import annotations
 
-import argparse
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
 
-from . import body as _body
-from .bvh_io import Motion, Skeleton, write_bvh
-from .kinematics import axis_rotation, frames_from_local
+from .. import body as _body
+from ..bvh_io import Motion, Skeleton, write_bvh
+from ..kinematics import axis_rotation, frames_from_local
 
-__all__ = ["FPS", "SCENES", "Rig", "Body", "cmu_rig", "mixamo_rig", "make_scene", "generate",
-           "main"]
+__all__ = ["FPS", "SCENES", "Rig", "Body", "cmu_rig", "mixamo_rig", "make_scene", "generate"]
 
 #: Frames per second of every clip.
 FPS = 30
@@ -1301,23 +1298,3 @@ def generate(out_dir, names: Sequence[str] | None = None) -> list[Path]:
         for tag, body in (("A", a), ("B", b)):
             written.append(write_bvh(out / f"{name}_{tag}.bvh", body.motion()))
     return written
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``python -m tangleidx.samples OUT_DIR [SCENE ...]``."""
-    parser = argparse.ArgumentParser(prog="python -m tangleidx.samples",
-                                     description="Write the synthetic two-person sample BVH clips.")
-    parser.add_argument("out_dir", help="directory to write <name>_A.bvh / <name>_B.bvh into")
-    parser.add_argument("scenes", nargs="*", metavar="SCENE",
-                        help=f"scenes to write (default: all of {', '.join(SCENES)})")
-    args = parser.parse_args(argv)
-    unknown = [s for s in args.scenes if s not in SCENES]
-    if unknown:
-        parser.error(f"unknown scene(s) {', '.join(unknown)}; known: {', '.join(SCENES)}")
-    for path in generate(args.out_dir, args.scenes or None):
-        print(path)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
