@@ -181,6 +181,26 @@ def test_new_parameters_reindex_everything(tmp_path, capture):
     assert (report.indexed, report.reused) == (3, 0)
 
 
+def test_build_params_keep_an_existing_index(tmp_path, capture):
+    """A rebuild keeps the index's stride and threshold unless they are given (so its clips stay
+    reusable); a new index, or a file that is no index, gets 1 and the default threshold."""
+    from tangleidx.build import build_params
+    from tangleidx.subtangles import DEFAULT_THRESHOLD
+
+    _, sources = capture
+    path = tmp_path / "i.h5"
+    assert build_params(path) == (1, DEFAULT_THRESHOLD)
+    build_index(sources[:1], path, progress=False, stride=3, threshold=0.4)
+    assert build_params(path) == (3, 0.4)
+    assert build_params(path, stride=2) == (2, 0.4)
+    assert build_params(path, threshold=0.7) == (3, 0.7)
+    stride, threshold = build_params(path)
+    assert build_index(sources[:1], path, progress=False, stride=stride, threshold=threshold).reused == 1
+    junk = tmp_path / "junk.h5"
+    junk.write_text("not an index")
+    assert build_params(junk) == (1, DEFAULT_THRESHOLD)
+
+
 def test_skeleton_map_is_a_parameter(tmp_path, capture):
     _, sources = capture
     cmu = [s for s in sources if s.name != "hug"]

@@ -469,3 +469,20 @@ def test_cli_synth_bad_graph_file(sample_index, sample_graph, tmp_path):
         assert what in line and "bad.json" in line
     line = one_line_error(run(["synth", sample_index, tmp_path / "none.json", "--seconds", "2", "-o", tmp_path / "o"]))
     assert "no such graph file" in line
+
+
+def test_graph_paths_are_checked_before_any_work(tmp_path):
+    assert G.graph_paths(tmp_path / "g.json") == (tmp_path / "g.json", tmp_path / "g.graphml")
+    assert G.graph_paths(tmp_path / "g", tmp_path / "x.xml") == (tmp_path / "g", tmp_path / "x.xml")
+    with pytest.raises(InputError, match="the GraphML would overwrite the JSON graph"):
+        G.graph_paths(tmp_path / "g.graphml")
+    with pytest.raises(InputError, match="the GraphML would overwrite the JSON graph"):
+        G.graph_paths(tmp_path / "g.json", tmp_path / "." / "g.json")
+    with pytest.raises(InputError, match="folder .* does not exist"):
+        G.graph_paths(tmp_path / "no" / "g.json")
+
+
+def test_cli_graph_refuses_to_overwrite_the_json_with_the_graphml(sample_index, tmp_path):
+    line = one_line_error(run(["graph", sample_index, "-o", tmp_path / "g.json", "--graphml", tmp_path / "g.json"]))
+    assert "the GraphML would overwrite the JSON graph" in line
+    assert not (tmp_path / "g.json").exists()
