@@ -108,13 +108,17 @@ def open_index(index_path):
 def progress_bar(desc: str, unit: str, quiet: bool = False, leave: bool = True,
                  unit_scale: bool = False) -> Iterator[Callable[[int, int], None]]:
     """A tqdm bar on stderr (shown on a terminal only, never with ``quiet``), as the
-    ``progress(done, total)`` callback the library's long calls take."""
+    ``progress(done, total)`` callback the library's long calls take. The bar starts with the
+    first call: a call with nothing to do (a rebuild that reuses every clip) shows none."""
     from tqdm import tqdm
 
-    bar = tqdm(total=0, unit=unit, unit_scale=unit_scale, desc=desc, leave=leave, file=sys.stderr,
-               disable=True if quiet else None, dynamic_ncols=True)
+    bar = None
 
     def update(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, unit=unit, unit_scale=unit_scale, desc=desc, leave=leave, file=sys.stderr,
+                       disable=True if quiet else None, dynamic_ncols=True)
         if total != bar.total:
             bar.total = total
             bar.refresh()
@@ -124,4 +128,5 @@ def progress_bar(desc: str, unit: str, quiet: bool = False, leave: bool = True,
     try:
         yield update
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()

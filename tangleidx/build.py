@@ -137,8 +137,8 @@ class BuildReport:
 # ---------------------------------------------------------------------------------------
 
 def _hash_sources(sources: Sequence[ClipSource]) -> list[tuple[Any, Any]]:
-    """:func:`tangleidx.sources.hash_and_peek` of both files of every source, on two threads (hashlib releases
-    the GIL); each result is the pair or the OSError that reading the file raised."""
+    """:func:`tangleidx.sources.hash_and_peek` of both files of every source, on two threads
+    (hashlib releases the GIL); each result is the pair or the OSError reading the file raised."""
     def one(path: Path):
         try:
             return hash_and_peek(path)
