@@ -77,7 +77,7 @@ from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -351,6 +351,14 @@ def _check_args(sources, jobs, stride, threshold) -> None:
         raise PairingError(f"duplicate clip names: {', '.join(dup)}")
 
 
+class _Entry(NamedTuple):
+    """A clip of the index to write: its ClipRecord fields, TangleTable and file frame numbers."""
+
+    fields: dict[str, Any]
+    table: Any
+    frames: np.ndarray
+
+
 class _Job:
     """One clip to compute: its source, hashes, staging key, expected frames, results."""
 
@@ -461,7 +469,7 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     warm_up.start()
 
     # Hash every source and decide: reuse, resume from staging, or compute.
-    entries: dict[str, tuple[Any, ...]] = {}    # name -> (record fields, table, frame numbers)
+    entries: dict[str, _Entry] = {}
     jobs_todo: list[_Job] = []
     source_names = {s.name for s in sources}
     t0 = time.perf_counter()
@@ -480,14 +488,14 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
         if old_usable and oc is not None and (oc.sha256_a, oc.sha256_b) == (sha_a, sha_b):
             rows = np.arange(oc.first_row, oc.first_row + oc.n_indexed)
             rec = {**asdict(oc), **base}
-            entries[src.name] = (rec, old.table.take(rows), old.frame_number[rows])
+            entries[src.name] = _Entry(rec, old.table.take(rows), old.frame_number[rows])
             report.reused += 1
             continue
         key = _stage_key(sha_a, sha_b, params)
         staged = _read_stage(staging, key)
         if staged is not None:
             table, meta = staged
-            entries[src.name] = ({**meta, **base}, table, np.arange(table.n_frames, dtype=np.int64) * stride)
+            entries[src.name] = _Entry({**meta, **base}, table, np.arange(table.n_frames, dtype=np.int64) * stride)
             report.resumed += 1
             continue
         expected = -(-min(peek_a or 0, peek_b or 0) // stride)
@@ -511,14 +519,14 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
             report.dropped += 1
             continue
         rows = np.arange(oc.first_row, oc.first_row + oc.n_indexed)
-        entries[name] = (asdict(oc), old.table.take(rows), old.frame_number[rows])
+        entries[name] = _Entry(asdict(oc), old.table.take(rows), old.frame_number[rows])
         report.kept += 1
 
     if not entries:
         raise InputError(f"nothing to index: {report.skipped} clip(s) skipped, none left", index_path)
 
     names = sorted(entries)
-    records = [ClipRecord(**{**entries[n][0], "first_row": 0}) for n in names]
+    records = [ClipRecord(**{**entries[n].fields, "first_row": 0}) for n in names]
     report.clips = len(records)
     report.frames = int(sum(r.n_indexed for r in records))
     unchanged = (old_usable and report.indexed == 0 and report.resumed == 0 and report.dropped == 0
@@ -538,15 +546,14 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     return report
 
 
-def _join_clips(entries: dict, names: list[str]):
-    """(TangleTable, frame numbers) of the clips ``entries[name] = (record, table, frame
-    numbers)`` in ``names`` order, taking each clip out of ``entries`` as it is copied: the
-    clips and the whole are never all held at once (the output's pages fill as the clips'
-    are freed)."""
+def _join_clips(entries: dict[str, _Entry], names: list[str]):
+    """(TangleTable, frame numbers) of the clips ``entries[name]`` in ``names`` order, taking
+    each clip out of ``entries`` as it is copied: the clips and the whole are never all held at
+    once (the output's pages fill as the clips' are freed)."""
     from .tanglelist import TangleTable
 
-    n_frames = sum(entries[n][1].n_frames for n in names)
-    n_elements = sum(entries[n][1].n_elements for n in names)
+    n_frames = sum(entries[n].table.n_frames for n in names)
+    n_elements = sum(entries[n].table.n_elements for n in names)
     offsets = np.empty(n_frames + 1, dtype=np.int64)
     offsets[0] = 0
     columns = {"path_pair": np.uint8, "kind": np.uint8, "twist": np.uint8, "gli": np.float64}
@@ -593,7 +600,7 @@ class _Progress:
 
 
 def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progress: ProgressCallback | None,
-             report: BuildReport, problem, note, entries: dict) -> None:
+             report: BuildReport, problem, note, entries: dict[str, _Entry]) -> None:
     """Load and describe the clips of ``todo``; stage and record each finished one."""
     from .tanglelist import TangleTable
 
@@ -626,7 +633,7 @@ def _compute(todo: list[_Job], mapping, params, staging: Path, jobs: int, progre
         _write_stage(staging, job.key, table, meta)
         base = {"name": job.source.name, "file_a": str(job.source.file_a), "file_b": str(job.source.file_b),
                 "sha256_a": job.sha_a, "sha256_b": job.sha_b}
-        entries[job.source.name] = ({**meta, **base}, table,
+        entries[job.source.name] = _Entry({**meta, **base}, table,
                                     np.arange(table.n_frames, dtype=np.int64) * params.stride)
         report.indexed += 1
         report.frames_indexed += table.n_frames

@@ -305,7 +305,7 @@ def test_join_clips_is_concatenation_and_empties_the_entries():
         t = tangleidx.TangleTable.from_elements(n, frame, rng.integers(0, 100, len(frame)),
                                                 rng.integers(0, 4, len(frame)), rng.integers(0, 3, len(frame)),
                                                 rng.normal(size=len(frame)))
-        entries[name] = ({}, t, np.arange(n) * 3 + len(name))
+        entries[name] = B._Entry({}, t, np.arange(n) * 3 + len(name))
     names = ["c", "a", "b", "d"]
     tables = [entries[n][1] for n in names]
     numbers = np.concatenate([entries[n][2] for n in names])
