@@ -10,7 +10,8 @@ per-frame TangleLists (Ho & Komura 2009) and compares frames by them::
 
 Stages: :mod:`.bvh_io` and :mod:`.kinematics` (BVH -> joint positions), :mod:`.skeleton`
 (mapping onto :mod:`.body`), :mod:`.gli`, :mod:`.subtangles`, :mod:`.tanglelist`,
-:mod:`.descriptor`, :mod:`.distance`, then :mod:`.index`, :mod:`.build` and :mod:`.search`.
+:mod:`.descriptor`, :mod:`.distance`, then :mod:`.sources` (a clip's files), :mod:`.index`,
+:mod:`.build` and :mod:`.search`.
 """
 
 from .body import JOINTS, PATH_NAMES, PATH_PAIR_NAMES
