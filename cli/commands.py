@@ -2,7 +2,7 @@
 
 In: parsed options. Out: text on stdout (results) and stderr (progress, warnings, notes);
 the exit status through ``ctx.exit`` / ``CLIError``. The library is imported inside each command
-so that ``tangleidx --help`` stays fast.
+so that ``tangleidx --help`` stays fast; what the commands share is in :mod:`.common`.
 """
 
 from __future__ import annotations
@@ -13,72 +13,10 @@ from pathlib import Path
 import click
 
 from . import output
+from .common import (CLIError, epilog, index_argument, note_line, progress_bar,
+                     skeleton_map_option, warn_line)
+from .exit_codes import EXIT_BAD, EXIT_NOTHING, EXIT_OK
 from .archive_options import index_option, open_archive, scheduler_option, use_scheduler
-
-EXIT_OK, EXIT_NOTHING, EXIT_BAD = 0, 1, 2
-
-EXIT_TEXT = (
-    "Exit status:",
-    "  0    success",
-    "  1    ran but found nothing (query: some REF had no result at or above",
-    "       --min-similarity; the others are still printed)",
-    "  2    bad usage or bad input (unreadable or malformed file, bad REF,",
-    "       foreign or damaged index, verify found a fault)",
-    "  130  interrupted (Ctrl-C); an interrupted build leaves the index as it was",
-)
-
-
-def epilog(*lines: str) -> str:
-    """A --help epilog: the given lines (an empty string starts a new block; the first block is
-    titled 'Examples:'), then the exit codes; every block is laid out verbatim (click's \\b)."""
-    blocks: list[list[str]] = [[]]
-    for line in lines:
-        if line == "":
-            blocks.append([])
-        else:
-            blocks[-1].append(line)
-    blocks = [b for b in blocks if b]
-    if blocks:
-        blocks[0].insert(0, "Examples:")
-    blocks.append(list(EXIT_TEXT))
-    return "\n\n".join("\b\n" + "\n".join(b) for b in blocks)
-
-
-class CLIError(click.ClickException):
-    """A one-line error: ``tangleidx: error: <message>`` on stderr, then exit ``exit_code``."""
-
-    def __init__(self, message: str, exit_code: int = EXIT_BAD):
-        super().__init__(" ".join(str(message).split()))
-        self.exit_code = exit_code
-
-    prefix = "error: "
-
-    def show(self, file=None) -> None:
-        click.echo(f"tangleidx: {self.prefix}{self.message}", err=True)
-
-
-class Interrupted(CLIError):
-    """Ctrl-C: ``tangleidx: interrupted ...`` on stderr, exit 130."""
-
-    prefix = ""
-
-    def __init__(self, command: str | None):
-        what = "interrupted"
-        if command == "build":
-            what += " (the index is as it was before this build; run the build again to finish it)"
-        super().__init__(what, exit_code=130)
-
-
-def warn_line(message: str) -> None:
-    """One warning line on stderr (through tqdm, so that a progress bar on screen stays intact)."""
-    from tqdm import tqdm
-
-    tqdm.write("tangleidx: warning: " + " ".join(str(message).split()), file=sys.stderr)
-
-
-def note_line(message: str) -> None:
-    click.echo("tangleidx: " + " ".join(str(message).split()), err=True)
-
 
 # ----------------------------------------------------------------------------------------- build
 
@@ -108,9 +46,8 @@ def note_line(message: str) -> None:
 @click.option("--stride", type=click.IntRange(min=1), default=None, metavar="K",
               help="Index every K-th frame of each clip (frames 0, K, 2K, ...) [default: the "
                    "existing index's stride, or 1 for a new index].")
-@click.option("--skeleton-map", type=click.Path(dir_okay=False, path_type=Path), metavar="FILE",
-              help="TOML or JSON file mapping canonical joint names to the files' joint names, "
-                   "for skeletons whose naming is not recognised automatically.")
+@skeleton_map_option(help="TOML or JSON file mapping canonical joint names to the files' joint names, "
+                         "for skeletons whose naming is not recognised automatically.", must_exist=False)
 @click.option("--pair", "pairs", nargs=2, multiple=True, metavar="A.bvh B.bvh",
               type=click.Path(dir_okay=False, path_type=Path),
               help="Index these two files as one clip (A is character A). Repeatable.")
@@ -141,11 +78,10 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
     one line each on stderr and skipped (unless --strict). An interrupted build (Ctrl-C or a
     kill) leaves INDEX as it was; running it again finishes the work.
     """
-    from tangleidx.build import build_index
+    from tangleidx.build import build_index, build_params
     from tangleidx.errors import PairingError
     from tangleidx.parallel import usable_cpus
     from tangleidx.pairing import find_pairs
-    from tangleidx.subtangles import DEFAULT_THRESHOLD
 
     def pairing_warn(message: str) -> None:
         if strict:
@@ -156,11 +92,7 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
         raise CLIError(f"{index_path}: cannot write the index: {index_path.parent} is not a folder")
     sources = find_pairs(capture_dir, explicit_pairs=pairs, warn=pairing_warn)
     index_path.parent.mkdir(parents=True, exist_ok=True)   # like `mkdir -p`, once there is work to do
-    previous = _existing_params(index_path)
-    if stride is None:
-        stride = previous.stride if previous is not None else 1
-    if threshold is None:
-        threshold = previous.threshold if previous is not None else DEFAULT_THRESHOLD
+    stride, threshold = build_params(index_path, stride, threshold)
     if upload and scheduler is None:
         raise click.UsageError("--upload goes with --scheduler")
     run_build = build_index
@@ -169,33 +101,16 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
 
         from tangleidx.cluster import build_on_cluster
         run_build = partial(build_on_cluster, scheduler=scheduler, upload=upload)
-    report = run_build(
-        sources, index_path, jobs=jobs or usable_cpus(), stride=stride, skeleton_map=skeleton_map,
-        strict=strict, prune=prune, threshold=threshold, progress=not quiet, warn=warn_line,
-    )
+    with progress_bar("indexing", unit="frame", unit_scale=True, quiet=quiet) as progress:
+        report = run_build(
+            sources, index_path, jobs=jobs or usable_cpus(), stride=stride, skeleton_map=skeleton_map,
+            strict=strict, prune=prune, threshold=threshold, progress=progress, warn=warn_line,
+        )
     if not quiet:
         click.echo(output.build_summary(report))
 
 
-def _existing_params(index_path: Path):
-    """Build parameters of the index already at ``index_path``, or None (absent or unusable)."""
-    from tangleidx.errors import IndexError_
-    from tangleidx.index import read_params
-
-    if not index_path.exists():
-        return None
-    try:
-        return read_params(index_path)
-    except IndexError_:
-        return None     # build_index refuses to overwrite it, with the reason
-
-
 # ----------------------------------------------------------------------------------------- query
-
-def _open(index_path):
-    from tangleidx.index import open_index
-    return open_index(index_path)
-
 
 def _stdin_refs():
     """(line number, REF) for each non-blank, non-comment line of stdin."""
@@ -244,8 +159,7 @@ def _stdin_refs():
 @click.option("--min-similarity", type=float, default=0.0, show_default=True, metavar="S",
               help="Leave out results with similarity below S.")
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
-@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
-              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+@skeleton_map_option()
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
                    "DIR/query-<ref>.png and one DIR/query-<ref>-<rank>.png per result ('<ref>' with "
@@ -351,8 +265,7 @@ def _answers(archive, refs, skeleton_map, search_args):
 @click.argument("operands", nargs=-1, metavar="[INDEX] REF")
 @index_option
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
-@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
-              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+@skeleton_map_option()
 def show(operands, indexes, fmt, skeleton_map):
     """Print the non-empty TangleLists of the frame REF, path pairs by name."""
     archive, (ref,) = open_archive(operands, indexes, rest=1)
@@ -383,8 +296,8 @@ def info(operands, indexes, fmt):
     """
     archive, _ = open_archive(operands, indexes, rest=0)
     summaries = []
-    for i, member in enumerate(archive.members):     # one index in memory at a time
-        summaries.append(output.index_summary(archive.index(i), member.path))
+    for i in range(len(archive)):     # one index in memory at a time
+        summaries.append(archive.index(i).summary())
     archive.release()
     if len(summaries) == 1:
         summary = summaries[0]
@@ -405,7 +318,7 @@ def info(operands, indexes, fmt):
 @click.command(epilog=epilog(
     "  tangleidx verify samples.h5 && echo ok",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 def verify(index_path):
     """Check the integrity of INDEX: layout, array shapes and ranges, offsets, per-frame masses.
 

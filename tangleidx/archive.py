@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import IndexError_, InputError, ReferenceError_, TangleIdxError
+from .errors import IndexFileError, InputError, RefError, TangleIdxError
 from .index import ClipRecord, Index, IndexParams, open_index
 from .refs import Query, parse_ref, resolve_ref
 from .tanglelist import TangleTable
@@ -57,7 +57,7 @@ def _is_index_file(path: Path) -> bool:
 def _folder_indexes(folder: Path) -> list[Path]:
     found = sorted(p for p in folder.iterdir() if p.suffix.lower() in INDEX_SUFFIXES and p.is_file())
     if not found:
-        raise IndexError_(f"no index files (*.h5) in the folder", folder)
+        raise IndexFileError("no index files (*.h5) in the folder", folder)
     return found
 
 
@@ -67,7 +67,7 @@ def _listed_indexes(list_file: Path) -> list[Path]:
     try:
         text = list_file.read_text(encoding="utf-8")
     except UnicodeDecodeError:
-        raise IndexError_("neither an index (HDF5) nor a text file listing indexes", list_file) from None
+        raise IndexFileError("neither an index (HDF5) nor a text file listing indexes", list_file) from None
     out: list[Path] = []
     for line_no, line in enumerate(text.splitlines(), start=1):
         entry = line.strip()
@@ -78,13 +78,13 @@ def _listed_indexes(list_file: Path) -> list[Path]:
         if path.is_dir():
             out.extend(_folder_indexes(path))
         elif not path.exists():
-            raise IndexError_(f"line {line_no}: no such index file or folder: {entry}", list_file)
+            raise IndexFileError(f"line {line_no}: no such index file or folder: {entry}", list_file)
         elif not _is_index_file(path):
-            raise IndexError_(f"line {line_no}: {entry} is not an index file (*.h5) or folder", list_file)
+            raise IndexFileError(f"line {line_no}: {entry} is not an index file (*.h5) or folder", list_file)
         else:
             out.append(path)
     if not out:
-        raise IndexError_("lists no index file", list_file)
+        raise IndexFileError("lists no index file", list_file)
     return out
 
 
@@ -107,7 +107,7 @@ def index_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
     for path in out:
         key = path.resolve()
         if key in seen:
-            raise IndexError_(f"given twice (also as {seen[key]})", path)
+            raise IndexFileError(f"given twice (also as {seen[key]})", path)
         seen[key] = path
     return out
 
@@ -179,7 +179,7 @@ def _in_name_order(clips: Sequence[ClipRecord]) -> bool:
 class Archive:
     """The members named by :func:`index_paths` ``(specs)``, opened one at a time.
 
-    Opening reads each member's clip table and parameters (not its frames); IndexError_ for a
+    Opening reads each member's clip table and parameters (not its frames); IndexFileError for a
     member that is not a usable index, InputError when members differ in threshold.
     ``client``: a ``distributed.Client`` (:func:`tangleidx.cluster.connect`); the members are
     then searched, and REFs naming their clips resolved, on its workers (set it any time).
@@ -238,7 +238,7 @@ class Archive:
         return list(self._by_display)
 
     def locate_clip(self, name: str) -> tuple[int, str]:
-        """(member, name in member) of the clip the archive calls ``name``; ReferenceError_
+        """(member, name in member) of the clip the archive calls ``name``; RefError
         when no clip is named so (or the bare name of clips in several members)."""
         found = self._by_display.get(name)
         if found is not None:
@@ -246,13 +246,13 @@ class Archive:
         owners = self._owners.get(name, [])
         if len(owners) > 1:
             shown = ", ".join(self.clip_name(i, name) for i in owners)
-            raise ReferenceError_(f"clip {name!r} is in {len(owners)} indexes: name one of {shown}")
+            raise RefError(f"clip {name!r} is in {len(owners)} indexes: name one of {shown}")
         close = difflib.get_close_matches(name, list(self._by_display), n=3, cutoff=0.6)
         hint = f"did you mean {', '.join(close)}? " if close else ""
         names = list(self._by_display)
         shown = ", ".join(names[:6]) + (f", ... ({len(names)} clips)" if len(names) > 6 else "")
         where = self.members[0].path if len(self.members) == 1 else f"the {len(self.members)} indexes"
-        raise ReferenceError_(f"no clip {name!r} in {where} ({hint}clips: {shown or 'none'})")
+        raise RefError(f"no clip {name!r} in {where} ({hint}clips: {shown or 'none'})")
 
     # -- members' arrays ------------------------------------------------------------------
     def index(self, member: int) -> Index:
@@ -290,8 +290,8 @@ class Archive:
             return None, parsed.text
         try:
             member, clip = self.locate_clip(parsed.target)
-        except ReferenceError_ as exc:
-            raise ReferenceError_(f"REF {parsed.text!r}: {str(exc)}") from None
+        except RefError as exc:
+            raise RefError(f"REF {parsed.text!r}: {str(exc)}") from None
         cut = max(parsed.text.rfind(":"), parsed.text.rfind("@"))
         return member, clip + parsed.text[cut:]
 
@@ -303,10 +303,10 @@ class Archive:
             else:
                 index = self.index(member if member is not None else next(iter(self._open), 0))
                 q = resolve_ref(index, own_text, skeleton_map=skeleton_map)
-        except ReferenceError_ as exc:     # quote the REF as given, not as the member reads it
+        except RefError as exc:     # quote the REF as given, not as the member reads it
             if own_text == text:
                 raise
-            raise ReferenceError_(str(exc).replace(repr(own_text), repr(text), 1)) from None
+            raise RefError(str(exc).replace(repr(own_text), repr(text), 1)) from None
         if member is None:
             return ArchiveQuery(dataclasses.replace(q, label=text), None, None)
         return ArchiveQuery(dataclasses.replace(q, label=text, clip=self.clip_name(member, q.clip)), member, q.clip)

@@ -113,7 +113,7 @@ def _remote_client(distributed, address: str, timeout: float):
         address = "tcp://" + address
     protocol, _, rest = address.partition("://")
     if protocol not in ("tcp", "tls", "ws", "wss", "inproc", "ucx") or not rest:
-        raise ClusterError(f"not a scheduler address (expected tcp://HOST:PORT or local:N)", address)
+        raise ClusterError("not a scheduler address (expected tcp://HOST:PORT or local:N)", address)
     if protocol == "tcp":
         # A refused or unresolvable address fails at once here; the client would retry it
         # until its timeout before saying so.
@@ -163,7 +163,7 @@ def _load_uploaded(name: str, file_a: str, file_b: str, data_a: bytes, data_b: b
     """On a worker: ``task(source, *args)`` for a clip whose files came as bytes. They are
     written to a temporary folder under their own names and read from there; an error's
     message names the original paths, as it would have on the client."""
-    from .build import ClipSource
+    from .sources import ClipSource
 
     with tempfile.TemporaryDirectory(prefix="tangleidx-upload-") as tmp:
         path_a = Path(tmp, "a", Path(file_a).name)

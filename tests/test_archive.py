@@ -15,7 +15,7 @@ import pytest
 from clitools import one_line_error, run
 from tangleidx.archive import Archive, index_paths
 from tangleidx.build import build_index
-from tangleidx.errors import IndexError_, InputError, ReferenceError_
+from tangleidx.errors import IndexFileError, InputError, RefError
 from tangleidx.index import open_index
 from tangleidx.pairing import find_pairs
 from tangleidx.search import search
@@ -99,7 +99,7 @@ def test_query_equals_resolve_and_search(split, samples_dir, monkeypatch):
     answered = archive.query(refs, k=12, swap=True, exclude_own_clip=True)
     # each member read at most twice: its REFs resolved and searched, then the others' searches
     assert sorted(set(opened)) == sorted(parts) and max(opened.count(p) for p in parts) <= 2
-    assert isinstance(answered[1][0], ReferenceError_) and answered[1][1] is None
+    assert isinstance(answered[1][0], RefError) and answered[1][1] is None
     with open_index(whole_path) as whole:
         for ref, (q, hits) in zip(refs, answered):
             if ref == "nope:1":
@@ -120,7 +120,7 @@ def test_colliding_clip_names(split, tmp_path):
     assert labels[0] != labels[2] and labels[0].endswith("/part0") and labels[2] == "site2/part0"
     clip = "headlock"           # tangled at frame 40: it is the only frame at similarity 1
     assert clip in [c.name for c in archive.members[0].clips]
-    with pytest.raises(ReferenceError_, match="is in 2 indexes"):
+    with pytest.raises(RefError, match="is in 2 indexes"):
         archive.resolve(f"{clip}:2")
     first = archive.resolve(f"{labels[0]}/{clip}:40")
     second = archive.resolve(f"site2/part0/{clip}:40")
@@ -146,14 +146,14 @@ def test_ways_to_name_indexes(split, tmp_path):
     listing.write_text(f"# three parts\n\n{parts[0]}\n" + "".join(f"{os.path.relpath(p, tmp_path)}\n" for p in parts[1:]))
     assert index_paths([folder]) == sorted(folder / p.name for p in parts)
     assert [p.resolve() for p in index_paths([listing])] == parts
-    with pytest.raises(IndexError_, match="given twice"):
+    with pytest.raises(IndexFileError, match="given twice"):
         index_paths([parts[0], parts[0]])
     (tmp_path / "empty").mkdir()
-    with pytest.raises(IndexError_, match=r"no index files \(\*\.h5\)"):
+    with pytest.raises(IndexFileError, match=r"no index files \(\*\.h5\)"):
         index_paths([tmp_path / "empty"])
     bad = tmp_path / "bad.txt"
     bad.write_text("missing.h5\n")
-    with pytest.raises(IndexError_, match="line 1: no such index file or folder: missing.h5"):
+    with pytest.raises(IndexFileError, match="line 1: no such index file or folder: missing.h5"):
         index_paths([bad])
 
 

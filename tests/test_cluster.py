@@ -85,10 +85,16 @@ def test_cluster_build_equals_jobs_1(client, capture, reference, tmp_path):
     from tangleidx.cluster import DaskExecutor
 
     path = tmp_path / "cluster.h5"
-    report = build_index(find_pairs(capture), path, executor=DaskExecutor(client), progress=False)
+    seen: list[tuple[int, int]] = []
+    report = build_index(find_pairs(capture), path, executor=DaskExecutor(client),
+                         progress=lambda done, total: seen.append((done, total)))
     assert report.indexed == 1 + len(SMALL) and report.frames == BIG + sum(
         read_bvh(capture / f"{n}_A.bvh").frames.shape[0] for n in SMALL)
     assert_same_arrays(path, reference)
+    # progress over frames as the results come back: rising to all of them, in several steps
+    done = [d for d, _ in seen]
+    assert done == sorted(done) and seen[-1] == (report.frames, report.frames)
+    assert len(set(done)) > 1 + len(SMALL)          # the big clip's chunks count one by one
     # The command, with the files' bytes sent to the workers; a rerun re-uses every clip.
     address = client.scheduler.address
     up = tmp_path / "upload.h5"
@@ -150,7 +156,7 @@ def test_bad_files_reported_as_locally(client, tmp_path):
 
 
 def test_killed_client_then_rerun(client, capture, reference, tmp_path):
-    from tangleidx.index import open_index, verify
+    from tangleidx.index import verify
 
     exe = tangleidx_executable()
     path = tmp_path / "i.h5"
