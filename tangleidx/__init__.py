@@ -11,7 +11,8 @@ per-frame TangleLists (Ho & Komura 2009) and compares frames by them::
 Stages: :mod:`.bvh_io` and :mod:`.kinematics` (BVH -> joint positions), :mod:`.skeleton`
 (mapping onto :mod:`.body`), :mod:`.gli`, :mod:`.subtangles`, :mod:`.tanglelist`,
 :mod:`.descriptor`, :mod:`.distance`, then :mod:`.sources` (a clip's files), :mod:`.index`,
-:mod:`.build` and :mod:`.search`.
+:mod:`.build` and :mod:`.search`; :mod:`.archive` (several index files as one) and
+:mod:`.cluster` (builds and searches on a Dask cluster, extra ``dask``).
 """
 
 from .body import JOINTS, PATH_NAMES, PATH_PAIR_NAMES

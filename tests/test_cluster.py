@@ -95,14 +95,11 @@ def test_cluster_build_equals_jobs_1(client, capture, reference, tmp_path):
     done = [d for d, _ in seen]
     assert done == sorted(done) and seen[-1] == (report.frames, report.frames)
     assert len(set(done)) > 1 + len(SMALL)          # the big clip's chunks count one by one
-    # The command, with the files' bytes sent to the workers; a rerun re-uses every clip.
-    address = client.scheduler.address
-    up = tmp_path / "upload.h5"
-    result = run(["build", capture, "-o", up, "-q", "--scheduler", address, "--upload"])
-    assert result.exit_code == 0, result.stderr
-    assert_same_arrays(up, reference)
-    again = run(["build", capture, "-o", up, "--scheduler", address])
+    # The command re-uses every clip (by content hash) and leaves the index as it is. (The
+    # command's own cluster build is in test_killed_client_then_rerun, --upload in the bad-file test.)
+    again = run(["build", capture, "-o", path, "--scheduler", client.scheduler.address])
     assert again.exit_code == 0 and "(0 indexed, 7 reused;" in again.stdout, again.stdout
+    assert "index unchanged" in again.stdout
 
 
 def _bad_capture(folder: Path) -> Path:
