@@ -23,16 +23,12 @@ from __future__ import annotations
 
 import json
 import re
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Union
 
 import numpy as np
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10: the same parser as the 'tomli' package
-    import tomli as tomllib
 
 from . import body
 from .bvh_io import Motion, Skeleton, read_bvh

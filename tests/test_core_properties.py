@@ -8,20 +8,15 @@ the property tests are not vacuous). Each hypothesis example describes a few suc
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import scenes as S  # noqa: E402
-import tangleidx  # noqa: E402
-from tangleidx import body  # noqa: E402
-from tangleidx.distance import distances, mirrored, similarities, swapped, tanglelist_distance  # noqa: E402
-from tangleidx.gli import segment_gli  # noqa: E402
+import scenes as S
+import tangleidx
+from tangleidx import body
+from tangleidx.distance import distances, mirrored, similarities, swapped, tanglelist_distance
+from tangleidx.gli import segment_gli
 
 # The first describe() compiles numba kernels (~3 s): no per-example deadline.
 PROPERTY = settings(max_examples=40, deadline=None)

@@ -8,18 +8,13 @@ exchange of the characters.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import scenes as S  # noqa: E402
-import tangleidx  # noqa: E402
-from tangleidx import body, gli  # noqa: E402
-from tangleidx.distance import swapped  # noqa: E402
+import scenes as S
+import tangleidx
+from tangleidx import body, gli
+from tangleidx.distance import swapped
 
 J = S.J
 HEAD_PATHS = [p for p in body.PATH_NAMES if p.startswith("head-")]        # hold B's neck segment

@@ -5,23 +5,20 @@ and the topology of the result re-indexed by `tangleidx build` along every blend
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from clitools import one_line_error, run  # noqa: E402
+from clitools import one_line_error, run
 
-from tangleidx import synth as Y  # noqa: E402
-from tangleidx.bvh_io import read_bvh  # noqa: E402
-from tangleidx.distance import similarities  # noqa: E402
-from tangleidx.graph import hierarchy_key  # noqa: E402
-from tangleidx.index import open_index  # noqa: E402
-from tangleidx.kinematics import forward_kinematics, matrices_from_euler  # noqa: E402
+from tangleidx import synth as Y
+from tangleidx.bvh_io import read_bvh
+from tangleidx.distance import similarities
+from tangleidx.graph import hierarchy_key
+from tangleidx.index import open_index
+from tangleidx.kinematics import forward_kinematics, matrices_from_euler
 
 SEEDS = (0, 1, 2)
 SECONDS = 8.0
