@@ -354,7 +354,7 @@ def verify(index_path):
     Prints 'ok' and exits 0 when nothing is wrong; otherwise prints one fault per line on
     stdout and exits 2.
     """
-    from tangleidx.index import verify as verify_index
+    from tangleidx.verify import verify as verify_index
 
     faults = verify_index(index_path)
     if faults:

@@ -81,7 +81,7 @@ import numpy as np
 
 from . import body
 from .errors import BVHError, IndexError_, InputError, PairingError, TangleIdxError
-from .index import replaced_atomically
+from .fsutil import replaced_atomically
 
 CHUNK = 2048                  # frames per describe call (fixed: results do not depend on jobs)
 SMALL_CLIP_CHUNKS = 2         # clips of at most this many chunks are described by the worker that loads them
@@ -471,7 +471,8 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     warn : receives one line per problem (default: printed on stderr).
     """
     from . import __version__
-    from .index import ClipRecord, IndexParams, open_index, stale_temp_files, write_index
+    from .fsutil import stale_temp_files
+    from .index import ClipRecord, IndexParams, open_index, write_index
 
     t_start = time.perf_counter()
     sources = list(sources)

@@ -60,7 +60,8 @@ import numpy as np
 from . import body
 from .distance import similarities
 from .errors import InputError
-from .index import ClipRecord, Index, replaced_atomically
+from .fsutil import replaced_atomically
+from .index import ClipRecord, Index
 
 __all__ = ["GraphParams", "ClipData", "Transition", "MotionGraph", "GRAPH_FORMAT",
            "DEFAULT_MIN_SIMILARITY", "DEFAULT_MAX_POSE_DISTANCE", "DEFAULT_MIN_CLIP_GAP",

@@ -1,41 +1,30 @@
 """The on-disk index: one HDF5 file holding the TangleLists of every indexed frame.
 
 In: clip records (:class:`ClipRecord`), the TangleTable of all indexed frames in clip order,
-the build parameters (:class:`IndexParams`). Out: an HDF5 file (layout in
-docs/INDEX_FORMAT.md, format version :data:`FORMAT_VERSION`), and back from it an
-:class:`Index` with the clips, the per-frame arrays and the TangleTable.
-
-* :func:`write_index` writes atomically: a temporary file in the same folder, flushed and
-  fsynced, then ``os.replace`` over the target, so a reader (or a crash) only ever sees the
-  old file or the complete new one.
-* :func:`open_index` validates what it cheaply can (a file, HDF5, our root attribute, the
-  format version, every dataset present with consistent shapes) and raises
-  :class:`~tangleidx.errors.IndexError_` with a one-line message otherwise. The big arrays
-  (elements, mass) are read lazily on first use, so ``info`` on a huge index is quick.
-* :func:`verify` reads everything and lists the faults of the content (one line each).
-
-Frame numbers are 0-based rows of the clip's MOTION block; the time of frame ``f`` is
-``f * frame_time`` seconds.
+the build parameters (:class:`IndexParams`). Out: the HDF5 file, written atomically
+(:mod:`tangleidx.fsutil`, chunks by :mod:`tangleidx.chunks`), and back from it an
+:class:`Index` (:func:`open_index`: validated, one-line :class:`~tangleidx.errors.IndexError_`
+otherwise; the big arrays read on first use). :mod:`tangleidx.verify` checks a file's content.
+Layout and format version: docs/INDEX_FORMAT.md. Frame numbers are 0-based rows of the clip's
+MOTION block; the time of frame ``f`` is ``f * frame_time`` seconds.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import re
-import secrets
 import zlib
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Sequence
 
 import numpy as np
-from numba import njit
 
 from . import body
+from .chunks import chunked_dataset, inflate_chunks, shuffle_deflate, write_dataset
 from .errors import IndexError_, InputError, ReferenceError_
+from .fsutil import replaced_atomically
 from .parallel import threads
 from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable, mass_from_elements, total_from_elements
 
@@ -49,10 +38,6 @@ MASS_DTYPE = np.float16
 GLI_DTYPE = np.float32
 FRAME_CHUNK = 16384          # rows per chunk of the per-frame arrays
 ELEMENT_CHUNK = 1 << 17       # elements per chunk of the element arrays
-# gzip (deflate) is in every HDF5 build, so any HDF5 tool reads the file; level 1 with the
-# shuffle filter: about 100 bytes a frame at 15 elements a frame, and fast to write.
-COMPRESSION = "gzip"
-COMPRESSION_OPTS = 1
 
 CLIP_STRING_FIELDS = ("name", "file_a", "file_b", "mapping_a", "mapping_b", "length_unit")
 CLIP_HASH_FIELDS = ("sha256_a", "sha256_b")
@@ -147,7 +132,7 @@ def _check_write_input(clips: Sequence[ClipRecord], table: TangleTable,
     e = len(table.gli)
     if not (len(table.path_pair) == len(table.kind) == len(table.twist) == e) or len(table.offsets) != n + 1:
         raise InputError("table element arrays have inconsistent lengths")
-    fault = _offsets_fault(np.asarray(table.offsets), e)
+    fault = offsets_fault(np.asarray(table.offsets), e)
     if fault:
         raise InputError(f"bad table: {fault}")
     for name, arr, limit in (("path_pair", table.path_pair, body.N_PATH_PAIRS), ("kind", table.kind, len(KIND_NAMES)),
@@ -170,56 +155,18 @@ def _check_write_input(clips: Sequence[ClipRecord], table: TangleTable,
     return fixed, frame_number
 
 
-def _shuffle_deflate(chunk: np.ndarray) -> bytes:
-    """One chunk as HDF5's shuffle + deflate filters store it: the elements' first bytes,
-    then their second bytes, ..., compressed as a zlib stream."""
-    raw = np.ascontiguousarray(chunk).view(np.uint8).reshape(chunk.size, chunk.dtype.itemsize)
-    return zlib.compress(raw.T.tobytes(), COMPRESSION_OPTS)
-
-
-def _dataset(group, name: str, data: np.ndarray, chunk_rows: int, compress: bool = True) -> None:
-    """Write ``data`` as ``group[name]``, chunked by ``chunk_rows`` rows with shuffle + gzip.
-
-    The chunks are filtered here, on all cores (zlib releases the GIL), and written as they
-    are (``write_direct_chunk``): the same file as h5py's own filter pipeline would make,
-    which runs on one core. Edge chunks are zero-padded to the full chunk shape, as HDF5 does.
-    """
-    data = np.asarray(data)
-    if not compress or data.shape[0] == 0:
-        group.create_dataset(name, data=data, track_times=False)
-        return
-    rows = min(chunk_rows, data.shape[0])
-    dset = _chunked_dataset(group, name, data.shape, data.dtype, (rows,) + data.shape[1:])
-    starts = range(0, data.shape[0], rows)
-
-    def chunk(r0: int) -> bytes:
-        part = data[r0:r0 + rows]
-        if len(part) < rows:
-            part = np.concatenate([part, np.zeros((rows - len(part),) + part.shape[1:], dtype=data.dtype)])
-        return _shuffle_deflate(part)
-
-    with ThreadPoolExecutor(max_workers=threads(len(starts))) as pool:
-        for r0, payload in zip(starts, pool.map(chunk, starts)):
-            dset.id.write_direct_chunk((r0,) + (0,) * (data.ndim - 1), payload)
-
-
-def _chunked_dataset(group, name: str, shape: tuple, dtype, chunks: tuple):
-    return group.create_dataset(name, shape=shape, dtype=dtype, chunks=chunks, compression=COMPRESSION,
-                                compression_opts=COMPRESSION_OPTS, shuffle=True, track_times=False)
-
-
 def _mass_summary_dataset(group, offsets: np.ndarray, path_pair: np.ndarray, gli32: np.ndarray) -> None:
     """``group["mass"]``: the float16 (N, 100) summary of the elements' |gli| sums, one path
     pair per chunk of FRAME_CHUNK rows, made range of rows by range of rows on all cores
     (masses, float16, 100 compressed chunks each), so the (100, N) float32 masses of the
     whole index (400 bytes a row) are never held at once. Filtered and written as
-    :func:`_dataset` does; edge chunks zero-padded."""
+    :func:`tangleidx.chunks.write_dataset` does; edge chunks zero-padded."""
     n = len(offsets) - 1
     if n == 0:
         group.create_dataset("mass", data=np.zeros((0, body.N_PATH_PAIRS), MASS_DTYPE), track_times=False)
         return
     rows = min(FRAME_CHUNK, n)
-    dset = _chunked_dataset(group, "mass", (n, body.N_PATH_PAIRS), MASS_DTYPE, (rows, 1))
+    dset = chunked_dataset(group, "mass", (n, body.N_PATH_PAIRS), MASS_DTYPE, (rows, 1))
     starts = range(0, n, rows)
 
     def chunks(r0: int) -> list[bytes]:
@@ -232,7 +179,7 @@ def _mass_summary_dataset(group, offsets: np.ndarray, path_pair: np.ndarray, gli
         # its cell count (50); only tables made up with huge GLIs, as tests of scale do, reach it.
         with np.errstate(over="ignore"):
             padded[:, :r1 - r0] = cols
-        return [_shuffle_deflate(column) for column in padded]
+        return [shuffle_deflate(column) for column in padded]
 
     with ThreadPoolExecutor(max_workers=threads(len(starts))) as pool:
         for r0, payloads in zip(starts, pool.map(chunks, starts)):
@@ -281,8 +228,8 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
     fr = f.create_group("frames")
     clip_id = (np.repeat(np.arange(len(clips), dtype=np.int32), [c.n_indexed for c in clips])
                if clips else np.zeros(0, np.int32))
-    _dataset(fr, "clip", clip_id, FRAME_CHUNK)
-    _dataset(fr, "frame", frame_number.astype(np.int64), FRAME_CHUNK)
+    write_dataset(fr, "clip", clip_id, FRAME_CHUNK)
+    write_dataset(fr, "frame", frame_number.astype(np.int64), FRAME_CHUNK)
     # The float16 summary is computed from the GLI as stored (float32), not taken from
     # table.mass, so the file depends on the stored elements only: rewriting a reused clip
     # gives the same bytes of content as indexing it afresh.
@@ -292,59 +239,11 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
     _mass_summary_dataset(fr, offsets, path_pair, gli32)
 
     el = f.create_group("elements")
-    _dataset(el, "offsets", offsets, FRAME_CHUNK)
-    _dataset(el, "path_pair", path_pair, ELEMENT_CHUNK)
-    _dataset(el, "kind", np.asarray(table.kind, dtype=np.uint8), ELEMENT_CHUNK)
-    _dataset(el, "twist", np.asarray(table.twist, dtype=np.uint8), ELEMENT_CHUNK)
-    _dataset(el, "gli", gli32, ELEMENT_CHUNK)
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:      # e.g. Windows: directories cannot be opened
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def temp_name(path: Path) -> Path:
-    """A fresh temporary file name beside ``path`` (same folder, hence same file system)."""
-    return path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
-
-
-@contextmanager
-def replaced_atomically(path: Path) -> Iterator[Path]:
-    """Write to the yielded temporary path; on success it is synced and replaces ``path``.
-
-    On any exception (Ctrl-C included) the temporary file is removed and ``path`` is left
-    exactly as it was, so a reader never sees a half-written file.
-    """
-    path = Path(path)
-    tmp = temp_name(path)
-    try:
-        yield tmp
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-
-
-def stale_temp_files(path: Path) -> list[Path]:
-    """Temporary files left beside ``path`` by writers that were killed."""
-    path = Path(path)
-    pattern = re.compile(rf"^\.{re.escape(path.name)}\.\d+-[0-9a-f]{{8}}\.tmp$")
-    try:
-        return sorted(p for p in path.parent.iterdir() if pattern.match(p.name))
-    except OSError:
-        return []
+    write_dataset(el, "offsets", offsets, FRAME_CHUNK)
+    write_dataset(el, "path_pair", path_pair, ELEMENT_CHUNK)
+    write_dataset(el, "kind", np.asarray(table.kind, dtype=np.uint8), ELEMENT_CHUNK)
+    write_dataset(el, "twist", np.asarray(table.twist, dtype=np.uint8), ELEMENT_CHUNK)
+    write_dataset(el, "gli", gli32, ELEMENT_CHUNK)
 
 
 def write_index(path: str | os.PathLike, clips: Sequence[ClipRecord], table: TangleTable,
@@ -487,68 +386,11 @@ def _read_clips(f, path: Path) -> list[ClipRecord]:
     return clips
 
 
-_SHUFFLE, _DEFLATE = 2, 1      # HDF5's filter ids (H5Z_FILTER_SHUFFLE, H5Z_FILTER_DEFLATE)
-
-
-@njit(cache=True, nogil=True)
-def _unshuffle(planes, count, out):
-    """HDF5's shuffle filter undone: ``planes`` (itemsize, rows) holds every element's first
-    bytes, then their second bytes, ...; ``out`` gets the first ``count`` elements' bytes in
-    order. (A numpy transpose copy does the same ~5x slower.)"""
-    itemsize = planes.shape[0]
-    for k in range(itemsize):
-        for i in range(count):
-            out[i * itemsize + k] = planes[k, i]
-
-
-def _inflate_chunks(ds, dtype) -> np.ndarray | None:
-    """All of the 1-D dataset ``ds`` as ``dtype``, its chunks inflated on all cores (zlib
-    releases the GIL), the reverse of :func:`_dataset`; None when its layout is not one this
-    module writes (other filters, a chunk missing or stored with a filter skipped), for h5py's
-    own pipeline, which inflates one chunk at a time on one core, to read instead."""
-    n = ds.shape[0] if ds.ndim == 1 else 0
-    if n == 0 or ds.chunks is None:
-        return None
-    rows, stored = ds.chunks[0], ds.dtype
-    starts = range(0, n, rows)
-    try:
-        plist = ds.id.get_create_plist()
-        filters = [plist.get_filter(i)[0] for i in range(plist.get_nfilters())]
-        if filters != [_SHUFFLE, _DEFLATE] or ds.id.get_num_chunks() != len(starts):
-            return None
-    except AttributeError:                 # an h5py or HDF5 without the chunk queries
-        return None
-    out = np.empty(n, dtype=dtype)
-
-    def inflate(start: int, payload: bytes) -> None:
-        planes = np.frombuffer(zlib.decompress(payload), dtype=np.uint8)
-        if planes.size != rows * stored.itemsize:
-            raise ValueError(f"the chunk at {start} inflates to {planes.size} bytes, not {rows * stored.itemsize}")
-        stop = min(n, start + rows)        # (the last chunk is zero-padded)
-        if stored.itemsize == 1:
-            out[start:stop] = planes[:stop - start].view(stored)
-            return
-        values = np.empty((stop - start) * stored.itemsize, dtype=np.uint8)
-        _unshuffle(planes.reshape(stored.itemsize, rows), stop - start, values)
-        out[start:stop] = values.view(stored)
-
-    with ThreadPoolExecutor(max_workers=threads(len(starts))) as pool:
-        pending = []
-        for start in starts:
-            skipped, payload = ds.id.read_direct_chunk((start,))
-            if skipped:
-                return None
-            pending.append(pool.submit(inflate, start, payload))
-        for job in pending:
-            job.result()
-    return out
-
-
 def _read_whole(f, name: str, path: Path, dtype) -> np.ndarray:
-    """All of the 1-D dataset /name as ``dtype``: :func:`_inflate_chunks`, else h5py."""
+    """All of the 1-D dataset /name as ``dtype``: :func:`tangleidx.chunks.inflate_chunks`, else h5py."""
     try:
         ds = f[name]
-        out = _inflate_chunks(ds, dtype)
+        out = inflate_chunks(ds, dtype)
         if out is None:
             out = np.empty(ds.shape, dtype=dtype)
             if out.size:
@@ -558,14 +400,14 @@ def _read_whole(f, name: str, path: Path, dtype) -> np.ndarray:
         raise IndexError_(f"damaged index: cannot read /{name} ({' '.join(str(exc).split())})", path) from None
 
 
-def _read_raw_elements(f, path: Path):
+def read_raw_elements(f, path: Path):
     """(offsets int64, path_pair uint8, kind uint8, twist uint8, gli float64) as stored."""
     return (_read_whole(f, "elements/offsets", path, np.int64), _read_whole(f, "elements/path_pair", path, np.uint8),
             _read_whole(f, "elements/kind", path, np.uint8), _read_whole(f, "elements/twist", path, np.uint8),
             _read_whole(f, "elements/gli", path, np.float64))   # float32 on disk
 
 
-def _offsets_fault(offsets: np.ndarray, n_elements: int) -> str | None:
+def offsets_fault(offsets: np.ndarray, n_elements: int) -> str | None:
     if len(offsets) == 0:
         return "/elements/offsets is empty"
     if offsets[0] != 0:
@@ -574,7 +416,7 @@ def _offsets_fault(offsets: np.ndarray, n_elements: int) -> str | None:
         return f"/elements/offsets[-1] = {int(offsets[-1])} but there are {n_elements} elements"
     d = np.diff(offsets)
     if np.any(d < 0):
-        return f"/elements/offsets decrease at frame {_first(d < 0)}"
+        return f"/elements/offsets decrease at frame {int(np.flatnonzero(d < 0)[0])}"
     return None
 
 
@@ -630,6 +472,11 @@ class Index:
             raise IndexError_("index was closed before its arrays were read", self.path)
         return self._file
 
+    @property
+    def h5file(self):
+        """The open h5py.File (IndexError_ after :meth:`close`)."""
+        return self._need_file()
+
     def load(self) -> "Index":
         """Read every array now (after this the file may be closed)."""
         _ = self.table, self.total_mass
@@ -649,8 +496,8 @@ class Index:
 
     # -- lazily read arrays --------------------------------------------------------------------
     def _read_elements(self) -> None:
-        offsets, path_pair, kind, twist, gli = _read_raw_elements(self._need_file(), self.path)
-        fault = _offsets_fault(offsets, len(gli))
+        offsets, path_pair, kind, twist, gli = read_raw_elements(self._need_file(), self.path)
+        fault = offsets_fault(offsets, len(gli))
         if fault:
             raise IndexError_(f"damaged index: {fault}", self.path)
         self._total_mass = total_from_elements(offsets, gli)
@@ -776,168 +623,3 @@ def read_params(path: str | os.PathLike) -> IndexParams:
     """Just the build parameters of an index."""
     with open_index(path) as idx:
         return idx.params
-
-
-# ----------------------------------------------------------------------------------------
-# Verification
-# ----------------------------------------------------------------------------------------
-
-_HEX64 = re.compile(r"^[0-9a-f]{64}$")
-# Stored mass vs the |gli| sums: float16 keeps 11 significant bits (relative rounding 4.9e-4).
-MASS_RTOL = 1e-3 if MASS_DTYPE == np.float16 else 1e-5
-MASS_ATOL = 1e-4
-
-
-def _first(mask: np.ndarray) -> int:
-    return int(np.flatnonzero(mask)[0])
-
-
-def verify(path: str | os.PathLike) -> list[str]:
-    """Check an index's content; return its faults, one line each ([] = sound).
-
-    Raises IndexError_ only when the file cannot be opened as an index at all (missing,
-    not HDF5, foreign, other format version, datasets missing or of inconsistent shapes).
-    Checks: root counts; params; clip table (hashes, frame times, frame counts, contiguous
-    and covering row ranges, frame numbers increasing and in range); elements (offsets
-    monotone and in range, path_pair < 100, kind < 4, twist < 3, finite GLI, sorted by path
-    pair within a frame); the stored mass against the |gli| sums (float16 tolerance; +inf
-    where they are beyond float16's range).
-    """
-    with open_index(path) as idx:
-        f = idx._file
-        try:
-            raw = _read_raw_elements(f, idx.path)
-        except IndexError_ as exc:
-            return [str(exc).split(": ", 1)[-1]]
-        faults = _verify_counts(idx, f, len(raw[4]))
-        faults += _verify_clips(idx)
-        faults += _verify_elements(idx, f, *raw)
-        return faults
-
-
-def _verify_counts(idx: Index, f, n_elements: int) -> list[str]:
-    out = []
-    for attr, actual in (("n_clips", idx.n_clips), ("n_frames", idx.n_frames),
-                         ("n_elements", n_elements)):
-        stored = f.attrs.get(attr)
-        if stored is None:
-            out.append(f"root attribute {attr} is missing")
-        elif int(stored) != actual:
-            out.append(f"root attribute {attr} = {int(stored)} but the datasets hold {actual}")
-    p = idx.params
-    if not (np.isfinite(p.threshold) and p.threshold > 0):
-        out.append(f"/params threshold {p.threshold} is not a positive number")
-    if p.stride < 1:
-        out.append(f"/params stride {p.stride} is < 1")
-    return out
-
-
-def _verify_clips(idx: Index) -> list[str]:
-    out = []
-    names = [c.name for c in idx.clips]
-    if len(set(names)) != len(names):
-        out.append(f"duplicate clip names: {sorted({n for n in names if names.count(n) > 1})}")
-    row = 0
-    stride = max(idx.params.stride, 1)
-    for i, c in enumerate(idx.clips):
-        where = f"clip {i} ({c.name!r})"
-        for key in ("sha256_a", "sha256_b"):
-            if not _HEX64.match(getattr(c, key)):
-                out.append(f"{where}: {key} is not a sha256 hex digest")
-        if not (np.isfinite(c.frame_time) and c.frame_time > 0):
-            out.append(f"{where}: frame_time {c.frame_time} is not a positive number")
-        if c.n_frames != min(c.n_frames_a, c.n_frames_b):
-            out.append(f"{where}: n_frames {c.n_frames} != min(n_frames_a, n_frames_b) = "
-                       f"{min(c.n_frames_a, c.n_frames_b)}")
-        expect_indexed = -(-c.n_frames // stride)
-        if c.n_indexed != expect_indexed:
-            out.append(f"{where}: n_indexed {c.n_indexed} but {c.n_frames} frames at stride {stride} "
-                       f"give {expect_indexed}")
-        if c.first_row != row:
-            out.append(f"{where}: first_row {c.first_row}, expected {row} (rows must be contiguous)")
-        lo, hi = max(c.first_row, 0), max(c.first_row, 0) + max(c.n_indexed, 0)
-        if hi > idx.n_frames:
-            out.append(f"{where}: rows {lo}..{hi - 1} run past the {idx.n_frames} frames")
-        else:
-            ids = idx.frame_clip[lo:hi]
-            if np.any(ids != i):
-                out.append(f"{where}: row {lo + _first(ids != i)} belongs to clip {int(ids[ids != i][0])}")
-            fr = idx.frame_number[lo:hi]
-            if len(fr):
-                if np.any(np.diff(fr) <= 0):
-                    out.append(f"{where}: frame numbers not increasing at row {lo + 1 + _first(np.diff(fr) <= 0)}")
-                if fr[0] < 0 or fr[-1] >= c.n_frames:
-                    out.append(f"{where}: frame numbers {int(fr.min())}..{int(fr.max())} outside 0..{c.n_frames - 1}")
-        row += max(c.n_indexed, 0)
-    if row != idx.n_frames:
-        out.append(f"clips cover {row} rows but the index has {idx.n_frames} frames")
-    bad = (idx.frame_clip < 0) | (idx.frame_clip >= max(idx.n_clips, 1)) if idx.n_frames else np.zeros(0, bool)
-    if bad.any():
-        out.append(f"/frames/clip[{_first(bad)}] = {int(idx.frame_clip[bad][0])} is not a clip id")
-    return out
-
-
-def _verify_elements(idx: Index, f, offsets, path_pair, kind, twist, gli) -> list[str]:
-    out = []
-    n, e = idx.n_frames, len(gli)
-    fault = _offsets_fault(offsets, e)
-    offsets_ok = fault is None
-    if fault:
-        out.append(fault)
-    for name, arr, limit in (("path_pair", path_pair, body.N_PATH_PAIRS), ("kind", kind, len(KIND_NAMES)),
-                             ("twist", twist, len(TWIST_NAMES))):
-        bad = arr >= limit
-        if bad.any():
-            out.append(f"/elements/{name}[{_first(bad)}] = {int(arr[bad][0])} (must be < {limit}); "
-                       f"{int(bad.sum())} such elements")
-    if not np.all(np.isfinite(gli)):
-        out.append(f"/elements/gli[{_first(~np.isfinite(gli))}] is not finite; "
-                   f"{int((~np.isfinite(gli)).sum())} such elements")
-    if not offsets_ok:
-        return out
-    frame = np.repeat(np.arange(n, dtype=np.int64), np.diff(offsets))
-    key = frame * body.N_PATH_PAIRS + path_pair.astype(np.int64)
-    unsorted = np.diff(key) < 0
-    if unsorted.any():
-        out.append(f"elements not sorted by path pair within frame {int(frame[1 + _first(unsorted)])}")
-    # The stored float16 mass must match the |gli| sums per (frame, path pair), zero elsewhere.
-    cols, _ = mass_from_elements(offsets, path_pair, gli)    # float32 (100, N)
-    n_bad = n_nonfinite = n_negative = 0
-    first_bad = first_nonfinite = first_negative = None
-    for r0 in range(0, n, FRAME_CHUNK):
-        r1 = min(n, r0 + FRAME_CHUNK)
-        try:
-            stored = f["frames/mass"][r0:r1].astype(np.float64)
-        except (OSError, RuntimeError, ValueError) as exc:
-            out.append(f"cannot read /frames/mass rows {r0}..{r1 - 1} ({' '.join(str(exc).split())})")
-            return out
-        expect = cols[:, r0:r1].T.astype(np.float64)
-        # +inf is right where the elements' sum rounds beyond the summary's range.
-        with np.errstate(over="ignore"):
-            overflowed = (stored == np.inf) & (expect.astype(MASS_DTYPE) == np.inf)
-        finite = np.isfinite(stored) | overflowed
-        if not finite.all():
-            n_nonfinite += int((~finite).sum())
-            if first_nonfinite is None:
-                first_nonfinite = tuple(int(x) for x in np.argwhere(~finite)[0] + (r0, 0))
-        negative = stored < 0
-        if negative.any():
-            n_negative += int(negative.sum())
-            if first_negative is None:
-                first_negative = tuple(int(x) for x in np.argwhere(negative)[0] + (r0, 0))
-        bad = np.isfinite(stored) & (np.abs(stored - expect) > MASS_ATOL + MASS_RTOL * expect)
-        if bad.any():
-            n_bad += int(bad.sum())
-            if first_bad is None:
-                i, j = np.argwhere(bad)[0]
-                first_bad = (int(i) + r0, int(j), float(stored[i, j]), float(expect[i, j]))
-    if first_nonfinite:
-        out.append(f"/frames/mass[{first_nonfinite[0]}, {first_nonfinite[1]}] is not finite; "
-                   f"{n_nonfinite} such entries")
-    if first_negative:
-        out.append(f"/frames/mass[{first_negative[0]}, {first_negative[1]}] is negative; {n_negative} such entries")
-    if first_bad:
-        r, p, got, want = first_bad
-        out.append(f"/frames/mass[{r}, {p}] = {got:.5g} but the frame's elements on path pair {p} have "
-                   f"|gli| summing to {want:.5g}; {n_bad} such entries")
-    return out

@@ -13,11 +13,12 @@ import pytest
 
 import tangleidx
 from tangleidx import build as B
-from tangleidx import index as ix
+from tangleidx import fsutil
 from tangleidx.build import ClipSource, build_index, staging_dir
 from tangleidx.bvh_io import Motion, write_bvh
 from tangleidx.errors import BVHError, IndexError_, InputError, PairingError
-from tangleidx.index import open_index, verify
+from tangleidx.index import open_index
+from tangleidx.verify import verify
 from tangleidx.samples import make_scene
 from tangleidx.search import brute_force, search
 from tangleidx.skeleton import load_character
@@ -383,7 +384,7 @@ def test_interrupted_write_resumes_without_work(tmp_path, capture, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         build_index(sources, path, progress=False)
     monkeypatch.undo()
-    assert not path.exists() and ix.stale_temp_files(path) == []
+    assert not path.exists() and fsutil.stale_temp_files(path) == []
     assert len(list(staging_dir(path).glob("*.npz"))) == 3
     # A temporary left by a writer that was killed outright is cleaned up by the next build.
     leftover = path.with_name(f".{path.name}.4242-deadbeef.tmp")

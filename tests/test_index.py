@@ -13,10 +13,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tangleidx import body, index as ix, parallel
+from tangleidx import body, chunks, fsutil, index as ix, parallel
 from tangleidx.errors import IndexError_, InputError, ReferenceError_
-from tangleidx.index import ClipRecord, IndexParams, open_index, verify, write_index
+from tangleidx.index import ClipRecord, IndexParams, open_index, write_index
 from tangleidx.tanglelist import TangleTable
+from tangleidx.verify import verify
 
 PARAMS = IndexParams(threshold=0.5, stride=1, tangleidx_version="0.1.0")
 
@@ -210,16 +211,16 @@ def _same_as_h5py(a, b, first, last) -> None:
 @pytest.mark.parametrize("dtype, shape, chunk", [
     (np.float32, (1000,), 128), (np.float16, (300, 100), 64), (np.uint8, (50,), 128), (np.int64, (129,), 128)])
 def test_parallel_chunk_writer_matches_the_hdf5_filter_pipeline(tmp_path, dtype, shape, chunk):
-    """_dataset filters the chunks itself (shuffle + deflate, edge chunks zero-padded) and
+    """write_dataset filters the chunks itself (shuffle + deflate, edge chunks zero-padded) and
     writes them raw: h5py must read the same values back, report the same filters, and
     find chunks that inflate to the same bytes as its own pipeline's (the same shuffled layout)."""
     rng = np.random.default_rng(7)
     data = (rng.normal(size=shape) * 100).astype(dtype)
     with h5py.File(tmp_path / "ours.h5", "w") as f:
-        ix._dataset(f, "d", data, chunk)
+        chunks.write_dataset(f, "d", data, chunk)
     with h5py.File(tmp_path / "theirs.h5", "w") as f:
         f.create_dataset("d", data=data, chunks=(min(chunk, shape[0]),) + shape[1:], compression="gzip",
-                         compression_opts=ix.COMPRESSION_OPTS, shuffle=True)
+                         compression_opts=chunks.COMPRESSION_OPTS, shuffle=True)
     with h5py.File(tmp_path / "ours.h5", "r") as a, h5py.File(tmp_path / "theirs.h5", "r") as b:
         last = (shape[0] - 1) // chunk * chunk       # the zero-padded edge chunk
         _same_as_h5py(a["d"], b["d"], (0,) * len(shape), (last,) + (0,) * (len(shape) - 1))
@@ -244,7 +245,7 @@ def test_mass_summary_written_range_by_range_is_the_whole_arrays(tmp_path, monke
         whole = cols.T.astype(np.float16)
     with h5py.File(tmp_path / "theirs.h5", "w") as f:
         f.create_dataset("mass", data=whole, chunks=(min(chunk, n), 1), compression="gzip",
-                         compression_opts=ix.COMPRESSION_OPTS, shuffle=True)
+                         compression_opts=chunks.COMPRESSION_OPTS, shuffle=True)
     with h5py.File(tmp_path / "ours.h5", "r") as a, h5py.File(tmp_path / "theirs.h5", "r") as b:
         assert np.isinf(a["mass"][()]).any()
         _same_as_h5py(a["mass"], b["mass"], (0, 0), ((n - 1) // chunk * chunk, 99))
@@ -255,25 +256,25 @@ def test_mass_summary_written_range_by_range_is_the_whole_arrays(tmp_path, monke
     (np.dtype(">i4"), 300, 64, np.int64), (np.float32, 256, 128, np.float32)])
 @pytest.mark.parametrize("writer", ["ours", "h5py"])
 def test_parallel_chunk_reader_matches_h5py(tmp_path, dtype, n, chunk, out_dtype, writer):
-    """_inflate_chunks undoes shuffle + deflate chunk by chunk on all cores: the same values as
+    """inflate_chunks undoes shuffle + deflate chunk by chunk on all cores: the same values as
     h5py's own pipeline, to the bit, from our writer's files and from h5py's (edge chunks
     zero-padded, a single short chunk, a foreign byte order, float32 read into float64)."""
     rng = np.random.default_rng(9)
     data = (rng.normal(size=n) * 1000).astype(dtype)
     with h5py.File(tmp_path / "d.h5", "w") as f:
         if writer == "ours":
-            ix._dataset(f, "d", data, chunk)
+            chunks.write_dataset(f, "d", data, chunk)
         else:
             f.create_dataset("d", data=data, chunks=(min(chunk, n),), compression="gzip", shuffle=True)
     with h5py.File(tmp_path / "d.h5", "r") as f:
-        got = ix._inflate_chunks(f["d"], out_dtype)
+        got = chunks.inflate_chunks(f["d"], out_dtype)
         assert got is not None and got.dtype == out_dtype
         np.testing.assert_array_equal(got, f["d"][()].astype(out_dtype))
 
 
 def test_chunk_reader_leaves_other_layouts_to_h5py(tmp_path):
     """Other filters, no chunks, a chunk never written or one stored with a filter skipped:
-    _inflate_chunks declines (None) and _read_whole gets h5py's values."""
+    inflate_chunks declines (None) and _read_whole gets h5py's values."""
     data = np.arange(300, dtype=np.float32) * 0.5
     path = tmp_path / "other.h5"
     with h5py.File(path, "w") as f:
@@ -290,7 +291,7 @@ def test_chunk_reader_leaves_other_layouts_to_h5py(tmp_path):
         skipped.id.write_direct_chunk((0,), shuffled, filter_mask=0b10)   # deflate (filter 1) skipped
     with h5py.File(path, "r") as f:
         for name in ("contiguous", "gzip_only", "checksummed", "lzf", "partial", "skipped"):
-            assert ix._inflate_chunks(f[name], np.float64) is None, name
+            assert chunks.inflate_chunks(f[name], np.float64) is None, name
             np.testing.assert_array_equal(ix._read_whole(f, name, path, np.float64), f[name][()].astype(np.float64))
         assert ix._read_whole(f, "partial", path, np.float64)[-1] == -1.0
         np.testing.assert_array_equal(ix._read_whole(f, "skipped", path, np.float32), data[:64])
@@ -442,17 +443,17 @@ def test_failed_write_leaves_old_file(small, monkeypatch):
 def test_interrupted_write_leaves_old_file(small, monkeypatch):
     path, clips, table = small
     before = path.read_bytes()
-    real_replace = ix.os.replace
+    real_replace = fsutil.os.replace
 
     def interrupted(src, dst):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(ix.os, "replace", interrupted)
+    monkeypatch.setattr(fsutil.os, "replace", interrupted)
     with pytest.raises(KeyboardInterrupt):
         write_index(path, clips, table, PARAMS)
-    monkeypatch.setattr(ix.os, "replace", real_replace)
+    monkeypatch.setattr(fsutil.os, "replace", real_replace)
     assert path.read_bytes() == before
-    assert ix.stale_temp_files(path) == []
+    assert fsutil.stale_temp_files(path) == []
 
 
 def test_stale_temp_files_are_found(tmp_path):
@@ -460,7 +461,7 @@ def test_stale_temp_files_are_found(tmp_path):
     (tmp_path / ".x.h5.123-0a1b2c3d.tmp").write_bytes(b"")
     (tmp_path / ".y.h5.123-0a1b2c3d.tmp").write_bytes(b"")
     (tmp_path / "x.h5.tmp").write_bytes(b"")
-    assert [p.name for p in ix.stale_temp_files(target)] == [".x.h5.123-0a1b2c3d.tmp"]
+    assert [p.name for p in fsutil.stale_temp_files(target)] == [".x.h5.123-0a1b2c3d.tmp"]
 
 
 def test_write_rejects_bad_input(tmp_path):

@@ -20,7 +20,8 @@ from click.testing import CliRunner
 
 from tangleidx.build import staging_dir
 from tangleidx.bvh_io import Motion, read_bvh, write_bvh
-from tangleidx.index import open_index, verify
+from tangleidx.index import open_index
+from tangleidx.verify import verify
 from tangleidx_cli.main import main
 
 from clitools import tangleidx_executable
