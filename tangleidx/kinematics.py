@@ -33,7 +33,8 @@ from .bvh_io import Skeleton
 from .errors import InputError
 
 __all__ = ["forward_kinematics", "global_transforms", "local_rotations", "local_translations",
-           "axis_rotation", "matrices_from_euler", "euler_from_matrices", "frames_from_local"]
+           "axis_rotation", "matrices_from_euler", "euler_from_matrices", "frames_from_local",
+           "quaternions_from_matrices", "matrices_from_quaternions", "slerp", "slerp_rotations"]
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
@@ -406,3 +407,126 @@ def frames_from_local(skeleton: Skeleton, rotations, translations=None) -> np.nd
             if name.endswith("position"):
                 out[:, start + c] = T[:, j, _AXIS[name[0]]]
     return out
+
+
+# ----------------------------------------------------------------------------------------
+# Quaternions (w, x, y, z)
+# ----------------------------------------------------------------------------------------
+
+def quaternions_from_matrices(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions of rotation matrices.
+
+    Parameters
+    ----------
+    R : numpy.ndarray
+        Rotation matrices (..., 3, 3).
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (..., 4), (w, x, y, z), unit length.
+
+    Notes
+    -----
+    Shepperd's method: the largest of 1 + trace, 1 + 2 R_kk - trace picks a well-conditioned
+    formula per matrix.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    tr = m00 + m11 + m22
+    cand = np.stack([1 + tr, 1 + 2 * m00 - tr, 1 + 2 * m11 - tr, 1 + 2 * m22 - tr], axis=-1)
+    k = np.argmax(cand, axis=-1)
+    s = np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], axis=-1)[..., 0], 1e-300))
+    zy, yz = R[..., 2, 1], R[..., 1, 2]
+    xz, zx = R[..., 0, 2], R[..., 2, 0]
+    yx, xy = R[..., 1, 0], R[..., 0, 1]
+    q = np.empty(R.shape[:-2] + (4,))
+    options = [
+        np.stack([s * s, zy - yz, xz - zx, yx - xy], axis=-1),
+        np.stack([zy - yz, s * s, xy + yx, xz + zx], axis=-1),
+        np.stack([xz - zx, xy + yx, s * s, yz + zy], axis=-1),
+        np.stack([yx - xy, xz + zx, yz + zy, s * s], axis=-1),
+    ]
+    for c in range(4):
+        sel = k == c
+        q[sel] = options[c][sel] / (2 * s[sel][..., None])
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def matrices_from_quaternions(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices of quaternions.
+
+    Parameters
+    ----------
+    q : numpy.ndarray
+        Quaternions (..., 4), (w, x, y, z); normalised first.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (..., 3, 3).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    out[..., 0, 1] = 2 * (x * y - w * z)
+    out[..., 0, 2] = 2 * (x * z + w * y)
+    out[..., 1, 0] = 2 * (x * y + w * z)
+    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    out[..., 1, 2] = 2 * (y * z - w * x)
+    out[..., 2, 0] = 2 * (x * z - w * y)
+    out[..., 2, 1] = 2 * (y * z + w * x)
+    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return out
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Spherical interpolation of unit quaternions along the shorter arc.
+
+    Parameters
+    ----------
+    q0, q1 : numpy.ndarray
+        Unit quaternions (..., 4), (w, x, y, z).
+    w : numpy.ndarray or float
+        Weight (...) on ``q1``: 0 gives ``q0``, 1 gives ``q1`` (up to sign).
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (..., 4), unit length; normalised linear interpolation where the two
+        (nearly) coincide.
+    """
+    q0 = np.asarray(q0, dtype=np.float64)
+    q1 = np.asarray(q1, dtype=np.float64)
+    w = np.asarray(w, dtype=np.float64)[..., None]
+    d = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(d < 0, -q1, q1)
+    d = np.clip(np.abs(d), 0.0, 1.0)
+    theta = np.arccos(d)
+    s = np.sin(theta)
+    small = s < 1e-9
+    safe = np.where(small, 1.0, s)
+    a = np.where(small, 1.0 - w, np.sin((1.0 - w) * theta) / safe)
+    b = np.where(small, w, np.sin(w * theta) / safe)
+    q = a * q0 + b * q1
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def slerp_rotations(R0: np.ndarray, R1: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Spherical blend of rotation matrices, through their quaternions.
+
+    Parameters
+    ----------
+    R0, R1 : numpy.ndarray
+        Rotation matrices (..., 3, 3).
+    w : numpy.ndarray or float
+        Weight (...) on ``R1``.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (..., 3, 3): :func:`slerp` of the two rotations' quaternions.
+    """
+    return matrices_from_quaternions(slerp(quaternions_from_matrices(R0), quaternions_from_matrices(R1), w))

@@ -43,7 +43,7 @@ import numpy as np
 
 from . import body as _body
 from .bvh_io import Motion, Skeleton, write_bvh
-from .kinematics import axis_rotation, frames_from_local
+from .kinematics import axis_rotation, frames_from_local, slerp_rotations
 
 __all__ = ["FPS", "SCENES", "Rig", "Body", "cmu_rig", "mixamo_rig", "make_scene", "generate",
            "main"]
@@ -796,49 +796,6 @@ def _mix(w: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return (1.0 - w) * x + w * y
 
 
-def _quaternions(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4) as (w, x, y, z) of rotation matrices (..., 3, 3)."""
-    m = R
-    tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
-    cand = np.stack([
-        np.stack([1 + tr, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0],
-                  m[..., 1, 0] - m[..., 0, 1]], -1),
-        np.stack([m[..., 2, 1] - m[..., 1, 2], 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
-                  m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0]], -1),
-        np.stack([m[..., 0, 2] - m[..., 2, 0], m[..., 0, 1] + m[..., 1, 0],
-                  1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], m[..., 1, 2] + m[..., 2, 1]], -1),
-        np.stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0],
-                  m[..., 1, 2] + m[..., 2, 1], 1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]], -1),
-    ], axis=-2)                                   # (..., 4 candidates, 4)
-    best = np.argmax(np.stack([tr, m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]], -1), axis=-1)
-    q = np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]
-    return _unit(q)
-
-
-def _rotations(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) (w, x, y, z)."""
-    w, x, y, z = (q[..., k] for k in range(4))
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], axis=-2)
-
-
-def _slerp(w: np.ndarray, R0: np.ndarray, R1: np.ndarray) -> np.ndarray:
-    """Per-frame spherical blend of rotations (F, 3, 3) from R0 (w = 0) to R1 (w = 1)."""
-    q0, q1 = _quaternions(R0), _quaternions(R1)
-    dot = np.sum(q0 * q1, axis=-1)
-    q1 = np.where((dot < 0)[:, None], -q1, q1)   # the short way round
-    omega = np.arccos(np.clip(np.abs(dot), -1.0, 1.0))
-    w = np.asarray(w, float).reshape(-1)
-    small = omega < 1e-6
-    so = np.where(small, 1.0, np.sin(omega))
-    k0 = np.where(small, 1.0 - w, np.sin((1.0 - w) * omega) / so)
-    k1 = np.where(small, w, np.sin(w * omega) / so)
-    return _rotations(_unit(k0[:, None] * q0 + k1[:, None] * q1))
-
-
 def _slerp_dir(w: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Per-frame spherical blend of directions (F, 3): turns a towards b by the fraction w."""
     a, b = np.broadcast_arrays(_unit(a), _unit(b))
@@ -859,7 +816,7 @@ def _mix_arm(w: np.ndarray, free: tuple, wrist, pole, hand, palm, bulge=None) ->
     w = np.broadcast_to(np.asarray(w, float).reshape(-1), (n,))
     out = 0.0 if bulge is None else 4.0 * (w * (1.0 - w))[:, None] * bulge
     full = lambda v: np.broadcast_to(np.asarray(v, float), (n, 3))  # noqa: E731
-    frame = _slerp(w, _frame(full(free[2]), full(free[3])), _frame(full(hand), full(palm)))
+    frame = slerp_rotations(_frame(full(free[2]), full(free[3])), _frame(full(hand), full(palm)), w)
     return (_mix(w, free[0], wrist) + out, _slerp_dir(w, full(free[1]), full(pole)),
             frame[..., 0], frame[..., 1])
 

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from clitools import one_line_error, run
 
-from tangleidx import synth as Y
+from tangleidx import kinematics as K, synth as Y
 from tangleidx.bvh_io import read_bvh
 from tangleidx.distance import similarities
 from tangleidx.graph import hierarchy_key
@@ -49,10 +49,10 @@ angles = st.tuples(*[st.floats(-180, 180)] * 3)
 @given(angles)
 def test_quaternion_round_trip(a):
     R = matrices_from_euler(np.array(a), "ZYX")
-    q = Y.quaternions_from_matrices(R)
+    q = K.quaternions_from_matrices(R)
     # unit-size numbers: a few ulps of rounding
     assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-12)
-    assert np.allclose(Y.matrices_from_quaternions(q), R, atol=1e-12)
+    assert np.allclose(K.matrices_from_quaternions(q), R, atol=1e-12)
 
 
 def arc(q0, q1):
@@ -62,16 +62,16 @@ def arc(q0, q1):
 @settings(max_examples=60, deadline=None)
 @given(angles, angles, st.floats(0, 1))
 def test_slerp_moves_along_the_shorter_arc_at_constant_speed(a, b, w):
-    q0 = Y.quaternions_from_matrices(matrices_from_euler(np.array(a), "ZYX"))
-    q1 = Y.quaternions_from_matrices(matrices_from_euler(np.array(b), "ZYX"))
-    q = Y.slerp(q0, q1, w)
+    q0 = K.quaternions_from_matrices(matrices_from_euler(np.array(a), "ZYX"))
+    q1 = K.quaternions_from_matrices(matrices_from_euler(np.array(b), "ZYX"))
+    q = K.slerp(q0, q1, w)
     total = arc(q0, q1)
     # angles from arccos near 0 or pi lose ~sqrt(eps) ~ 1e-8 rad: allow 1e-6
     assert arc(q0, q) == pytest.approx(w * total, abs=1e-6)
     assert arc(q, q1) == pytest.approx((1 - w) * total, abs=1e-6)
     # at w = 0 and 1 slerp returns its ends up to rounding
-    assert np.allclose(Y.matrices_from_quaternions(Y.slerp(q0, q1, 0.0)), Y.matrices_from_quaternions(q0), atol=1e-12)
-    assert np.allclose(Y.matrices_from_quaternions(Y.slerp(q0, q1, 1.0)), Y.matrices_from_quaternions(q1), atol=1e-12)
+    assert np.allclose(K.matrices_from_quaternions(K.slerp(q0, q1, 0.0)), K.matrices_from_quaternions(q0), atol=1e-12)
+    assert np.allclose(K.matrices_from_quaternions(K.slerp(q0, q1, 1.0)), K.matrices_from_quaternions(q1), atol=1e-12)
 
 
 @pytest.mark.parametrize("n", [1, 2, 5, 9])
