@@ -39,19 +39,14 @@ TARGET_PEAK_MB = 1536
 SIM_TOL = 1e-9
 
 
-def brute_top(table, query, swap: bool, block: int = 65536):
-    """The baseline: exact similarity of every frame, then the top K (s desc, row asc)."""
-    from tangleidx.distance import similarities
+def brute_top(index, query, swap: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The baseline, :func:`tangleidx.search.brute_force` (exact similarity of every frame, then
+    the top K, s desc, row asc), as (rows, similarities, distances) arrays."""
+    from tangleidx.search import brute_force
 
-    n = table.n_frames
-    sims = np.empty(n)
-    dists = np.empty(n)
-    for r0 in range(0, n, block):
-        r = np.arange(r0, min(n, r0 + block))
-        sims[r], dists[r] = similarities(query, table, rows=r, swap=swap, mirror=swap)
-    rows = np.arange(n)
-    top = np.lexsort((rows, -sims))[:K]
-    return top, sims[top], dists[top]
+    hits = brute_force(index, query, k=K, swap=swap, mirror=swap)
+    return (np.array([h.row for h in hits], dtype=np.int64), np.array([h.similarity for h in hits]),
+            np.array([h.distance for h in hits]))
 
 
 def storage(path: Path) -> dict[str, int]:
@@ -126,7 +121,7 @@ def run(quick: bool, results: dict) -> list[Table]:
             rows = rng.choice(np.flatnonzero(counts > 0), n_queries, replace=False)
             del table
             index = open_index(path)
-            stored = index.table                       # what search sees: float32 GLI from the file
+            index.load()                               # read the elements before any timing
             if n == sizes[0]:     # compile the search kernels into the cache before any cold run
                 for sym in (False, True):
                     search(index, query_from_row(index, int(rows[0])), k=K, swap=sym, mirror=sym)
@@ -137,7 +132,7 @@ def run(quick: bool, results: dict) -> list[Table]:
                 for r in rows:
                     q = query_from_row(index, int(r))
                     t0 = time.perf_counter()
-                    brute.append(brute_top(stored, q, sym))
+                    brute.append(brute_top(index, q, sym))
                     brute_t.append(time.perf_counter() - t0)
                 log(f"query: {n} frames, {mode}: child process (cold, then warm)")
                 child = run_measured([sys.executable, str(ROOT / "benchmarks" / "query_child.py"), str(path),

@@ -13,9 +13,10 @@ In: joint positions (F, 22, 3) of A and B. Out: seconds of each stage, medians o
    TangleTable.from_elements): the rest of describe's wall time.
 
 Stages 3-6 are timed with the loop of ``tangleidx.descriptor._untangle_batch`` rebuilt from
-the library's own compiled pieces (gather_matrix, strand_lengths, untangle_one) that stops after stage s; each stage's
-cost is the difference of successive cut-offs. The copy's element count is checked against
-describe's, so it does the same work.
+the stages' own compiled functions (gather_matrix, strand_lengths, minimal_subtangles_into,
+merge_into_regions, untangle_into, as ``descriptor.untangle_one`` chains them), stopping after
+stage s; each stage's cost is the difference of successive cut-offs. The copy's element count
+is checked against describe's, so it does the same work.
 """
 
 from __future__ import annotations
@@ -26,42 +27,47 @@ import numpy as np
 from numba import njit
 
 from tangleidx import body
-from tangleidx.descriptor import gather_matrix, new_batch_workspace, strand_lengths, untangle_one
-from tangleidx.tanglelist import MAX_ELEMENTS
+from tangleidx.descriptor import Candidates, ElementBuffers, gather_matrix, new_batch_workspace, strand_lengths
+from tangleidx.subtangles import minimal_subtangles_into
+from tangleidx.tanglelist import MAX_ELEMENTS, Strands, merge_into_regions, untangle_into
 
 
 @njit(cache=True, nogil=True)
-def _staged_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sign, path_joint,
-                  path_length, threshold, stage, n_subs, n_regions):
+def _staged_batch(g, pos_a, pos_b, candidates, paths, threshold, stage, n_subs, n_regions):
     """_untangle_batch's loop, stopping after ``stage`` (0 gather, 1 subtangles, 2 merge,
     3 untangle); returns the number of elements when stage == 3."""
-    workspace = new_batch_workspace(path_length.shape[0], path_segment.shape[1])
-    matrix, cum_a, cum_b = workspace[0], workspace[4], workspace[5]
-    kinds = np.zeros(MAX_ELEMENTS, np.uint8)
-    twists = np.zeros(MAX_ELEMENTS, np.uint8)
-    glis = np.zeros(MAX_ELEMENTS)
+    workspace = new_batch_workspace(paths.length.shape[0], paths.segment.shape[1])
+    matrix, subs, search_ws, untangle_ws, cum_a, cum_b = workspace
+    out = ElementBuffers(np.zeros(MAX_ELEMENTS, np.uint8), np.zeros(MAX_ELEMENTS, np.uint8), np.zeros(MAX_ELEMENTS))
+    frame, path_a, path_b = candidates.frame, candidates.path_a, candidates.path_b
     total = 0
     current = -1
     for k in range(frame.shape[0]):
         f, pa, pb = frame[k], path_a[k], path_b[k]
         if f != current:
-            strand_lengths(pos_a, f, path_joint, path_length, cum_a)
-            strand_lengths(pos_b, f, path_joint, path_length, cum_b)
+            strand_lengths(pos_a, f, paths, cum_a)
+            strand_lengths(pos_b, f, paths, cum_b)
             current = f
-        gather_matrix(g, f, pa, pb, path_segment, path_sign, path_length, matrix)
+        gather_matrix(g, f, pa, pb, paths, matrix)
         if stage == 0:
             total += int(matrix[0, 0] > 10.0)     # keep the gather from being optimised away
             continue
-        c = untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, workspace,
-                         kinds, twists, glis, 0, stage)
+        m, n = paths.length[pa], paths.length[pb]
+        c = minimal_subtangles_into(matrix, m, n, threshold, subs, search_ws)
         if c < 0:
             return -2
         if stage == 1:
             n_subs[k] = c
-        elif stage == 2:
+            continue
+        if c == 0:
+            continue
+        prefix = search_ws[0]
+        c = merge_into_regions(subs, c, prefix)
+        if stage == 2:
             n_regions[k] = c
-        else:
-            total += c
+            continue
+        strands = Strands(cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, paths.joint, paths.joint)
+        total += untangle_into(subs, c, prefix, matrix, strands, out.kind, out.twist, out.gli, 0, untangle_ws)
     return total
 
 
@@ -80,11 +86,11 @@ def profile_describe(pos_a: np.ndarray, pos_b: np.ndarray, repeats: int = 3, thr
     F = len(pos_a)
 
     g = segment_matrix(pos_a, pos_b)
-    frame, pa, pb = np.nonzero(path_pair_bound(g) > threshold)
+    candidates = Candidates(*(np.ascontiguousarray(x) for x in np.nonzero(path_pair_bound(g) > threshold)))
+    frame = candidates.frame
     n_subs = np.zeros(len(frame), np.int64)
     n_regions = np.zeros(len(frame), np.int64)
-    args = (g, pos_a, pos_b, frame, pa, pb, body.PATH_SEGMENT, body.PATH_SIGN, body.PATH_JOINT,
-            body.PATH_LENGTH, float(threshold))
+    args = (g, pos_a, pos_b, candidates, body.PATH_TABLES, float(threshold))
     _staged_batch(*args, 3, n_subs, n_regions)        # compile
     runs = {
         "describe": lambda: tangleidx.describe(pos_a, pos_b, threshold),

@@ -14,6 +14,8 @@ character B); its index is ``10 * a + b``.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 JOINTS: tuple[str, ...] = (
@@ -110,6 +112,30 @@ for _p in range(N_PATHS):
     PATH_SIGN[_p, :_n] = _PATH_SIGNS[_p]
     PATH_JOINT[_p, : _n + 1] = _PATH_JOINTS[_p]
     PATH_JOINT[_p, _n + 1:] = _PATH_JOINTS[_p][-1]
+
+
+class PathTables(NamedTuple):
+    """The padded path index arrays as one record, for compiled kernels (numba reads it).
+
+    Attributes
+    ----------
+    segment : numpy.ndarray
+        intp (N_PATHS, MAX_PATH_LENGTH): segments along each path (:data:`PATH_SEGMENT`).
+    sign : numpy.ndarray
+        float64, same shape: +1/-1 where the path runs along/against a segment, 0 in padding.
+    joint : numpy.ndarray
+        intp (N_PATHS, MAX_PATH_LENGTH + 1): joints along each path (:data:`PATH_JOINT`).
+    length : numpy.ndarray
+        intp (N_PATHS,): segments in each path (:data:`PATH_LENGTH`).
+    """
+
+    segment: np.ndarray
+    sign: np.ndarray
+    joint: np.ndarray
+    length: np.ndarray
+
+
+PATH_TABLES = PathTables(PATH_SEGMENT, PATH_SIGN, PATH_JOINT, PATH_LENGTH)
 
 PATH_PAIR_NAMES: tuple[str, ...] = tuple(f"{a}/{b}" for a in PATH_NAMES for b in PATH_NAMES)
 

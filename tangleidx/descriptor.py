@@ -23,20 +23,53 @@ are the numpy statements of the same computations, and the tests hold the two to
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from . import body
+from .errors import DescriptorError, InputError
 from .gli import segment_matrix, validate_positions
 from .subtangles import DEFAULT_THRESHOLD, minimal_subtangles_into, new_workspace
-from .tanglelist import (KIND_NAMES, MAX_ELEMENTS, MAX_SUBTANGLES, TWIST_NAMES, TangleTable,
+from .tanglelist import (KIND_NAMES, MAX_ELEMENTS, MAX_SUBTANGLES, TWIST_NAMES, Strands, TangleTable,
                          merge_into_regions, new_untangle_workspace, untangle_into)
 
 
+class Candidates(NamedTuple):
+    """The path pairs that may hold a subtangle, sorted by frame (``np.nonzero`` order).
+
+    Attributes
+    ----------
+    frame, path_a, path_b : numpy.ndarray
+        intp (K,): each candidate's frame in the batch, path of A and path of B.
+    """
+
+    frame: np.ndarray
+    path_a: np.ndarray
+    path_b: np.ndarray
+
+
+class ElementBuffers(NamedTuple):
+    """Flat output buffers of the batch kernel, one entry per TangleList element.
+
+    Attributes
+    ----------
+    kind, twist : numpy.ndarray
+        uint8 (capacity,): the element's type (AB, BA, AA, BB) and twist letter (H, V, N).
+    gli : numpy.ndarray
+        float64 (capacity,): the GLI the element releases.
+    """
+
+    kind: np.ndarray
+    twist: np.ndarray
+    gli: np.ndarray
+
+
 @njit(cache=True, nogil=True)
-def _path_pair_bound_kernel(g, path_segment, path_sign, path_length, out):
+def _path_pair_bound_kernel(g, paths, out):
     """out[f, a, b] = max(positive total, negative total) of path pair (a, b)'s matrix in frame f."""
+    path_segment, path_sign, path_length = paths.segment, paths.sign, paths.length
     n_paths = path_length.shape[0]
     n_seg = g.shape[2]
     pos_a = np.zeros((n_paths, n_seg))   # per path a and B segment j: sum of positive sA_i * G_ij
@@ -72,14 +105,15 @@ def path_pair_bound(segment_gli_matrix: np.ndarray) -> np.ndarray:
     """
     g = np.ascontiguousarray(segment_gli_matrix, dtype=np.float64)
     out = np.empty((len(g), body.N_PATHS, body.N_PATHS))
-    _path_pair_bound_kernel(g, body.PATH_SEGMENT, body.PATH_SIGN, body.PATH_LENGTH, out)
+    _path_pair_bound_kernel(g, body.PATH_TABLES, out)
     return out
 
 
 @njit(cache=True, nogil=True, inline="always")
-def strand_lengths(pos, f, path_joint, path_length, out):
+def strand_lengths(pos, f, paths, out):
     """Cumulative segment lengths along every path of one character in frame f:
-    ``out[p, v]`` is the length of path p up to its joint v."""
+    ``out[p, v]`` is the length of path p up to its joint v (``paths``: body.PathTables)."""
+    path_joint, path_length = paths.joint, paths.length
     for p in range(path_length.shape[0]):
         out[p, 0] = 0.0
         for v in range(path_length[p]):
@@ -91,8 +125,9 @@ def strand_lengths(pos, f, path_joint, path_length, out):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def gather_matrix(g, f, pa, pb, path_segment, path_sign, path_length, matrix):
+def gather_matrix(g, f, pa, pb, paths, matrix):
     """Frame f's m x n matrix of path pair (pa, pb), with each path's direction signs."""
+    path_segment, path_sign, path_length = paths.segment, paths.sign, paths.length
     m, n = path_length[pa], path_length[pb]
     for i in range(m):
         row = path_segment[pa, i]
@@ -111,57 +146,52 @@ def new_batch_workspace(n_paths, size):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, workspace,
-                 kinds, twists, glis, offset, stage):
+def untangle_one(pos_a, pos_b, f, pa, pb, paths, threshold, workspace, out, offset):
     """Minimal subtangles, twist regions and TangleList of path pair (pa, pb) of frame f
     whose matrix is already in ``workspace[0]`` (strand lengths of frame f in workspace[4:]).
 
-    Writes the elements into kinds/twists/glis from ``offset`` and returns how many (-2 if
-    there are more than MAX_SUBTANGLES minimal subtangles). ``stage`` < 3 stops early (for the profiler): after the search (1) or the
-    merge (2), returning the count of subtangles / regions.
+    Writes the elements into ``out`` (:class:`ElementBuffers`) from ``offset`` and returns
+    how many (-2 if there are more than MAX_SUBTANGLES minimal subtangles).
     """
     matrix, subs, search_ws, untangle_ws, cum_a, cum_b = workspace
-    m, n = path_length[pa], path_length[pb]
+    m, n = paths.length[pa], paths.length[pb]
     c = minimal_subtangles_into(matrix, m, n, threshold, subs, search_ws)
-    if c <= 0 or stage == 1:
+    if c <= 0:
         return -2 if c < 0 else c
     prefix = search_ws[0]
     c = merge_into_regions(subs, c, prefix)
-    if stage == 2:
-        return c
-    strands = (cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, path_joint, path_joint)
-    return untangle_into(subs, c, prefix, matrix, strands, kinds, twists, glis, offset, untangle_ws)
+    strands = Strands(cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, paths.joint, paths.joint)
+    return untangle_into(subs, c, prefix, matrix, strands, out.kind, out.twist, out.gli, offset, untangle_ws)
 
 
 # Cached on disk like every kernel. numba's cache of a caller does not notice edits to callees
 # in other modules: after editing subtangles.py or tanglelist.py, `make clean-cache` (the
 # test target does it) — an installed release is safe, its files change together.
 @njit(cache=True, nogil=True)
-def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sign, path_joint,
-                    path_length, threshold, counts, kinds, twists, glis):
+def _untangle_batch(g, pos_a, pos_b, candidates, paths, threshold, counts, out):
     """Gather each candidate path pair's matrix, find and untangle its subtangles.
 
-    Candidates come sorted by frame (np.nonzero order); each frame's strand lengths are
-    computed once. Elements go one after another into the flat kinds/twists/glis buffers,
-    ``counts[k]`` per candidate. Returns the number written, or -1 if the buffers might
-    overflow (the caller retries with bigger ones) and -2 if one tangle has more
-    subtangles than MAX_SUBTANGLES.
+    ``candidates`` (:class:`Candidates`) come sorted by frame (np.nonzero order); each
+    frame's strand lengths are computed once. Elements go one after another into the flat
+    buffers ``out`` (:class:`ElementBuffers`), ``counts[k]`` per candidate. Returns the
+    number written, or -1 if the buffers might overflow (the caller retries with bigger
+    ones) and -2 if one tangle has more subtangles than MAX_SUBTANGLES.
     """
-    workspace = new_batch_workspace(path_length.shape[0], path_segment.shape[1])
+    workspace = new_batch_workspace(paths.length.shape[0], paths.segment.shape[1])
     matrix, cum_a, cum_b = workspace[0], workspace[4], workspace[5]
+    frame, path_a, path_b = candidates.frame, candidates.path_a, candidates.path_b
     used = 0
     current = -1
     for k in range(frame.shape[0]):
-        if used + MAX_ELEMENTS > kinds.shape[0]:
+        if used + MAX_ELEMENTS > out.kind.shape[0]:
             return -1
         f, pa, pb = frame[k], path_a[k], path_b[k]
         if f != current:
-            strand_lengths(pos_a, f, path_joint, path_length, cum_a)
-            strand_lengths(pos_b, f, path_joint, path_length, cum_b)
+            strand_lengths(pos_a, f, paths, cum_a)
+            strand_lengths(pos_b, f, paths, cum_b)
             current = f
-        gather_matrix(g, f, pa, pb, path_segment, path_sign, path_length, matrix)
-        e = untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, workspace,
-                         kinds, twists, glis, used, 3)
+        gather_matrix(g, f, pa, pb, paths, matrix)
+        e = untangle_one(pos_a, pos_b, f, pa, pb, paths, threshold, workspace, out, used)
         if e < 0:
             return e          # -1: the buffers are full (the caller grows them), -2: see above
         counts[k] = e
@@ -175,25 +205,24 @@ def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float, cloc
     t0 = time.perf_counter()
     pos_a, pos_b = np.ascontiguousarray(pos_a), np.ascontiguousarray(pos_b)
     g = segment_matrix(pos_a, pos_b)
-    frame, path_a, path_b = (np.ascontiguousarray(x) for x in np.nonzero(path_pair_bound(g) > threshold))
+    candidates = Candidates(*(np.ascontiguousarray(x) for x in np.nonzero(path_pair_bound(g) > threshold)))
+    frame, path_a, path_b = candidates
     t1 = time.perf_counter()
     clock["gli"] += t1 - t0
     counts = np.zeros(len(frame), dtype=np.int64)
     capacity = 2 * len(frame) + MAX_ELEMENTS
     while True:
-        kinds = np.empty(capacity, dtype=np.uint8)
-        twists = np.empty(capacity, dtype=np.uint8)
-        glis = np.empty(capacity)
-        used = _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, body.PATH_SEGMENT, body.PATH_SIGN,
-                               body.PATH_JOINT, body.PATH_LENGTH, float(threshold), counts, kinds, twists, glis)
+        out = ElementBuffers(np.empty(capacity, dtype=np.uint8), np.empty(capacity, dtype=np.uint8),
+                             np.empty(capacity))
+        used = _untangle_batch(g, pos_a, pos_b, candidates, body.PATH_TABLES, float(threshold), counts, out)
         if used != -1:
             break
         capacity *= 4
     if used == -2:
-        raise RuntimeError(f"a tangle has more than {MAX_SUBTANGLES} minimal subtangles")
+        raise DescriptorError(f"a tangle has more than {MAX_SUBTANGLES} minimal subtangles")
     clock["untangle"] += time.perf_counter() - t1
     return (np.repeat(frame, counts), np.repeat(path_a * body.N_PATHS + path_b, counts),
-            kinds[:used], twists[:used], glis[:used])
+            out.kind[:used], out.twist[:used], out.gli[:used])
 
 
 def describe(positions_a: np.ndarray, positions_b: np.ndarray, threshold: float = DEFAULT_THRESHOLD,
@@ -223,7 +252,7 @@ def describe(positions_a: np.ndarray, positions_b: np.ndarray, threshold: float 
     pos_a = validate_positions(positions_a, "positions_a")
     pos_b = validate_positions(positions_b, "positions_b")
     if pos_a.shape != pos_b.shape:
-        raise ValueError(f"positions_a {pos_a.shape} and positions_b {pos_b.shape} differ in shape")
+        raise InputError(f"positions_a {pos_a.shape} and positions_b {pos_b.shape} differ in shape")
     clock = {"gli": 0.0, "untangle": 0.0}
     parts = []
     for start in range(0, len(pos_a), batch_frames):

@@ -39,3 +39,8 @@ class ReferenceError_(TangleIdxError):
 
 class InputError(TangleIdxError):
     """Array input to the library has the wrong shape or non-finite values."""
+
+
+class DescriptorError(TangleIdxError):
+    """A frame's tangle is beyond what the descriptor handles (more minimal subtangles than
+    ``tanglelist.MAX_SUBTANGLES``)."""

@@ -44,6 +44,7 @@ The procedure (the decisions where the paper's text stops are argued in docs/ALG
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -56,6 +57,27 @@ KIND_NAMES: tuple[str, ...] = ("AB", "BA", "AA", "BB")
 TWIST_NAMES: tuple[str, ...] = ("H", "V", "N")
 AB, BA, AA, BB = 0, 1, 2, 3
 H, V, N = 0, 1, 2
+
+class Strands(NamedTuple):
+    """The two strands of one path pair in one frame, as :func:`untangle_into` reads them.
+
+    Strand a is path ``pa`` of ``m`` segments: its cumulative lengths ``cum_a[pa, :m + 1]``,
+    its joint v at ``pos_a[f, joint_a[pa, v]]``; likewise strand b (``cum_b``, ``pb``, ``n``,
+    ``pos_b``, ``joint_b``). numba compiles code that reads it by name.
+    """
+
+    cum_a: np.ndarray
+    pa: int
+    m: int
+    cum_b: np.ndarray
+    pb: int
+    n: int
+    pos_a: np.ndarray
+    pos_b: np.ndarray
+    f: int
+    joint_a: np.ndarray
+    joint_b: np.ndarray
+
 
 # The six pairs of ends: 0 (a-start, b-start), 1 (a-end, b-end), 2 (a-start, b-end),
 # 3 (a-end, b-start), 4 (a-start, a-end), 5 (b-start, b-end).
@@ -131,9 +153,8 @@ def _distance(pos_p, f, joint_p, p, v, pos_q, joint_q, q, w):
 @njit(cache=True, nogil=True)
 def _free_fractions(extents, s, r0, r1, c0, c1, strands):
     """Free strand between each window end and where region s's GLI begins, as fractions of
-    the strand's length: (a-start, a-end, b-start, b-end). ``strands`` is (cum_a, pa, m,
-    cum_b, pb, n, pos_a, pos_b, f, joint_a, joint_b): see :func:`untangle_into`."""
-    cum_a, pa, m, cum_b, pb, n = strands[0], strands[1], strands[2], strands[3], strands[4], strands[5]
+    the strand's length: (a-start, a-end, b-start, b-end). ``strands``: :class:`Strands`."""
+    cum_a, pa, m, cum_b, pb, n = strands.cum_a, strands.pa, strands.m, strands.cum_b, strands.pb, strands.n
     len_a = cum_a[pa, m] if cum_a[pa, m] > 0 else 1.0
     len_b = cum_b[pb, n] if cum_b[pb, n] > 0 else 1.0
     return ((extents[s, 0] - cum_a[pa, r0]) / len_a, (cum_a[pa, r1 + 1] - extents[s, 1]) / len_a,
@@ -159,8 +180,8 @@ def _pair_cost(pair, free):
 @njit(cache=True, nogil=True)
 def _pair_distance(pair, r0, r1, c0, c1, strands):
     """Distance in space between the two ends of ``pair`` of the window (r0..r1, c0..c1)."""
-    pa, pb, pos_a, pos_b, f, joint_a, joint_b = (strands[1], strands[4], strands[6], strands[7],
-                                                 strands[8], strands[9], strands[10])
+    pa, pb, pos_a, pos_b, f = strands.pa, strands.pb, strands.pos_a, strands.pos_b, strands.f
+    joint_a, joint_b = strands.joint_a, strands.joint_b
     if pair == 0:
         return _distance(pos_a, f, joint_a, pa, r0, pos_b, joint_b, pb, c0)
     if pair == 1:
@@ -257,9 +278,9 @@ def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b,
     """
     prefix = np.zeros((m + 1, n + 1))
     fill_prefix(matrix, m, n, prefix, np.zeros(m + 1), np.zeros(m + 1))
-    strands = (cum_a.reshape(1, m + 1), 0, m, cum_b.reshape(1, n + 1), 0, n,
-               joints_a.reshape(1, m + 1, 3), joints_b.reshape(1, n + 1, 3), 0,
-               np.arange(m + 1).reshape(1, m + 1), np.arange(n + 1).reshape(1, n + 1))
+    strands = Strands(cum_a.reshape(1, m + 1), 0, m, cum_b.reshape(1, n + 1), 0, n,
+                      joints_a.reshape(1, m + 1, 3), joints_b.reshape(1, n + 1, 3), 0,
+                      np.arange(m + 1).reshape(1, m + 1), np.arange(n + 1).reshape(1, n + 1))
     return untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, 0,
                          new_untangle_workspace(max(count, 1), max(m, n)))
 
@@ -268,15 +289,14 @@ def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b,
 def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, offset, workspace):
     """:func:`untangle_kernel` without allocation or slicing.
 
-    ``prefix`` holds the matrix's 2-D prefix sums. ``strands`` = (cum_a, pa, m, cum_b, pb, n,
-    pos_a, pos_b, f, joint_a, joint_b): strand a is path pa of m segments, its cumulative
-    lengths ``cum_a[pa, :m + 1]``, its joint v at ``pos_a[f, joint_a[pa, v]]``; likewise b.
+    ``prefix`` holds the matrix's 2-D prefix sums; ``strands`` (:class:`Strands`) the two
+    strands' lengths and joints.
     Elements go to kinds/twists/glis from ``offset``; returns how many (-1 if they do not
     fit). ``workspace`` comes from :func:`new_untangle_workspace`.
     """
-    m, n = strands[2], strands[5]
+    m, n = strands.m, strands.n
     extents, alive, rows, cols = workspace
-    region_extents(subs, count, matrix, strands[0], strands[1], strands[3], strands[4], extents, rows, cols)
+    region_extents(subs, count, matrix, strands.cum_a, strands.pa, strands.cum_b, strands.pb, extents, rows, cols)
     for s in range(count):
         alive[s] = True
     n_alive = count
