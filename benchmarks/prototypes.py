@@ -1,8 +1,9 @@
 """Measured what-ifs for the descriptor's profile: changes the core could make, tried here.
 
 In: joint positions (F, 22, 3) of A and B. Out: numbers that say how much a change would
-save, each checked to give the same answer as the library (the one-atan2 GLI matrix was tried
-here first, measured 1.35x on its stage, and is now the library's formula):
+save, each checked to give the same answer as the library. Only what a benchmark runs stays
+here (bench_descriptor's what-if table); what was tried and settled is in
+docs/PERFORMANCE_HISTORY.md ("Exploration code").
 
 * :func:`subtangle_redundancy` -- how often the same minimal subtangle (the same sub-chain of
   A's segments against the same sub-chain of B's) is found again in another path pair of the
