@@ -3,59 +3,8 @@
 In: a list of :class:`ClipSource` (clip name, BVH file of character A, of character B), the
 index path and the build parameters. Out: the index file (:mod:`tangleidx.index`) and a
 :class:`BuildReport` (what was indexed, reused, skipped, dropped; frames; time per stage).
-
-Per clip: the sha256 of both files; both files read (:func:`tangleidx.bvh_io.read_bvh`),
-mapped onto the canonical body (detected, or from ``skeleton_map``: a TOML/JSON map file or a
-dict, used for both files) and their joint positions computed for every ``stride``-th frame
-(0, stride, 2 stride, ...); frame times that differ refuse the pair (PairingError); frame
-counts that differ use the common prefix, with a warning; then
-:func:`tangleidx.describe` (``threshold``) in fixed chunks of :data:`CHUNK` frames.
-
-Updating. When ``index_path`` already holds an index built with the same parameters
-(threshold, stride, skeleton map, tangleidx version), a clip with the same name and the same
-two file hashes is reused from it as is; other clips are (re)indexed. Clips of the old index
-whose names are not among ``sources`` are kept, or dropped with ``prune=True``. A source that
-fails (bad file) is reported and skipped, and its old entry, if any, is dropped: the index
-never describes files it could not read. Different parameters make every clip stale.
-
-Bad input: each failing clip gives one warning line (``warn``, naming the file and what is
-wrong) and is skipped; with ``strict=True`` the first failure is raised instead. If nothing
-at all is left to index, InputError. An existing file at ``index_path`` that is not a usable
-index is never overwritten (IndexError_).
-
-Parallelism: ``jobs > 1`` uses a process pool. While the sources are hashed (on two threads),
-a third loads the compiled kernels (numba's first call in a process costs 0.4-0.7 s); then the
-workers are started: forked on Linux, so they inherit the imports and the loaded kernels and
-start working at once, spawned elsewhere (each then pays about a second of start-up; a script
-that calls build_index with jobs > 1 needs the usual ``if __name__ == "__main__":`` guard
-there). A worker reads and maps a whole clip and, for a clip of at most SMALL_CLIP_CHUNKS
-chunks, describes it too; a bigger clip's positions come back and its chunks of CHUNK frames
-are spread over the workers. The chunk boundaries are the same as with ``jobs=1``, so the
-result is bit for bit the same. When the work is done the idle workers exit while the index
-is written.
-
-Interruption (Ctrl-C, SIGTERM, SIGKILL at any moment) and how a rerun finishes the job:
-
-* The index at ``index_path`` is only ever replaced by :func:`tangleidx.index.write_index`,
-  which writes a temporary file ``.<name>.<pid>-<hex>.tmp`` beside it, fsyncs it and
-  ``os.replace``-s it over the old one. Until that instant the old index is untouched and
-  readable; after it the new one is complete. A killed writer leaves at most that temporary
-  file, which the next build removes.
-* Every clip finished during a build is staged at once in the sibling folder
-  ``<index_path>.partial/`` as ``<key>.npz`` (written to a temporary name, fsynced, renamed),
-  where ``key`` is the sha256 of both files' hashes and the build parameters. A rerun takes
-  staged clips instead of recomputing them (``BuildReport.resumed``), so it only does the
-  work that was lost, and its index has the same content as an uninterrupted build (clips are
-  always written sorted by name). A staged file that cannot be read is recomputed. A Ctrl-C
-  that arrives while a clip is being staged waits the few ms until that clip is staged (see
-  :func:`_ctrl_c_held`), so it always ends the command as an interrupt.
-* After the index is written the staging folder is deleted (with any temporary file a killed
-  stager left in it). Pool workers ignore SIGINT: on Ctrl-C the main process terminates them
-  (their unfinished clips are lost work, nothing else) and re-raises KeyboardInterrupt; a worker
-  whose main process died (SIGKILL) exits by itself within a second.
-* So a test that kills a build midway can wait for the first ``*.npz`` in
-  :func:`staging_dir` (at least one clip done), kill, check that the index is the old one
-  and verifies, rerun, and compare with an uninterrupted build.
+How clips are loaded, reused on an update, spread over processes and staged so that an
+interrupted build resumes: docs/MODULES.md ("build"); the command: docs/CLI.md.
 """
 
 from __future__ import annotations

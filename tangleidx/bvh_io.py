@@ -5,30 +5,9 @@ names in file order with End Sites as joints named ``f"{parent}_End"``, parent i
 rest offsets in file units, per-joint channel lists and the first frame column of each
 joint) and the frame matrix ``(F, C)`` float64 (degrees for rotation channels, file units
 for position channels) with the frame time in seconds. :func:`write_bvh` is the inverse and
-writes deterministic text.
-
-Parsing: the HIERARCHY block (the text before the MOTION line) is handed to the ``bvh``
-PyPI package, and the joint tree comes from its parse: ``bvh.Bvh`` nests the statements by
-their braces into ``BvhNode``s (``ROOT``/``JOINT``/``End Site`` nodes whose children hold the
-``OFFSET`` and ``CHANNELS`` values in file order); walking that tree depth first gives the
-joint order, parents, offsets, channel lists and frame columns. The package keeps no line
-numbers, reads one statement per line only, and accepts or crashes on malformed input
-(unbalanced braces, unknown keywords, wrong CHANNELS counts or names, non-numeric OFFSETs,
-a missing or second ROOT, an empty hierarchy, duplicate joint names), so a small validation
-pass here tokenizes the block first, reports each of those on its line, and gives the
-package the statements one per line (braces on the name line, ``} }``, a statement spread
-over lines all read the same). The package is fed only the hierarchy because it tokenizes
-character by character in Python. The MOTION block (the bulk of the bytes, and of the
-parse time) is first read by one compiled (numba) pass over its bytes that validates and
-converts at once. It takes only the common case (plain decimal numbers, each converted
-exactly by Clinger's fast path, so the values are bit for bit those of ``np.loadtxt``; the
-reasoning is in the comment before ``_motion_kernel``) and gives up on anything else: a
-bad or unusual token, a wrong count on a line, a Frames: count that disagrees. The block is
-then read by the numpy passes that always read it: a byte-class check (non-numeric
-characters), a per-line value count from token starts, one float conversion of all tokens
-(``np.loadtxt``), and a finiteness check; they alone report errors. Every problem raises
-:class:`~tangleidx.errors.BVHError` with a one-line message ``path: what is wrong`` that
-names the offending line where there is one.
+writes deterministic text. Every problem raises :class:`~tangleidx.errors.BVHError` with a
+one-line message ``path: what is wrong`` naming the offending line where there is one. How
+the hierarchy and the MOTION block are parsed and validated: docs/MODULES.md ("bvh_io").
 """
 
 from __future__ import annotations
@@ -561,10 +540,10 @@ def _parse_motion(data: bytes, start: int, motion_line: int, n_channels: int, pa
 # The frame rows: a compiled fast path for the common case, numpy for everything else.
 #
 # The fast path exists because the numpy passes (byte classes, token starts, values per line,
-# np.loadtxt, isfinite) cost ~25 us per 96-value frame, a large share of a build; one compiled
-# pass over the bytes that validates and converts at once costs ~3-4 us. It accepts only the
-# plain case and gives up (a status other than _FAST_OK) on anything else; then the numpy path
-# runs on the same bytes exactly as before, so every error message (with its line number) and
+# np.loadtxt, isfinite) are a large share of a build, and one compiled pass over the bytes that
+# validates and converts at once is several times cheaper (docs/PERFORMANCE.md). It accepts only
+# the plain case and gives up (a status other than _FAST_OK) on anything else; then the numpy
+# path runs on the same bytes, so every error message (with its line number) and
 # every rare-but-valid number keeps its old handling. When it accepts, each numpy check would
 # have passed too (only number bytes and whitespace, every value line holds n_channels values,
 # at least one row, finite values, as many rows as Frames: says), so it never hides an error.

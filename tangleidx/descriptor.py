@@ -2,22 +2,12 @@
 
 In: canonical joint positions of characters A and B, each (F, 22, 3) in any length unit
 (``body.JOINTS`` order). Out: a :class:`~tangleidx.tanglelist.TangleTable` with the TangleLists
-of the 100 path pairs of every frame.
-
-The work per batch of frames is numpy over frames and segment pairs:
-
-1. the (F, 21, 21) segment GLI matrix (:func:`tangleidx.gli.segment_matrix`), computed once;
-2. a bound per path pair: a block of the path-pair matrix sums to at most the larger of its
-   positive and its negative entries, so a path pair whose positive and negative totals both
-   stay within the threshold has no subtangle and is skipped (most are, in most frames);
-3. the surviving path pairs of the whole batch go, all at once, to one compiled loop that
-   reads each one's m x n matrix out of the segment matrix (with its path directions' signs),
-   finds the minimal subtangles and untangles them.
-
-Steps 1-3 are compiled loops (numba) over frames and segment pairs: one formula per segment
-pair with no numpy temporaries is 5x faster than the numpy expression, and untangling is
-sequential and branchy. ``tangleidx.gli.segment_gli`` and ``subtangles.minimal_subtangles``
-are the numpy statements of the same computations, and the tests hold the two together.
+of the 100 path pairs of every frame. Per batch of frames: the segment GLI matrix
+(:func:`tangleidx.gli.segment_matrix`), a bound per path pair that skips the path pairs with
+no subtangle, then one compiled loop over the surviving path pairs that gathers each matrix,
+finds its minimal subtangles and untangles them (docs/ALGORITHM.md; figures per stage:
+docs/PERFORMANCE.md). ``tangleidx.gli.segment_gli`` and ``subtangles.minimal_subtangles`` are
+the numpy statements of the same computations, and the tests hold the two together.
 """
 
 from __future__ import annotations
@@ -200,7 +190,7 @@ def _untangle_batch(g, pos_a, pos_b, candidates, paths, threshold, counts, out):
 
 
 def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float, clock: dict[str, float]):
-    # Contiguous arrays only, so the batch kernel has one signature: numba compiles (~25 s)
+    # Contiguous arrays only, so the batch kernel has one signature: numba compiles (slowly)
     # and caches one version per memory layout, and np.nonzero's outputs are strided views.
     t0 = time.perf_counter()
     pos_a, pos_b = np.ascontiguousarray(pos_a), np.ascontiguousarray(pos_b)

@@ -1,28 +1,11 @@
 """Distance and similarity between TangleLists, frames and symmetric variants of a frame.
 
-In: TangleTables (one query frame, many candidate frames). Out: frame distances D and
-normalised similarities s = 1 - D / (M1 + M2).
-
-* Element cost: an element is the vector ``gli * e_(type, twist)`` in R^12 (4 types x 3
-  twist letters); the cost of substituting one element by another is the L1 distance of
-  their vectors (``|g1 - g2|`` when type and twist agree, ``|g1| + |g2|`` when they do not),
-  and inserting or deleting an element costs ``|g|``, its distance to the zero vector.
-* TangleList distance: the edit distance with those costs (dynamic programming).
-* Frame distance D: the sum over the 100 path pairs. M is the sum of |g| over a frame's
-  elements; D <= M1 + M2 (delete everything, insert everything), so s lies in [0, 1], and
-  s = 1 when neither frame has a tangle.
-* Symmetries: ``swap`` exchanges the characters (path-pair table transposed, AA <-> BB);
-  ``mirror`` exchanges left and right (paths relabelled; GLI negated because a reflection
-  reverses linking, except on a path pair where exactly one path is walked backwards after
-  the relabelling, which negates it once more and exchanges AB <-> BA). The similarity is the best over the allowed variants of the query.
-
-Why D is a metric: the element costs are the L1 metric on vectors in R^12 with the empty
-element at 0; an edit distance whose costs come from a metric is itself a metric on
-sequences (non-negative, symmetric, zero only between equal sequences since no element has
-g = 0, and the triangle inequality holds by composing edit scripts). A sum of metrics over
-path pairs is a metric. The best over symmetries, min over the group {id, swap, mirror,
-both} acting by isometries, is a metric between orbits. s itself is not a metric: 1 - s
-is D normalised by the two frames' masses, which can break the triangle inequality.
+In: TangleTables (one query frame, many candidate frames). Out: frame distances D (the sum
+over the 100 path pairs of an edit distance of TangleLists) and normalised similarities
+s = 1 - D / (M1 + M2) in [0, 1], optionally the best over the variants of the query with the
+characters exchanged (``swap``) and left and right exchanged (``mirror``). The costs, the
+symmetries and why D is a metric: docs/ALGORITHM.md (section 5) and docs/MODULES.md
+("distance").
 """
 
 from __future__ import annotations

@@ -1,31 +1,11 @@
 """Gauss linking integrals of straight segments, and the per-frame segment GLI matrix.
 
 In: 3-D end points of segments (any leading shape), or the canonical joint positions of two
-characters over F frames. Out: the GLI of every segment pair, and the (F, 21, 21) matrix of
-every segment of character A against every segment of character B.
-
-The GLI of two straight segments is computed in closed form (Klenin & Langowski,
-Biopolymers 54, 2000), the discretisation of Eq. 1 of the paper:
-
-    GLI(g1, g2) = 1/(4 pi) * integral integral (dg1 x dg2) . (g1 - g2) / |g1 - g2|^3
-
-For segments p0->p1 and q0->q1 the directions q(t) - p(s) sweep a spherical quadrilateral with
-corners r_ij = q_j - p_i; the GLI is its signed solid angle over 4 pi (Klenin & Langowski's
-solid-angle formulation). We evaluate the quadrilateral as two triangles (r00, r01, r11) and
-(r00, r11, r10), each with Van Oosterom & Strackee's formula
-tan(omega/2) = [a b c] / (|a||b||c| + (a.b)|c| + (a.c)|b| + (b.c)|a|): one atan2 per triangle,
-well conditioned where Klenin & Langowski's four arcsines lose digits near +-1.
-Degenerate pairs (zero length, parallel, coplanar, touching) have [a b c] = 0 and get 0,
-which is also the correct limit for all but exactly crossing segments, where the GLI jumps
-between +-1/2 and 0 is the mean of the two limits.
-
-``segment_gli`` is the numpy version for any leading shape; ``segment_matrix`` (all segments
-of A against all of B, frame by frame) runs the same formula compiled, as the hot loop of
-indexing. Its inner loops run over B's segments, with B's end points laid out as contiguous
-arrays (structure of arrays), so LLVM turns them into SIMD code. numba has no vectorised
-``np.arctan2`` here (it would need Intel's SVML), and one scalar libm call per pair kept the whole
-loop scalar, so the kernel uses its own branch-free double-precision ``_atan2`` (Cephes' rational
-approximation, reduction by selects). It is within 2 ulp of the exact value, where np.arctan2 is within 1.
+characters over F frames. Out: the GLI of every segment pair (:func:`segment_gli`, numpy),
+and the (F, 21, 21) matrix of every segment of character A against every segment of
+character B (:func:`segment_matrix`, the same formula compiled). The closed form (Eq. 1 of
+the paper, as two spherical triangles with one atan2 each) and how the kernel is laid out:
+docs/ALGORITHM.md (section 2) and docs/MODULES.md ("gli").
 """
 
 from __future__ import annotations

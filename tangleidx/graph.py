@@ -3,45 +3,10 @@
 In: an opened :class:`~tangleidx.index.Index` (its clips table, per-frame masses and
 TangleLists) and the clips' BVH files, reloaded from the paths in the clips table (their
 sha256 must still match). Out: a :class:`MotionGraph` (nodes = clip + frame range, edges =
-clip continuations and transitions), written as node-link JSON (the layout
-``networkx.node_link_graph`` reads) and GraphML by :func:`write_graph`, read back by
-:func:`read_graph`. docs/MOTION_GRAPH.md explains the choices; the steps:
-
-1. Per clip, the canonical joint positions of both characters at the indexed frames
-   (:func:`tangleidx.skeleton.load_character` with the clip's stored mapping), and each
-   character's height (head end above the lowest foot joint in the rest pose, file units).
-   Clips are grouped by *hierarchy* (joint names, parents, channels and End Sites of A's
-   file and of B's file) and frame time; only clips of one group are compared, so every walk
-   of the graph can be written in one skeleton per character.
-2. A candidate transition (p, i) -> (q, j) means: play clip p up to frame i - 1, then blend
-   p's frames i .. i+L-1 into q's frames j .. j+L-1 (L = the window, ``window`` seconds),
-   then play q from j + L. Both windows must lie inside their clips, and i >= 1.
-3. Topological bound (pruning, numpy blocks): for every pair of indexed rows of the two
-   clips, the mass lower bound ``D >= sum_pp |m_a - m_b|`` gives an upper bound on the
-   TangleList similarity; its minimum over the window's row pairs (i+m, j+m) bounds the
-   window. A clip pair where no window can reach ``min_similarity`` is skipped outright.
-4. Pose distance over the window (Kovar et al. 2002): the rotation about the vertical (Y)
-   axis and horizontal translation that best superimpose q's root frames (pelvis and both
-   hips, of A and of B, at every frame of the window) onto p's in the least-squares sense
-   (closed form in complex numbers: w = z + i x, a turn by theta is a product by e^(i theta));
-   then the mean distance of the 44 joints (22 of A, 22 of B) over the window, in 3-D,
-   divided by the mean height of the four characters involved: a unit-free number (0.1 =
-   a tenth of a body height). D is symmetric, so one grid serves both directions.
-5. Transitions are the local minima of D over the 2-D grid of window starts (i, j) of each
-   clip pair (8 neighbours, ties to the first in row order) with D <= ``max_pose_distance``,
-   within a clip at least ``min_clip_gap`` frames apart, whose window is topologically
-   stable: the TangleList similarity (:func:`tangleidx.distance.similarities`, no swap or
-   mirror: the roles of A and B must match to blend them) of every pair of the window's 2L
-   frames (p's and q's together) is >= ``min_similarity`` - first by the mass bound, then
-   exactly for the pairs of the candidates the bound lets through. So no tangle appears or
-   goes inside a window, and a blend of its frames stays among topologically alike postures.
-6. Every clip is cut before each frame where a transition leaves or enters it; nodes are the
-   pieces, edges the continuations (piece k -> piece k+1) and the transitions (from the piece
-   ending at i - 1 to the piece starting at j, with the 2-D alignment). Only the largest
-   strongly connected component is kept (ties: more frames, then the first), so that a walk
-   never dead-ends.
-
-Frame numbers are 0-based file frames; lengths and translations are in the files' units.
+clip continuations and transitions), written as node-link JSON and GraphML by
+:func:`write_graph`, read back by :func:`read_graph`. The choices: docs/MOTION_GRAPH.md; the
+steps: docs/MODULES.md ("graph"). Frame numbers are 0-based file frames; lengths and
+translations are in the files' units.
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
-"""Forward kinematics of BVH skeletons, and Euler angles <-> rotation matrices.
+"""Forward kinematics of BVH skeletons, Euler angles <-> rotation matrices, and quaternions.
 
 In: a :class:`~tangleidx.bvh_io.Skeleton` and its frame matrix ``(F, C)`` (degrees for
 rotation channels, file units for position channels). Out: world joint positions
 ``(F, J, 3)`` in file units (End Sites included), local rotation matrices ``(F, J, 3, 3)``,
-and the inverse map from rotation matrices to the Euler angles of a channel order.
+the inverse map from rotation matrices to the Euler angles of a channel order, and unit
+quaternions (w, x, y, z) with their slerp, for blending rotations.
 
 Conventions (the usual BVH ones):
 - Rotations are active, right-handed, acting on column vectors: ``Rx(a) = [[1,0,0],
@@ -18,8 +19,8 @@ Conventions (the usual BVH ones):
   channels stand among the rotation channels.
 - World transform: ``G_j = G_parent @ R_j`` and ``p_j = p_parent + G_parent @ t_j``.
 Everything is float64. :func:`forward_kinematics` (the build's path) is one compiled loop
-over frames and joints (numba, ~6x the numpy version); :func:`global_transforms` is numpy,
-vectorised over frames with a Python loop over joints, and the tests hold the two together.
+over frames and joints; :func:`global_transforms` is numpy, vectorised over frames with a
+Python loop over joints, and the tests hold the two together (docs/PERFORMANCE.md compares them).
 """
 
 from __future__ import annotations
@@ -261,7 +262,7 @@ def _channel_tables(skeleton: Skeleton) -> tuple[np.ndarray, ...]:
 
 # sin and cos of angles in degrees, for the compiled kinematics. libm's sin and cos cannot be
 # vectorised, and they were about half of forward kinematics' time; this loop has no
-# branches and runs eight at a time (AVX-512), ~0.6 us for a 96-channel frame. The reduction
+# branches and runs eight at a time (AVX-512). The reduction
 # is exact: q = the nearest multiple of 90 degrees, r = d - 90 q, where 90 q is an exact double
 # and the subtraction is exact (Sterbenz: 90 q and d are within a factor of 2 of each other)
 # for any |d| up to ~2^53 degrees; so multiples of 90 degrees give exactly 0 and +-1. On

@@ -1,31 +1,10 @@
 """Pair the BVH files of a capture folder into two-character clips.
 
 In: a capture folder (searched recursively) and optional explicit pairs of file paths.
-Out: ``list[ClipSource]`` (``tangleidx.build.ClipSource(name, file_a, file_b)``), one per clip,
-with absolute paths; no file is read here beyond an optional ``pairs.csv`` manifest.
-
-Pairs come from three sources and every ``.bvh`` file belongs to at most one pair. Manifests and
-explicit pairs claim their files first; the suffix convention pairs the files left over. The list
-comes back in the order manifests, suffix convention, explicit pairs.
-
-1. ``pairs.csv`` manifests. A folder (the capture folder or any subfolder) holding a file named
-   ``pairs.csv`` lists its pairs: a header row with the columns ``name,file_a,file_b`` (any order,
-   other columns ignored), then one pair per row. Paths are relative to the manifest's folder
-   (absolute paths are allowed). Blank rows and rows whose first cell starts with ``#`` are
-   skipped. A manifest in a subfolder prefixes its names with that subfolder (``sub/name``).
-   Errors name the manifest and the line.
-2. The suffix convention, over the files not claimed by 1. or 3.: ``<name>_A.bvh`` with
-   ``<name>_B.bvh``; also ``_a``/``_b`` and ``_1``/``_2`` (the letter case may differ between the
-   two files). A file in a subfolder gets the subfolder in its clip name: ``sub/dir/name``.
-3. Explicit pairs (``--pair A.bvh B.bvh``). A relative path is looked up in the capture folder
-   first, then in the current directory. The clip is named after the common stem of the two file
-   names (see :func:`common_stem`).
-
-Any other ``.bvh`` file has no partner: it is named in a warning and skipped. Hidden files and
-folders (names starting with ``.``) are ignored. Clip names always use ``/`` as the folder separator.
-
-Errors (``PairingError``): a missing or empty capture folder, no pair at all, a duplicate clip
-name, a file used by two pairs or twice in one pair, a bad manifest row, a missing file.
+Out: ``list[ClipSource]``, one per clip, with absolute paths; no file is read here beyond an
+optional ``pairs.csv`` manifest. Errors are :class:`~tangleidx.errors.PairingError`. The
+three ways files pair (manifests, the ``_A``/``_B`` suffix convention, explicit pairs) and
+their order: docs/CLI.md ("Pairing") and docs/MODULES.md ("pairing").
 """
 
 from __future__ import annotations

@@ -3,32 +3,9 @@
 In: nothing but the choreography written in this module (no randomness, no outside data).
 Out: pairs of BVH files ``<name>_A.bvh`` / ``<name>_B.bvh`` sharing one world frame and one
 clock (30 fps, centimetres, Y up), written by :func:`generate` or by
-``python -m tangleidx.samples OUT_DIR``. The same code gives the same bytes on every run.
-
-Clips (:data:`SCENES`): ``apart``, ``handshake``, ``headlock``, ``headlock_b``,
-``headlock_swapped``, ``piggyback``, ``walk_assist`` (CMU/cgspeed skeleton naming) and
-``hug`` (Mixamo naming, ``mixamorig:`` prefix).
-
-How a clip is made:
-
-1. Each character has a :class:`Rig`: a BVH skeleton in T-pose (facing +Z, left = +X, up =
-   +Y, toe tips on the floor y = 0) with its own bone lengths, plus the roles of its joints
-   (which joint bends the spine, which is the shoulder, the hand tip, ...).
-2. A scene drives a :class:`Body` per character, vectorised over frames: the root position
-   and torso angles (pelvis, spine, neck, head) set the torso joints' world rotations; the
-   limbs are placed in world space by two-bone IK (wrist or ankle target plus a pole that
-   says where the elbow or knee points) or by explicit elbow/wrist points. A contact is
-   written as geometry in the partner's frame, e.g. an arm wrapped round a neck is a set of
-   points on a ring about the partner's neck axis.
-3. Every limb bone gets the world rotation that turns its rest direction onto its target
-   direction, with its twist fixed by the direction the elbow or knee points (a hinge);
-   hands and feet get a full orientation (direction + palm / sole); blends between poses
-   turn spherically. Bone lengths come from the rig and the IK is length-exact, so the
-   forward kinematics of the file reproduce the posed joints.
-4. Local rotations ``R_parent^T R_world`` become Euler channels
-   (:func:`tangleidx.kinematics.frames_from_local`); of the two Euler triples of each
-   rotation the one nearer the previous frame is kept and the curves are unwrapped, so they
-   are continuous; :func:`tangleidx.bvh_io.write_bvh` writes the files.
+``python -m tangleidx.samples OUT_DIR``; the clips are :data:`SCENES`. The same code gives
+the same bytes on every run. How a clip is made (rigs, IK, Euler channels): docs/MODULES.md
+("samples"); the clips: docs/SAMPLES.md.
 """
 
 from __future__ import annotations

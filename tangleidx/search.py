@@ -4,55 +4,8 @@ In: an opened :class:`~tangleidx.index.Index` and a query TangleTable of one fra
 indexed frames most similar to it (:class:`Hit` list, best first), exactly those that comparing
 the query with every frame through :func:`tangleidx.distance.similarities` would rank first
 (similarity descending, ties by row ascending), with the same similarity and distance values.
-
-How it avoids computing most edit distances (s = 1 - D / (Mq + Mc); every bound below is an
-upper bound on s, so a frame whose bound cannot beat the current k-th best is never needed).
-With ``swap`` / ``mirror`` the query has 2 or 4 variants (:func:`tangleidx.distance.query_variants`),
-s is the best over them, and each bound is the largest over the variants:
-
-1. Mass bound of a frame. The edit distance of one path pair is at least the difference of
-   the two lists' masses, so ``D >= sum_pp |mq - mc|``; with ``|x - y| = x + y - 2 min(x, y)``
-   that is ``Mq + Mc - 2 I``, ``I = sum_pp min(mq, mc)``, and only the query's non-zero path
-   pairs enter the sum. It reads a copy of the index's masses made once per opened index,
-   straight from the elements (the dense float32 (N, 100) masses are never made for it):
-   each mass rounded up to a multiple of ``unit = 2^-shift`` (the finest power of two whose
-   multiples up to the largest mass fit uint16: 2^-13 when no mass reaches 8) and cut into
-   uint16 tiles of MASS_BLOCK rows of one path pair, stored block after block and only where
-   not all 0 (a fifth of the tiles, 40 MB at 10^6 synthetic frames), so a block's masses are
-   contiguous. Rounding up keeps ``I`` an upper bound (integer sums, exact) and loosens it by
-   less than one unit per path pair. One compiled pass reads each tile once for all variants
-   (the union of their path pairs; each variant adds its own ``min(mq, mc)``).
-2. Block bound, over all N frames, so that the mass bound is needed only in a few blocks.
-   Rows are cut into blocks of MASS_BLOCK consecutive rows (neighbouring frames of a clip
-   look alike); per block and path pair the largest rounded mass, and per block the
-   smallest and largest M, come with the copy. For every row of the block
-   ``I <= Ib = sum_pp min(mq, max_block mc)`` and ``I <= Mc`` (plus what the rounding adds,
-   see _block_bound_kernel), so ``s <= 2 min(Ib, Mc) / (Mq + Mc)`` with Mc somewhere in
-   [min M, max M]: the block bound is the largest value of that over the interval (it
-   peaks where Mc = Ib, or at min M). It is never below the mass bound of a row of the block.
-3. Class bound, on the frames the mass bound lets through. Inside a path pair, substituting an
-   element costs ``||g1| - |g2||`` or more when both have the same (kind, twist, sign of GLI) and
-   ``|g1| + |g2|`` otherwise, like a deletion plus an insertion; so splitting the mass by those
-   24 classes gives the tighter ``D >= Mq + Mc - 2 sum_class min(Q, C)``. It reads the frame's
-   elements, a fraction of the cost of an edit distance. It is kept per variant.
-4. Exact similarities, in batches, best class bound first, and per variant only for the rows
-   whose class bound for that variant can still beat the k-th best (a variant whose bound
-   cannot beat it cannot give the row its similarity either, so the row's best over the
-   variants evaluated is its exact s, or the row does not enter the top k).
-
-The four run as a best-first search by levels: take the ~m rows' worth of blocks of highest
-block bound, mass-bound their rows into a pool, class-bound that pool's best while its bound
-reaches the block bound of the blocks not yet taken, evaluate the class-bounded pool's best
-while its bound reaches everything not class-bounded, double m, repeat until no frame is left
-that could beat the k-th best (s_k, row r_k): that needs a bound > s_k, or == s_k and a row
-< r_k (for a block: its first row < r_k). Frames with M = 0 against an untangled query have
-s = 1 exactly and bound 1, so ties go by row. A slack of 1e-6 + 3e-5 (Mq + Mc) on every bound
-covers the float32 rounding of the masses (and the block bound lets ``I`` exceed Mc by a
-relative 1e-5 for the same reason). The pools are kept sorted by bound, so what can no longer
-beat the k-th best is cut off as a tail.
-
-``min_similarity`` keeps hits with s >= min_similarity (and prunes frames whose bound is
-below it); ``exclude_clip`` drops every frame of one clip (e.g. the query's own).
+The bounds (mass, block, class) and the best-first search that make it exact without most
+edit distances: docs/MODULES.md ("search"); figures: docs/PERFORMANCE.md.
 """
 
 from __future__ import annotations

@@ -5,32 +5,8 @@ from it, a duration, a seed and a blend time. Out: a :class:`Synthesis` (one BVH
 :class:`~tangleidx.bvh_io.Motion` per character in the source skeleton, the world positions
 of its joints, the walk, and the output frames of every blend window), written by
 :func:`write_synthesis` as ``<name>_A.bvh``, ``<name>_B.bvh`` and ``<name>.walk.json``.
-
-* The walk: ``numpy.random.default_rng(seed)`` draws the first node uniformly among the
-  graph's nodes, then at the end of each node one of its out-edges uniformly (out-edges in
-  (target, kind) order), until the nodes played cover the duration; the output is cut to
-  ``round(seconds / frame_time)`` frames. Same graph, index, seed and options: same bytes.
-* Runs: nodes joined by continuations play their clip's frames as they are; each transition
-  (p, i) -> (q, j) starts a new run at q's frame j. The run's pair is moved rigidly (a turn
-  about +Y and a horizontal shift, applied to the root of both characters) by the run before's
-  placement composed with the transition's alignment from the graph, so that q's window sits
-  on p's continuation: the pair continues where the previous segment ended.
-* Blend: over the L output frames from the start of each new run, the previous run's clip
-  goes on (p's frames i .. i+L-1, the graph guarantees they exist; placed like the previous
-  run) and fades out under q's frames j .. j+L-1 (placed like this run), with weight
-  w_m = smoothstep((m + 1) / (L + 1)) on q: every joint's local rotation by quaternion
-  slerp, local translations (the root position, and any other position channels) linearly.
-  The runs are blended in order, out = slerp(out, run, w), so when a run is shorter than L
-  the next window starts from the blend in progress: every window is a full L frames
-  (windows may overlap), and no blend is hurried. L = max(1, round(blend / frame_time));
-  the graph checked its transitions over its own window, so ``blend`` may not exceed it.
-* Output skeleton: every clip of the graph shares, per character, one hierarchy (the graph
-  only links clips of one hierarchy group); the files are written in the hierarchy and bone
-  lengths (OFFSETs) of the graph's first clip. Channels come from
-  :func:`tangleidx.kinematics.frames_from_local`, unwrapped over time (same rotations, no 360
-  degree jumps) and rounded to the 6 decimals that :func:`tangleidx.bvh_io.write_bvh` writes,
-  so the motion in memory is exactly the one in the files; ``positions_a`` / ``positions_b``
-  are the forward kinematics of those frames.
+Same graph, index, seed and options: same bytes. The walk, placement, blend and output:
+docs/MOTION_GRAPH.md ("Synthesis").
 """
 
 from __future__ import annotations

@@ -1,44 +1,10 @@
 """Untangling a path pair's tangle into its TangleList (paper §3.4), and the TangleTable.
 
 In: the minimal subtangles of one path pair (from :mod:`tangleidx.subtangles`) and its GLI
-matrix, with the lengths and joint positions along both strands. Out: the TangleList, a sequence of elements
-(type, GLI, twist); and :class:`TangleTable`, the TangleLists of many frames in ragged arrays.
-
-The procedure (the decisions where the paper's text stops are argued in docs/ALGORITHM.md):
-
-* Overlapping minimal subtangles are successive twists of the same two sub-strands (a tight
-  twist or a loop gives a band of them, each just over 0.5): they are merged into one *twist
-  region*, their bounding box: one continued-fraction term, whose GLI counts its half-twists.
-* The tangle T is the window rows r0..r1 x columns c0..c1 of the GLI matrix (at first the
-  whole matrix); G is the set of twist regions inside the window. Strand a has ends
-  a-start (row r0) and a-end (row r1), strand b has b-start and b-end.
-* A pair of ends can be twisted to remove S from G when S is the closest subtangle to both
-  ends: S reaches furthest towards each of them (smallest i0 for a-start, largest i1 for
-  a-end, smallest j0 for b-start, largest j1 for b-end), so no other subtangle lies between
-  S and those ends (condition 1), and the closest subtangle from e1 and from e2 is the same
-  one (condition 2). The six pairs and their types: (a-start, b-start) and (a-end, b-end) are
-  AB, (a-start, b-end) and (a-end, b-start) are BA, (a-start, a-end) is AA (the two ends of a
-  close around a middle part of b), (b-start, b-end) is BB.
-* Among all valid (S, pair) the twist taken is the one with the least free strand between
-  the two twisted ends and where S's linking begins (the point along each strand where 10 %
-  of S's |GLI| mass is reached, so the measure moves continuously with the posture), as
-  fractions of each strand's length; then the strongest (largest |GLI|); then the one whose
-  two ends are closest in space. All are invariant to rigid motion, scale and reflection and
-  follow exchanging the characters or reversing a strand, so the TangleList transforms
-  exactly under each.
-* The element (type, GLI, twist) is recorded, where the GLI is what the twist releases: the
-  window's GLI before the twist minus after it (so the elements of a TangleList add up to
-  the path pair's GLI, less what is left untangled, and move continuously with the
-  posture); the twisted ends move past S (a corner
-  twist shortens both strands past S; AA/BB consume the wrapping strand); regions no longer
-  inside the window are gone. The first twist is H; the letter flips each time the pair of
-  twisted ends changes and repeats when the same pair is twisted again, where twisting the
-  two starts and twisting the two ends count as the same pair (a horizontal twist may be
-  applied at either side of a rational tangle, the flype), and likewise for the two BA
-  pairs: the letter flips exactly when the type changes.
-* When regions remain but none can be twisted (a non-rational remainder, e.g. a pinwheel of
-  four), the one of largest |GLI| is recorded with twist N (type from its nearest pair of
-  ends), it is removed, and the process goes on.
+matrix, with the lengths and joint positions along both strands (:class:`Strands`). Out: the
+TangleList, a sequence of elements (type, GLI, twist); and :class:`TangleTable`, the
+TangleLists of many frames in ragged arrays. The procedure, and the decisions where the
+paper's text stops: docs/ALGORITHM.md, section 4.
 """
 
 from __future__ import annotations
