@@ -207,15 +207,23 @@ _SPACE[np.frombuffer(b" \t\r\n", dtype=np.uint8)] = True
 def read_bvh(path: Union[str, Path]) -> Motion:
     """Read a BVH file.
 
-    Args:
-        path: the ``.bvh`` file.
-    Returns:
+    Parameters
+    ----------
+    path
+        the ``.bvh`` file.
+
+    Returns
+    -------
+    Motion
         a :class:`Motion` with ``frames`` of shape ``(F, C)``.
-    Raises:
-        BVHError: the file cannot be read, is truncated, has a malformed or empty
-            hierarchy, lacks MOTION / Frames: / Frame Time:, has a frame time that is not
-            positive, a line with the wrong number of values (the line is named), a
-            non-numeric or non-finite value, or a Frames: count that disagrees with the rows.
+
+    Raises
+    ------
+    BVHError
+        the file cannot be read, is truncated, has a malformed or empty
+        hierarchy, lacks MOTION / Frames: / Frame Time:, has a frame time that is not
+        positive, a line with the wrong number of values (the line is named), a
+        non-numeric or non-finite value, or a Frames: count that disagrees with the rows.
     """
     path = Path(path)
     try:

@@ -400,14 +400,47 @@ def _read_whole(f, name: str, path: Path, dtype) -> np.ndarray:
         raise IndexError_(f"damaged index: cannot read /{name} ({' '.join(str(exc).split())})", path) from None
 
 
-def read_raw_elements(f, path: Path):
-    """(offsets int64, path_pair uint8, kind uint8, twist uint8, gli float64) as stored."""
+def read_raw_elements(f, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The element arrays of an open index file, as stored.
+
+    Parameters
+    ----------
+    f : h5py.File
+        The open index file.
+    path : pathlib.Path
+        Its path, for error messages.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (offsets int64 (N + 1,), path_pair uint8, kind uint8, twist uint8, gli float64 (E,)).
+
+    Raises
+    ------
+    tangleidx.errors.IndexError_
+        A dataset cannot be read.
+    """
     return (_read_whole(f, "elements/offsets", path, np.int64), _read_whole(f, "elements/path_pair", path, np.uint8),
             _read_whole(f, "elements/kind", path, np.uint8), _read_whole(f, "elements/twist", path, np.uint8),
             _read_whole(f, "elements/gli", path, np.float64))   # float32 on disk
 
 
 def offsets_fault(offsets: np.ndarray, n_elements: int) -> str | None:
+    """What is wrong with the element offsets of a table, or None.
+
+    Parameters
+    ----------
+    offsets : numpy.ndarray
+        int (N + 1,): frame f's elements are ``offsets[f]:offsets[f + 1]``.
+    n_elements : int
+        How many elements there are.
+
+    Returns
+    -------
+    str or None
+        One line naming the first fault (empty, not starting at 0, not ending at
+        ``n_elements``, decreasing), None when the offsets are sound.
+    """
     if len(offsets) == 0:
         return "/elements/offsets is empty"
     if offsets[0] != 0:
@@ -608,7 +641,23 @@ class Index:
 
 
 def open_index(path: str | os.PathLike) -> Index:
-    """Open and validate an index file; IndexError_ (one line) when it is not a usable index."""
+    """Open and validate an index file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The index file.
+
+    Returns
+    -------
+    Index
+        The opened index (its big arrays are read on first use).
+
+    Raises
+    ------
+    tangleidx.errors.IndexError_
+        One line, when the file is not a usable index.
+    """
     path = Path(path)
     f = _open_h5(path)
     try:
@@ -620,6 +669,16 @@ def open_index(path: str | os.PathLike) -> Index:
 
 
 def read_params(path: str | os.PathLike) -> IndexParams:
-    """Just the build parameters of an index."""
+    """Just the build parameters of an index.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The index file.
+
+    Returns
+    -------
+    IndexParams
+    """
     with open_index(path) as idx:
         return idx.params

@@ -62,10 +62,16 @@ def _check_order(order: str) -> str:
 def axis_rotation(axis: str, degrees) -> np.ndarray:
     """Rotation matrices about one axis.
 
-    Args:
-        axis: ``"X"``, ``"Y"`` or ``"Z"``.
-        degrees: array ``(...)`` of angles in degrees.
-    Returns:
+    Parameters
+    ----------
+    axis
+        ``"X"``, ``"Y"`` or ``"Z"``.
+    degrees
+        array ``(...)`` of angles in degrees.
+
+    Returns
+    -------
+    numpy.ndarray
         ``(..., 3, 3)`` float64 active right-handed rotation matrices.
     """
     a = np.radians(np.asarray(degrees, dtype=np.float64))
@@ -84,10 +90,16 @@ def axis_rotation(axis: str, degrees) -> np.ndarray:
 def matrices_from_euler(angles, order: str) -> np.ndarray:
     """Compose Euler angles into rotation matrices.
 
-    Args:
-        angles: ``(..., 3)`` degrees, ``angles[..., k]`` about axis ``order[k]``.
-        order: a permutation of ``"XYZ"`` such as ``"ZYX"`` (the file's channel order).
-    Returns:
+    Parameters
+    ----------
+    angles
+        ``(..., 3)`` degrees, ``angles[..., k]`` about axis ``order[k]``.
+    order
+        a permutation of ``"XYZ"`` such as ``"ZYX"`` (the file's channel order).
+
+    Returns
+    -------
+    numpy.ndarray
         ``(..., 3, 3)``: ``R_order[0](a0) @ R_order[1](a1) @ R_order[2](a2)``.
     """
     o = _check_order(order)
@@ -102,15 +114,23 @@ def matrices_from_euler(angles, order: str) -> np.ndarray:
 def euler_from_matrices(R, order: str) -> np.ndarray:
     """Euler angles of rotation matrices, the inverse of :func:`matrices_from_euler`.
 
-    Args:
-        R: ``(..., 3, 3)`` rotation matrices.
-        order: a permutation of ``"XYZ"``; the result is in that (channel) order.
-    Returns:
+    Parameters
+    ----------
+    R
+        ``(..., 3, 3)`` rotation matrices.
+    order
+        a permutation of ``"XYZ"``; the result is in that (channel) order.
+
+    Returns
+    -------
+    numpy.ndarray
         ``(..., 3)`` degrees ``(a0, a1, a2)`` with ``R = R_o0(a0) @ R_o1(a1) @ R_o2(a2)``,
         ``a0, a2`` in (-180, 180] and ``a1`` in [-90, 90]. At gimbal lock (``|a1| = 90``)
         the split between ``a0`` and ``a2`` is arbitrary but the matrix is reproduced.
 
-    Method: ``a0`` from the two entries of R that do not involve ``a2``, then ``a1, a2``
+    Notes
+    -----
+    ``a0`` from the two entries of R that do not involve ``a2``, then ``a1, a2``
     from ``R_o0(-a0) @ R``, which is exactly ``R_o1(a1) @ R_o2(a2)`` (stable everywhere,
     including near gimbal lock).
     """
@@ -158,10 +178,16 @@ def _joint_rotations(skeleton: Skeleton, fr: np.ndarray, base: np.ndarray, j: in
 def local_rotations(skeleton: Skeleton, frames) -> np.ndarray:
     """Local rotation matrices of every joint.
 
-    Args:
-        skeleton: the joint tree.
-        frames: ``(F, C)`` channel values (degrees for rotations); ``(C,)`` means one frame.
-    Returns:
+    Parameters
+    ----------
+    skeleton
+        the joint tree.
+    frames
+        ``(F, C)`` channel values (degrees for rotations); ``(C,)`` means one frame.
+
+    Returns
+    -------
+    numpy.ndarray
         ``(F, J, 3, 3)``: each joint's rotation channels composed in file order; identity
         for joints without rotation channels (End Sites).
     """
@@ -346,13 +372,22 @@ def _positions_kernel(fr, parents, offsets, pos_axis, pos_column, rot_column, ro
 def forward_kinematics(skeleton: Skeleton, frames) -> np.ndarray:
     """World positions of every joint (End Sites included).
 
-    Args:
-        skeleton: the joint tree.
-        frames: ``(F, C)`` channel values; ``(C,)`` means one frame.
-    Returns:
+    Parameters
+    ----------
+    skeleton
+        the joint tree.
+    frames
+        ``(F, C)`` channel values; ``(C,)`` means one frame.
+
+    Returns
+    -------
+    numpy.ndarray
         ``(F, J, 3)`` float64, file units, in ``skeleton.names`` order.
-    Raises:
-        InputError: ``frames`` has the wrong shape or non-finite values.
+
+    Raises
+    ------
+    InputError
+        ``frames`` has the wrong shape or non-finite values.
     """
     fr = _check_frames(skeleton, frames)
     tables = _channel_tables(skeleton)
@@ -369,18 +404,28 @@ def forward_kinematics(skeleton: Skeleton, frames) -> np.ndarray:
 def frames_from_local(skeleton: Skeleton, rotations, translations=None) -> np.ndarray:
     """Channel values that reproduce given local rotations (and translations).
 
-    Args:
-        skeleton: the joint tree.
-        rotations: ``(F, J, 3, 3)`` local rotation matrices; joints whose channels hold no
-            rotation ignore theirs.
-        translations: ``(F, J, 3)`` local translations used for the position channels, or
-            ``None`` for the OFFSETs.
-    Returns:
+    Parameters
+    ----------
+    skeleton
+        the joint tree.
+    rotations
+        ``(F, J, 3, 3)`` local rotation matrices; joints whose channels hold no
+        rotation ignore theirs.
+    translations
+        ``(F, J, 3)`` local translations used for the position channels, or
+        ``None`` for the OFFSETs.
+
+    Returns
+    -------
+    numpy.ndarray
         ``(F, C)`` frames such that ``local_rotations(skeleton, frames)`` equals
         ``rotations`` for every joint with three rotation channels.
-    Raises:
-        InputError: shapes disagree, or a joint has one or two rotation channels (its
-            rotation cannot in general be written in them).
+
+    Raises
+    ------
+    InputError
+        shapes disagree, or a joint has one or two rotation channels (its
+        rotation cannot in general be written in them).
     """
     R = np.asarray(rotations, dtype=np.float64)
     if R.ndim != 4 or R.shape[1:] != (skeleton.n_joints, 3, 3):

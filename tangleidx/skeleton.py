@@ -174,16 +174,26 @@ def detect_mapping(skeleton: Skeleton, path: PathLike | None = None,
                    partial: Mapping[str, str] | None = None) -> dict[str, str]:
     """Find the source joint of every canonical joint.
 
-    Args:
-        skeleton: the BVH skeleton.
-        path: the file it came from (only used in error messages).
-        partial: canonical -> source names already fixed (e.g. from a ``--skeleton-map``);
-            the rest is detected around them.
-    Returns:
+    Parameters
+    ----------
+    skeleton
+        the BVH skeleton.
+    path
+        the file it came from (only used in error messages).
+    partial
+        canonical -> source names already fixed (e.g. from a ``--skeleton-map``);
+        the rest is detected around them.
+
+    Returns
+    -------
+    dict[str, str]
         ``{canonical: source name}`` for all 22 :data:`tangleidx.body.JOINTS`, in that order.
-    Raises:
-        SkeletonError: some canonical joints are not found (all are listed), a name is
-            ambiguous, or the result is not a valid body (see :func:`validate_mapping`).
+
+    Raises
+    ------
+    SkeletonError
+        some canonical joints are not found (all are listed), a name is
+        ambiguous, or the result is not a valid body (see :func:`validate_mapping`).
     """
     r = _Resolver(skeleton, path)
     sk = skeleton
@@ -340,14 +350,23 @@ def load_mapping(path: PathLike, skeleton: Skeleton | None = None) -> dict[str, 
     The file is a table ``canonical joint = "source joint"`` (at the top level or under a
     ``mapping`` key). It may be partial; :func:`load_character` detects the rest.
 
-    Args:
-        path: ``.toml`` or ``.json`` file (other suffixes: JSON is tried, then TOML).
-        skeleton: if given, the source names are checked against it.
-    Returns:
+    Parameters
+    ----------
+    path
+        ``.toml`` or ``.json`` file (other suffixes: JSON is tried, then TOML).
+    skeleton
+        if given, the source names are checked against it.
+
+    Returns
+    -------
+    dict[str, str]
         ``{canonical: source}`` as in the file.
-    Raises:
-        SkeletonError: unreadable or malformed file, unknown canonical names, non-string or
-            repeated sources, or (with ``skeleton``) source joints the skeleton lacks.
+
+    Raises
+    ------
+    SkeletonError
+        unreadable or malformed file, unknown canonical names, non-string or
+        repeated sources, or (with ``skeleton``) source joints the skeleton lacks.
     """
     path = Path(path)
     try:
@@ -387,13 +406,22 @@ def load_mapping(path: PathLike, skeleton: Skeleton | None = None) -> dict[str, 
 def canonical_positions(motion: Motion, mapping: Mapping[str, str]) -> np.ndarray:
     """World positions of the canonical joints.
 
-    Args:
-        motion: the BVH motion.
-        mapping: complete canonical -> source map (e.g. from :func:`detect_mapping`).
-    Returns:
+    Parameters
+    ----------
+    motion
+        the BVH motion.
+    mapping
+        complete canonical -> source map (e.g. from :func:`detect_mapping`).
+
+    Returns
+    -------
+    numpy.ndarray
         ``(F, 22, 3)`` float64 in :data:`tangleidx.body.JOINTS` order, file units.
-    Raises:
-        SkeletonError: the map is incomplete or names joints the skeleton lacks.
+
+    Raises
+    ------
+    SkeletonError
+        the map is incomplete or names joints the skeleton lacks.
     """
     sk = motion.skeleton
     missing = [c for c in body.JOINTS if c not in mapping]
@@ -462,14 +490,25 @@ def load_character(path: PathLike, mapping: Union[Mapping[str, str], PathLike, N
                    ) -> Character:
     """Read a BVH file and reduce it to the canonical body.
 
-    Args:
-        path: the ``.bvh`` file.
-        mapping: ``None`` (detect), a canonical -> source dict, or a TOML/JSON map file;
-            a partial map fixes those joints and the rest is detected.
-    Returns:
+    Parameters
+    ----------
+    path
+        the ``.bvh`` file.
+    mapping
+        ``None`` (detect), a canonical -> source dict, or a TOML/JSON map file;
+        a partial map fixes those joints and the rest is detected.
+
+    Returns
+    -------
+    Character
         a :class:`Character`.
-    Raises:
-        BVHError: the file is bad. SkeletonError: the skeleton cannot be mapped.
+
+    Raises
+    ------
+    BVHError
+        the file is bad.
+    SkeletonError
+        the skeleton cannot be mapped.
     """
     path = Path(path)
     motion = read_bvh(path)
