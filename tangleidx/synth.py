@@ -92,25 +92,36 @@ def _compose(outer: tuple[complex, complex], inner: tuple[complex, complex]) -> 
     return outer[0] * inner[0], outer[0] * inner[1] + outer[1]
 
 
-def _runs(graph: MotionGraph, walk: list[int], taken: list[dict[str, Any]]) -> list[dict[str, Any]]:
+@dataclass
+class _Run:
+    """Nodes of one clip played back to back: its frames ``start..end`` (inclusive), moved by
+    ``place`` (rot, shift: w -> rot w + shift, w = z + i x), entered by the transition edge
+    ``via`` (None for the first run)."""
+
+    clip: str
+    start: int
+    end: int
+    place: tuple[complex, complex]
+    via: dict[str, Any] | None
+
+
+def _runs(graph: MotionGraph, walk: list[int], taken: list[dict[str, Any]]) -> list[_Run]:
     nodes = graph.nodes
     first = nodes[walk[0]]
-    runs = [{"clip": first["clip"], "start": first["start"], "end": first["end"], "place": (1 + 0j, 0j),
-             "via": None}]
+    runs = [_Run(first["clip"], first["start"], first["end"], (1 + 0j, 0j), None)]
     for e, v in zip(taken, walk[1:]):
         n = nodes[v]
         cur = runs[-1]
         if e["kind"] == "continuation":
-            if n["clip"] != cur["clip"] or n["start"] != cur["end"] + 1:
+            if n["clip"] != cur.clip or n["start"] != cur.end + 1:
                 raise InputError(f"graph edge {e['source']} -> {e['target']} is marked continuation but "
                                  f"does not continue the clip")
-            cur["end"] = n["end"]
+            cur.end = n["end"]
             continue
-        if int(e["src_frame"]) != cur["end"] + 1 or int(e["dst_frame"]) != n["start"]:
+        if int(e["src_frame"]) != cur.end + 1 or int(e["dst_frame"]) != n["start"]:
             raise InputError(f"graph transition {e['source']} -> {e['target']} does not match its nodes' frames")
         align = (complex(np.cos(e["rotation"]), np.sin(e["rotation"])), complex(e["tz"], e["tx"]))
-        runs.append({"clip": n["clip"], "start": n["start"], "end": n["end"],
-                     "place": _compose(cur["place"], align), "via": e})
+        runs.append(_Run(n["clip"], n["start"], n["end"], _compose(cur.place, align), e))
     return runs
 
 
@@ -144,16 +155,16 @@ def _place(rot: np.ndarray, trans: np.ndarray, place: tuple[complex, complex]) -
     return rot, trans
 
 
-def _out_starts(runs: list[dict[str, Any]]) -> list[int]:
+def _out_starts(runs: list[_Run]) -> list[int]:
     """Output frame where each run starts (runs play back to back)."""
     starts, out = [], 0
     for run in runs:
         starts.append(out)
-        out += run["end"] - run["start"] + 1
+        out += run.end - run.start + 1
     return starts
 
 
-def _render(runs: list[dict[str, Any]], sources: dict[str, "_Source"], n_out: int, L: int,
+def _render(runs: list[_Run], sources: dict[str, "_Source"], n_out: int, L: int,
             skeleton: Skeleton) -> np.ndarray:
     """Channel frames (n_out, C) of one character along the runs.
 
@@ -173,9 +184,9 @@ def _render(runs: list[dict[str, Any]], sources: dict[str, "_Source"], n_out: in
         if o >= n_out:
             break
         stop = n_out if r + 1 == len(runs) else min(n_out, starts[r + 1] + L)
-        src = sources[run["clip"]]
-        frames = np.minimum(run["start"] + np.arange(stop - o), src.motion.n_frames - 1)
-        rot, trans = _place(src.rot[frames], src.trans[frames], run["place"])
+        src = sources[run.clip]
+        frames = np.minimum(run.start + np.arange(stop - o), src.motion.n_frames - 1)
+        rot, trans = _place(src.rot[frames], src.trans[frames], run.place)
         q = quaternions_from_matrices(rot)
         m = 0 if r == 0 else min(L, stop - o)
         if m:
@@ -227,7 +238,7 @@ def synthesize(index: Index, graph: MotionGraph, seconds: float, seed: int = 0,
     walk, taken = walk_graph(graph, n_out, int(seed))
     runs = _runs(graph, walk, taken)
 
-    used = sorted({r["clip"] for r in runs}, key=[c["name"] for c in graph.clips].index)
+    used = sorted({r.clip for r in runs}, key=[c["name"] for c in graph.clips].index)
     motions, positions = [], []
     for role in ("a", "b"):
         sources = {}
@@ -250,14 +261,14 @@ def synthesize(index: Index, graph: MotionGraph, seconds: float, seed: int = 0,
     for k, (run, o) in enumerate(zip(runs, _out_starts(runs))):
         if o >= n_out:
             break
-        r, t = run["place"]
-        last = min(run["end"], run["start"] + n_out - o - 1)
-        out_runs.append({"clip": run["clip"], "start": run["start"], "end": last,
+        r, t = run.place
+        last = min(run.end, run.start + n_out - o - 1)
+        out_runs.append({"clip": run.clip, "start": run.start, "end": last,
                          "out_start": o, "rotation": float(np.angle(r)), "tx": float(t.imag), "tz": float(t.real)})
         if k:
-            e = run["via"]
-            windows.append({"start": o, "end": min(o + L, n_out) - 1, "src_clip": runs[k - 1]["clip"],
-                            "src_frame": int(e["src_frame"]), "dst_clip": run["clip"],
+            e = run.via
+            windows.append({"start": o, "end": min(o + L, n_out) - 1, "src_clip": runs[k - 1].clip,
+                            "src_frame": int(e["src_frame"]), "dst_clip": run.clip,
                             "dst_frame": int(e["dst_frame"])})
     return Synthesis(motions[0], motions[1], positions[0], positions[1], walk, out_runs, windows, ft,
                      int(seed), blend, {"seconds": float(seconds), "blend_frames": L})
