@@ -175,3 +175,14 @@ def test_t_posed_characters_side_by_side_stay_untangled_after_a_rotation():
     a, b = S.t_pose(), S.placed(S.t_pose(), 0.0, (2.0, 0.0, 0.0))
     assert tangleidx.describe(a[None], b[None]).n_elements == 0
     assert tangleidx.describe((a @ TILTED.T)[None], (b @ TILTED.T)[None]).n_elements == 0
+
+
+def test_describe_reports_mismatched_characters_with_the_projects_error():
+    """Two characters over different frame counts: an InputError (a one-line TangleIdxError the
+    CLI prints as such), not a bare ValueError."""
+    from tangleidx.errors import InputError
+
+    a = np.zeros((3, body.N_JOINTS, 3))
+    b = np.zeros((4, body.N_JOINTS, 3))
+    with pytest.raises(InputError, match=r"positions_a \(3, 22, 3\) and positions_b \(4, 22, 3\) differ"):
+        tangleidx.describe(a, b)

@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from numba import njit
 
+from tangleidx import kinematics as K
 from tangleidx.bvh_io import parse_bvh, read_bvh
 from tangleidx.errors import InputError
 from tangleidx.kinematics import (_TRIG_LIMIT, _sin_cos_degrees, axis_rotation, euler_from_matrices,
@@ -352,3 +353,49 @@ def test_huge_rotation_angles_are_reduced_exactly_first():
     # positions ~5 units: a few ulps
     np.testing.assert_allclose(forward_kinematics(mo.skeleton, turns), forward_kinematics(mo.skeleton, reduced),
                                rtol=0, atol=1e-13)
+
+
+# ------------------------------------------------------------------------------ quaternions (moved from test_synth)
+
+angles = st.tuples(*[st.floats(-180, 180)] * 3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(angles)
+def test_quaternion_round_trip(a):
+    R = matrices_from_euler(np.array(a), "ZYX")
+    q = K.quaternions_from_matrices(R)
+    # unit-size numbers: a few ulps of rounding
+    assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-12)
+    assert np.allclose(K.matrices_from_quaternions(q), R, atol=1e-12)
+
+
+def arc(q0, q1):
+    return 2 * np.arccos(np.clip(abs(np.dot(q0, q1)), 0, 1))
+
+
+@settings(max_examples=60, deadline=None)
+@given(angles, angles, st.floats(0, 1))
+def test_slerp_moves_along_the_shorter_arc_at_constant_speed(a, b, w):
+    q0 = K.quaternions_from_matrices(matrices_from_euler(np.array(a), "ZYX"))
+    q1 = K.quaternions_from_matrices(matrices_from_euler(np.array(b), "ZYX"))
+    q = K.slerp(q0, q1, w)
+    total = arc(q0, q1)
+    # angles from arccos near 0 or pi lose ~sqrt(eps) ~ 1e-8 rad: allow 1e-6
+    assert arc(q0, q) == pytest.approx(w * total, abs=1e-6)
+    assert arc(q, q1) == pytest.approx((1 - w) * total, abs=1e-6)
+    # at w = 0 and 1 slerp returns its ends up to rounding
+    assert np.allclose(K.matrices_from_quaternions(K.slerp(q0, q1, 0.0)), K.matrices_from_quaternions(q0), atol=1e-12)
+    assert np.allclose(K.matrices_from_quaternions(K.slerp(q0, q1, 1.0)), K.matrices_from_quaternions(q1), atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(angles, angles, st.floats(0, 1))
+def test_slerp_rotations_is_slerp_of_the_quaternions(a, b, w):
+    """What samples' blends use: the rotations' quaternions slerped and turned back; at w = 0
+    and 1 the ends themselves (1e-12: unit-size numbers, a few ulps)."""
+    R0, R1 = matrices_from_euler(np.array([a, b]), "ZYX")
+    q = K.slerp(K.quaternions_from_matrices(R0), K.quaternions_from_matrices(R1), w)
+    assert np.allclose(K.slerp_rotations(R0, R1, w), K.matrices_from_quaternions(q), atol=1e-12)
+    assert np.allclose(K.slerp_rotations(R0[None], R1[None], np.zeros(1))[0], R0, atol=1e-12)
+    assert np.allclose(K.slerp_rotations(R0[None], R1[None], np.ones(1))[0], R1, atol=1e-12)

@@ -1,5 +1,5 @@
-"""Synthesis by walking a motion graph (tangleidx.synth, `tangleidx synth`): quaternions, the
-walk, the BVH output (round trip, the bvh package, the source hierarchy, same bytes per seed),
+"""Synthesis by walking a motion graph (tangleidx.synth, `tangleidx synth`): the walk, the
+BVH output (round trip, the bvh package, the source hierarchy, same bytes per seed),
 and the topology of the result re-indexed by `tangleidx build` along every blend window."""
 
 from __future__ import annotations
@@ -12,13 +12,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from clitools import one_line_error, run
-
-from tangleidx import kinematics as K, synth as Y
+from tangleidx import synth as Y
 from tangleidx.bvh_io import read_bvh
 from tangleidx.distance import similarities
 from tangleidx.graph import hierarchy_key
 from tangleidx.index import open_index
-from tangleidx.kinematics import forward_kinematics, matrices_from_euler
+from tangleidx.kinematics import forward_kinematics
 
 SEEDS = (0, 1, 2)
 SECONDS = 8.0
@@ -38,40 +37,6 @@ def synth_runs(sample_index, sample_graph, tmp_path_factory):
         walk = json.loads((folder / "synth.walk.json").read_text())
         out[seed] = (folder, walk, open_index(folder.parent / f"{folder.name}.h5").load())
     return out
-
-
-# ------------------------------------------------------------------------------ quaternions
-
-angles = st.tuples(*[st.floats(-180, 180)] * 3)
-
-
-@settings(max_examples=60, deadline=None)
-@given(angles)
-def test_quaternion_round_trip(a):
-    R = matrices_from_euler(np.array(a), "ZYX")
-    q = K.quaternions_from_matrices(R)
-    # unit-size numbers: a few ulps of rounding
-    assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-12)
-    assert np.allclose(K.matrices_from_quaternions(q), R, atol=1e-12)
-
-
-def arc(q0, q1):
-    return 2 * np.arccos(np.clip(abs(np.dot(q0, q1)), 0, 1))
-
-
-@settings(max_examples=60, deadline=None)
-@given(angles, angles, st.floats(0, 1))
-def test_slerp_moves_along_the_shorter_arc_at_constant_speed(a, b, w):
-    q0 = K.quaternions_from_matrices(matrices_from_euler(np.array(a), "ZYX"))
-    q1 = K.quaternions_from_matrices(matrices_from_euler(np.array(b), "ZYX"))
-    q = K.slerp(q0, q1, w)
-    total = arc(q0, q1)
-    # angles from arccos near 0 or pi lose ~sqrt(eps) ~ 1e-8 rad: allow 1e-6
-    assert arc(q0, q) == pytest.approx(w * total, abs=1e-6)
-    assert arc(q, q1) == pytest.approx((1 - w) * total, abs=1e-6)
-    # at w = 0 and 1 slerp returns its ends up to rounding
-    assert np.allclose(K.matrices_from_quaternions(K.slerp(q0, q1, 0.0)), K.matrices_from_quaternions(q0), atol=1e-12)
-    assert np.allclose(K.matrices_from_quaternions(K.slerp(q0, q1, 1.0)), K.matrices_from_quaternions(q1), atol=1e-12)
 
 
 @pytest.mark.parametrize("n", [1, 2, 5, 9])
