@@ -87,8 +87,22 @@ def _path_pair_bound_kernel(g, paths, out):
 
 
 def path_pair_bound(segment_gli_matrix: np.ndarray) -> np.ndarray:
-    """Upper bound on |sum| of any block of each path-pair matrix, shape (F, 10, 10).
+    """Upper bound on |sum| of any block of each path-pair matrix.
 
+    Parameters
+    ----------
+    segment_gli_matrix : numpy.ndarray
+        (F, 21, 21): every segment of A against every segment of B
+        (:func:`tangleidx.gli.segment_matrix`).
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (F, 10, 10): per frame and path pair (a, b), the larger of the positive and
+        the negative total of its path-pair matrix.
+
+    Notes
+    -----
     A block sums to at most the larger of the sum of its positive entries and the sum of its
     negative entries, and these only grow with the block; so the whole path-pair matrix's
     positive and negative totals bound every block.

@@ -61,7 +61,19 @@ class Synthesis:
 
 
 def blend_weights(n: int) -> np.ndarray:
-    """Weights on the new segment over an n-frame window: smoothstep((m + 1) / (n + 1))."""
+    """Weights on the new segment over an n-frame window.
+
+    Parameters
+    ----------
+    n : int
+        Frames in the window.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (n,): smoothstep((m + 1) / (n + 1)) for m = 0 .. n - 1, rising strictly
+        inside (0, 1).
+    """
     x = (np.arange(n) + 1.0) / (n + 1.0)
     return x * x * (3.0 - 2.0 * x)
 
@@ -71,7 +83,25 @@ def blend_weights(n: int) -> np.ndarray:
 # ----------------------------------------------------------------------------------------
 
 def walk_graph(graph: MotionGraph, n_frames: int, seed: int) -> tuple[list[int], list[dict[str, Any]]]:
-    """Node ids and the edges taken by the seeded walk covering at least n_frames frames."""
+    """The seeded random walk of a motion graph.
+
+    Parameters
+    ----------
+    graph : MotionGraph
+        The graph walked.
+    n_frames : int
+        The walk goes on until its nodes cover at least this many frames.
+    seed : int
+        Seed of ``numpy.random.default_rng``: the first node uniformly among all, then at the
+        end of each node one of its out-edges uniformly.
+
+    Returns
+    -------
+    walk : list of int
+        Node ids in walk order.
+    taken : list of dict
+        The edges taken, one fewer than the nodes.
+    """
     rng = np.random.default_rng(seed)
     out = graph.out_edges()
     v = int(rng.integers(len(graph.nodes)))
