@@ -13,7 +13,7 @@ import pytest
 
 import tangleidx
 from tangleidx import build as B
-from tangleidx import fsutil
+from tangleidx import fsutil, index as ix
 from tangleidx.build import ClipSource, build_index, staging_dir
 from tangleidx.bvh_io import Motion, write_bvh
 from tangleidx.errors import BVHError, IndexError_, InputError, PairingError
