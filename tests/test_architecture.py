@@ -46,16 +46,18 @@ HELPER_ALLOWED_IO = {"parallel": {"os"}}
 
 
 def _module_name(path: Path) -> str:
-    package = PACKAGES[path.parent.name]
-    return package if path.stem == "__init__" else f"{package}.{path.stem}"
+    """Dotted name of a source file; a package's ``__init__`` keeps its ``.__init__``, so that
+    the package its relative imports start from is always the name less its last part."""
+    folder = next(f for f in PACKAGES if (REPO / f) in path.parents)
+    parts = path.relative_to(REPO / folder).with_suffix("").parts
+    return ".".join((PACKAGES[folder],) + parts)
 
 
 def _from_target(node: ast.ImportFrom, module: str) -> str:
     """The module a ``from ... import`` statement of ``module`` reads, relative levels resolved."""
     if not node.level:
         return node.module or ""
-    package = module.rsplit(".", 1)[0] if "." in module else module    # (an __init__ is its package)
-    base = package.split(".")
+    base = module.split(".")[:-1]
     base = base[:len(base) - (node.level - 1)]
     return ".".join(base + ([node.module] if node.module else []))
 
@@ -77,7 +79,12 @@ FOLDERS = {package: folder for folder, package in PACKAGES.items()}
 
 
 def _is_submodule(package: str, name: str | None) -> bool:
-    return bool(name) and (REPO / FOLDERS[package] / f"{name}.py").exists()
+    """Whether ``from package import name`` imports a module (a file or a subpackage)."""
+    if not name:
+        return False
+    top, *rest = package.split(".")
+    folder = REPO.joinpath(FOLDERS[top], *rest)
+    return (folder / f"{name}.py").exists() or (folder / name / "__init__.py").exists()
 
 
 def _project_submodule(target: str, name: str | None) -> tuple[str, str] | None:
@@ -138,7 +145,7 @@ def private_violations(source: str, module: str) -> list[str]:
             for alias in node.names:
                 if _private(alias.name):
                     found.append(f"{module}:{node.lineno} imports {target}.{alias.name}")
-                elif "." not in target and _is_submodule(target, alias.name):
+                elif _is_submodule(target, alias.name):
                     bound[alias.asname or alias.name] = f"{target}.{alias.name}"
     for node in ast.walk(tree):
         if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in bound
@@ -148,11 +155,11 @@ def private_violations(source: str, module: str) -> list[str]:
 
 
 def _sources(folder: str) -> list[Path]:
-    return sorted((REPO / folder).glob("*.py"))
+    return sorted(p for p in (REPO / folder).rglob("*.py") if "__pycache__" not in p.parts)
 
 
 def _ids(paths: list[Path]) -> list[str]:
-    return [f"{p.parent.name}/{p.name}" for p in paths]
+    return [p.relative_to(REPO).as_posix() for p in paths]
 
 
 CORE_FILES = [REPO / "tangleidx" / f"{m}.py" for m in sorted(CORE_MAY_USE)]
@@ -162,7 +169,7 @@ ALL_FILES = _sources("tangleidx") + _sources("cli")
 
 def test_the_sources_are_found():
     """The globs see the package (a moved folder must not make every rule pass on nothing)."""
-    assert {p.stem for p in LIBRARY_FILES} >= set(CORE) | {"index", "build", "search", "errors"}
+    assert {p.stem for p in LIBRARY_FILES} >= set(CORE) | {"index", "build", "search", "errors", "__main__"}
     assert {p.stem for p in _sources("cli")} >= {"main", "commands"}
     assert all(p.exists() for p in CORE_FILES)
 
@@ -177,14 +184,7 @@ def test_library_does_not_import_the_cli(path):
     assert cli_violations(path.read_text(), _module_name(path)) == []
 
 
-# The CLI's commands share ``commands._open``; making it public is the CLI's restructuring
-# (issue 17, the `sources` part). Until it lands these two files are expected to fail.
-PENDING_PRIVATE = {"cli/graph_commands.py", "cli/viz_commands.py"}
-
-
-@pytest.mark.parametrize("path", [
-    pytest.param(p, marks=pytest.mark.xfail(reason="imports tangleidx_cli.commands._open (issue 17, CLI part)"))
-    if f"{p.parent.name}/{p.name}" in PENDING_PRIVATE else p for p in ALL_FILES], ids=_ids(ALL_FILES))
+@pytest.mark.parametrize("path", ALL_FILES, ids=_ids(ALL_FILES))
 def test_no_module_imports_another_modules_private_names(path):
     assert private_violations(path.read_text(), _module_name(path)) == []
 
@@ -240,3 +240,13 @@ def test_private_rule_allows_public_names_and_own_privates():
               "def _helper():\n    return body.N_PATHS + np._NoValue.__class__.__name__.__len__()\n"
               "x = Index.__name__\n")
     assert private_violations(source, "tangleidx.search") == []
+
+
+def test_relative_imports_resolve_from_packages_and_their_modules():
+    """``from .. import x`` in a subpackage's __init__ and ``from . import x`` in its __main__
+    both reach the right modules (the samples package has both)."""
+    assert imports_of("from .. import body\n", "tangleidx.samples.__init__") == [("tangleidx", "body", 1)]
+    assert imports_of("from . import make_scene\n", "tangleidx.samples.__main__") == [
+        ("tangleidx.samples", "make_scene", 1)]
+    assert imports_of("from .index import Index\n", "tangleidx.search") == [("tangleidx.index", "Index", 1)]
+    assert private_violations("from .. import index as ix\nix._read(1)\n", "tangleidx.samples.__init__") != []
