@@ -3,7 +3,7 @@
 In: clip records (:class:`ClipRecord`), the TangleTable of all indexed frames in clip order,
 the build parameters (:class:`IndexParams`). Out: the HDF5 file, written atomically
 (:mod:`tangleidx.fsutil`, chunks by :mod:`tangleidx.chunks`), and back from it an
-:class:`Index` (:func:`open_index`: validated, one-line :class:`~tangleidx.errors.IndexError_`
+:class:`Index` (:func:`open_index`: validated, one-line :class:`~tangleidx.errors.IndexFileError`
 otherwise; the big arrays read on first use). :mod:`tangleidx.verify` checks a file's content.
 Layout and format version: docs/INDEX_FORMAT.md. Frame numbers are 0-based rows of the clip's
 MOTION block; the time of frame ``f`` is ``f * frame_time`` seconds.
@@ -417,7 +417,7 @@ def read_raw_elements(f, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
     Raises
     ------
-    tangleidx.errors.IndexError_
+    tangleidx.errors.IndexFileError
         A dataset cannot be read.
     """
     return (_read_whole(f, "elements/offsets", path, np.int64), _read_whole(f, "elements/path_pair", path, np.uint8),
@@ -507,7 +507,7 @@ class Index:
 
     @property
     def h5file(self):
-        """The open h5py.File (IndexError_ after :meth:`close`)."""
+        """The open h5py.File (IndexFileError after :meth:`close`)."""
         return self._need_file()
 
     def load(self) -> "Index":
@@ -682,7 +682,7 @@ def open_index(path: str | os.PathLike) -> Index:
 
     Raises
     ------
-    tangleidx.errors.IndexError_
+    tangleidx.errors.IndexFileError
         One line, when the file is not a usable index.
     """
     path = Path(path)

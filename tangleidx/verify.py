@@ -13,7 +13,7 @@ import re
 import numpy as np
 
 from . import body
-from .errors import IndexError_
+from .errors import IndexFileError
 from .index import FRAME_CHUNK, MASS_DTYPE, Index, offsets_fault, open_index, read_raw_elements
 from .tanglelist import KIND_NAMES, TWIST_NAMES, mass_from_elements
 
@@ -46,7 +46,7 @@ def verify(path: str | os.PathLike) -> list[str]:
 
     Raises
     ------
-    tangleidx.errors.IndexError_
+    tangleidx.errors.IndexFileError
         Only when the file cannot be opened as an index at all (missing, not HDF5, foreign,
         other format version, datasets missing or of inconsistent shapes).
     """
@@ -54,7 +54,7 @@ def verify(path: str | os.PathLike) -> list[str]:
         f = idx.h5file
         try:
             raw = read_raw_elements(f, idx.path)
-        except IndexError_ as exc:
+        except IndexFileError as exc:
             return [str(exc).split(": ", 1)[-1]]
         faults = _verify_counts(idx, f, len(raw[4]))
         faults += _verify_clips(idx)
