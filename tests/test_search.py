@@ -446,3 +446,96 @@ def test_summary_and_class_keys_on_ranges_in_threads(monkeypatch):
     for name in ("tiles", "tile_pp", "tile_start", "block_max", "mass_lo", "mass_hi"):
         assert np.array_equal(getattr(one, name), getattr(three, name)), name
     assert np.array_equal(one_keys, three_keys)
+
+
+# --- large indexes against the plain-Python oracle (tests/oracle.py) -------------------------
+# Hundreds to thousands of frames, k much smaller than N, so that the best-first search prunes
+# most of the index and the k-th best is decided among near-ties. The oracle computes every
+# similarity itself (its own edit distance and symmetries), nothing from tangleidx.distance.
+# GLIs are multiples of 1/16, so masses and distances are exact sums (in float32 too) and
+# only the final division rounds, the same in both: ties are exact and the comparison too.
+
+import sys as _sys  # noqa: E402
+
+_sys.path.insert(0, str(Path(__file__).resolve().parent))
+import oracle  # noqa: E402
+
+LARGE_PAIRS = (0, 1, 10, 11, 12, 21, 23, 32, 45, 54, 67, 76, 89, 98, 99)   # swap/mirror images included
+
+
+def clip_like_table(rng, n: int) -> TangleTable:
+    """n frames in runs (clips): each run repeats a base frame with small changes (an element
+    more or less, a GLI one step off), so that many frames nearly tie with the query."""
+    frames = []
+    while len(frames) < n:
+        base = [(int(rng.choice(LARGE_PAIRS)), int(rng.integers(0, 4)), int(rng.integers(0, 3)),
+                 float(rng.integers(8, 33) * rng.choice([-1, 1])) / 16.0) for _ in range(rng.integers(0, 6))]
+        for _ in range(int(rng.integers(5, 60))):
+            f = [e for e in base if rng.random() > 0.1]
+            f = [(p, k, t, g + float(rng.integers(-1, 2)) / 16.0 * (abs(g) > 0.6)) for p, k, t, g in f]
+            if rng.random() < 0.2:
+                f.append((int(rng.choice(LARGE_PAIRS)), int(rng.integers(0, 4)), 0, 0.5))
+            frames.append(f)
+    return table_of(frames[:n])
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(300, 2500), k=st.integers(1, 12), swap=st.booleans(),
+       mirror=st.booleans(), exclude=st.booleans())
+def test_search_on_large_indexes_equals_the_plain_python_oracle(seed, n, k, swap, mirror, exclude):
+    rng = np.random.default_rng(seed)
+    table = clip_like_table(rng, n)
+    with tempfile.TemporaryDirectory() as tmp:
+        clips = [ClipRecord(name=f"c{i}", file_a="a", file_b="b", sha256_a="0" * 64, sha256_b="1" * 64,
+                            frame_time=0.01, n_frames_a=m, n_frames_b=m, n_frames=m, n_indexed=m)
+                 for i, m in enumerate([n // 2, n - n // 2])]
+        idx = open_index(write_index(Path(tmp) / "l.h5", clips, table, IndexParams(0.5, 1, "0.1.0"))).load()
+        try:
+            frames = oracle.frames_of(idx.table)
+            tangled = np.flatnonzero(np.diff(idx.table.offsets) > 0)
+            row = int(rng.choice(tangled)) if len(tangled) else 0
+            skip = range(0, n // 2) if exclude else range(0)
+            hits = search(idx, idx.table.take([row]), k=k, swap=swap, mirror=mirror,
+                          exclude_clip="c0" if exclude else None)
+            want = oracle.top_k(frames[row], frames, k, swap, mirror, skip=skip)
+            assert [h.row for h in hits] == [r for r, _, _ in want]
+            # Exact sums of sixteenths on both sides, one division each: the same doubles
+            # (1e-12 only in case a sum of more terms than measured ever rounds).
+            assert np.allclose([h.similarity for h in hits], [s for _, s, _ in want], rtol=0, atol=1e-12)
+            assert np.allclose([h.distance for h in hits], [d for _, _, d in want], rtol=0, atol=1e-12)
+        finally:
+            idx.close()
+
+
+def test_the_large_indexes_are_pruned_and_full_of_ties(tmp_path):
+    """The generator above gives what the property needs: most frames never evaluated
+    exactly, and the k-th best tied with frames outside the top k."""
+    rng = np.random.default_rng(4)
+    n, k = 2000, 5
+    table = clip_like_table(rng, n)
+    idx = index_of(tmp_path, table)
+    frames = oracle.frames_of(idx.table)
+    evaluated = []
+    real = S.similarities
+
+    def counting(query, tbl, rows=None, **kw):
+        evaluated.append(len(rows))
+        return real(query, tbl, rows=rows, **kw)
+
+    S.similarities = counting
+    try:
+        ties = pruned = 0
+        for row in np.flatnonzero(np.diff(idx.table.offsets) > 0)[::100]:
+            evaluated.clear()
+            hits = search(idx, idx.table.take([int(row)]), k=k)
+            pruned += sum(evaluated) < n / 4
+            everything = oracle.top_k(frames[int(row)], frames, n)
+            s_k = hits[-1].similarity
+            ties += sum(s == s_k for _, s, _ in everything) > sum(h.similarity == s_k for h in hits)
+    finally:
+        S.similarities = real
+        idx.close()
+    # Of 18 queries: every one evaluated at most 64 of the 2,000 frames exactly (measured), and
+    # in 10 the k-th best tied with a frame left out of the top k (so the tie rule decided).
+    assert pruned == 18
+    assert ties >= 6
