@@ -430,26 +430,40 @@ def test_progress_bar_counts_frames(tmp_path, capture, monkeypatch):
     assert seen["disable"] is True and seen["total"] == seen["n"] == 8 + 6 + 4
 
 
-def test_cmu_pair_builds_and_queries(tmp_path):
-    cmu = SHARED / "data" / "cmu"
-    if not (cmu / "18_02.bvh").is_file():
-        pytest.skip(f"the CMU capture is not at {cmu}")
+# The real captures: the CMU handshake never tangles; the salsa couple (Daz/Poser joint names,
+# mapped by detection: docs/SKELETONS.md) tangles in its under-arm turns, so both branches of
+# the test below run.
+REAL_CAPTURES = {"cmu": ("18_19_02", "18_02.bvh", "19_02.bvh", 76, False),
+                 "cmu-salsa": ("60_61_02", "60_02.bvh", "61_02.bvh", 526, True)}
+
+
+@pytest.mark.parametrize("capture", sorted(REAL_CAPTURES))
+def test_cmu_pair_builds_and_queries(tmp_path, capture):
+    name, file_a, file_b, n_frames, tangles = REAL_CAPTURES[capture]
+    folder = SHARED / "data" / capture
+    if not (folder / file_a).is_file():
+        pytest.skip(f"the CMU capture is not at {folder}")
     path = tmp_path / "cmu.h5"
-    report = build_index([ClipSource("18_19_02", cmu / "18_02.bvh", cmu / "19_02.bvh")], path, progress=False,
+    report = build_index([ClipSource(name, folder / file_a, folder / file_b)], path, progress=False,
                          warn=quiet([]))
-    assert (report.indexed, report.frames) == (1, 76)
+    assert (report.indexed, report.frames) == (1, n_frames)
     assert verify(path) == []
     with open_index(path) as idx:
         c = idx.clips[0]
-        assert c.n_frames == 76 and c.frame_time == pytest.approx(1 / 30, rel=1e-4)
+        assert c.n_frames == n_frames and c.frame_time == pytest.approx(1 / 30, rel=1e-4)
         counts = np.diff(idx.table.offsets)
+        assert bool(counts.any()) == tangles            # which branch below runs
         row = int(np.argmax(counts))                   # the most tangled frame (or frame 0)
-        assert idx.row_of("18_19_02", row) == row
+        assert idx.row_of(name, row) == row
         hits = search(idx, idx.table.take([row]), k=5, swap=True, mirror=True)
         assert hits == brute_force(idx, idx.table.take([row]), k=5, swap=True, mirror=True)
         assert hits[0].similarity == 1.0 and len(hits) == 5
         if counts[row]:
             assert row in [h.row for h in hits if h.similarity == 1.0]
+            # A tangled frame has one exact match (itself) and no untangled frame near it.
+            assert hits[0].row == row and all(counts[h.row] > 0 for h in hits)
+            if capture == "cmu-salsa":
+                assert 190 <= row <= 220                # in the under-arm turn (frames ~201-214)
         else:                                          # nothing tangled: every frame ties at s = 1
             assert [h.row for h in hits] == [0, 1, 2, 3, 4]
 

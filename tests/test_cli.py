@@ -361,24 +361,39 @@ def test_subprocess_bad_ref(sample_index):
     assert proc.stderr.count("\n") == 1 and "frame 99999 is out of range" in proc.stderr
 
 
-@pytest.mark.skipif(not (CMU / "18_02.bvh").is_file(), reason=f"CMU pair not found at {CMU}")
-def test_cmu_pair_builds_and_queries(tmp_path):
+# The CMU handshake never tangles; the salsa couple (other joint names, detected) does, in its
+# under-arm turns (frame 205): both branches of the test run.
+REAL_PAIRS = {"cmu": ("18_02.bvh", "19_02.bvh", 76, 40, False), "cmu-salsa": ("60_02.bvh", "61_02.bvh", 526, 205, True)}
+
+
+@pytest.mark.parametrize("capture", sorted(REAL_PAIRS))
+def test_cmu_pair_builds_and_queries(tmp_path, capture):
+    file_a, file_b, n_frames, frame, tangled = REAL_PAIRS[capture]
+    folder = SHARED / "data" / capture
+    if not (folder / file_a).is_file():
+        pytest.skip(f"CMU pair not found at {folder}")
+    clip = f"{file_a[:-4]}+{file_b[:-4]}"
     index = tmp_path / "cmu.h5"
-    result = run(["build", CMU, "-o", index, "--pair", "18_02.bvh", "19_02.bvh", "--quiet"])
+    result = run(["build", folder, "-o", index, "--pair", file_a, file_b, "--quiet"])
     assert result.exit_code == 0, result.stderr
     assert result.stderr == ""
     info = json.loads(run(["info", index, "--format", "json"]).stdout)
-    assert [(c["name"], c["frames"]) for c in info["clips"]] == [("18_02+19_02", 76)]
-    hits = query_json(index, "18_02+19_02:40", k=5)
-    assert len(hits) == 5 and all(h["clip"] == "18_02+19_02" for h in hits)
+    assert [(c["name"], c["frames"]) for c in info["clips"]] == [(clip, n_frames)]
+    hits = query_json(index, f"{clip}:{frame}", k=5)
+    assert len(hits) == 5 and all(h["clip"] == clip for h in hits)
     # The frame itself is at similarity 1; when the frame is untangled, so is every other
     # untangled frame, and ties come in row order.
     assert hits[0]["similarity"] == 1.0
+    assert bool(info["clips"][0]["tangled_frames"]) == tangled      # which branch runs
     if not info["clips"][0]["tangled_frames"]:
         assert [h["frame"] for h in hits] == [0, 1, 2, 3, 4]
     else:
-        assert any(h["frame"] == 40 for h in hits if h["similarity"] == 1.0)
-    assert run(["show", index, "18_02+19_02@1.0"]).exit_code == 0
+        assert any(h["frame"] == frame for h in hits if h["similarity"] == 1.0)
+        # The salsa's frame 205 (in the turn): only itself matches exactly; its neighbours
+        # in the same turn come next (measured 208, 206, 209, 210 at s 0.80-0.85).
+        assert [h["frame"] for h in hits if h["similarity"] == 1.0] == [frame]
+        assert all(abs(h["frame"] - frame) <= 10 and h["similarity"] > 0.5 for h in hits[1:])
+    assert run(["show", index, f"{clip}@1.0"]).exit_code == 0
     assert run(["verify", index]).exit_code == 0
 
 
