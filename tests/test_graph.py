@@ -232,6 +232,45 @@ def test_roles_must_match(sample_graph, found):
             assert index.total_mass[index.row_of(a, t.src_frame)] == 0
 
 
+@pytest.fixture(scope="module")
+def holds_both_ways(tmp_path_factory):
+    """An index of headlock and headlock_swapped alone (A holds B's neck; B holds A's), and its clip data."""
+    from tangleidx.build import ClipSource, build_index
+    from tangleidx.index import open_index
+
+    path = tmp_path_factory.mktemp("roles") / "roles.h5"
+    build_index([ClipSource(n, REPO / "sample_bvh" / f"{n}_A.bvh", REPO / "sample_bvh" / f"{n}_B.bvh")
+                 for n in ("headlock", "headlock_swapped")], path, progress=False)
+    index = open_index(path).load()
+    yield index, [G.load_clip_data(index, k) for k in range(index.n_clips)]
+    index.close()
+
+
+def test_roles_must_match_where_the_poses_would_allow_a_blend(holds_both_ways, monkeypatch):
+    """At the default pose distance the samples never offer a headlock <-> headlock_swapped
+    transition, so test_roles_must_match has nothing to check there. Let the pose distance up
+    to a body height and the two clips' held frames become candidates: the roles, and only
+    they, keep them apart (the same call with the roles ignored joins them)."""
+    index, clips = holds_both_ways
+    params = G.GraphParams(max_pose_distance=1.0)
+
+    def held_joins(transitions):
+        return [t for t in transitions if t.src != t.dst
+                and index.total_mass[index.row_of(index.clips[t.src].name, t.src_frame)] > 0]
+
+    assert held_joins(G.find_transitions(index, clips, params)) == []
+    # Roles ignored: the similarity told to allow swapping A and B, and the two mass bounds
+    # (which compare path pairs with roles kept) replaced by the trivial bound 1.
+    real = G.similarities
+    monkeypatch.setattr(G, "similarities", lambda q, t, rows=None, **kw: real(q, t, rows=rows, swap=True))
+    monkeypatch.setattr(G, "pair_bound", lambda mass, total, a, b: np.ones(len(a)))
+    monkeypatch.setattr(G, "mass_bound_grid", lambda mp, tp, mq, tq, n_i, n_j, w: np.ones((n_i, n_j)))
+    joined = held_joins(G.find_transitions(index, clips, params))
+    assert len(joined) >= 4                # measured 8, both directions, held frames 40-81
+    for t in joined:                       # ... and they are held frames on both sides
+        assert index.total_mass[index.row_of(index.clips[t.dst].name, t.dst_frame)] > 0
+
+
 def test_every_transition_meets_the_thresholds(sample_graph, found):
     g, _, index = sample_graph
     transitions, clips = found

@@ -464,27 +464,41 @@ LARGE_PAIRS = (0, 1, 10, 11, 12, 21, 23, 32, 45, 54, 67, 76, 89, 98, 99)   # swa
 
 
 def clip_like_table(rng, n: int) -> TangleTable:
-    """n frames in runs (clips): each run repeats a base frame with small changes (an element
-    more or less, a GLI one step off), so that many frames nearly tie with the query."""
+    """n frames in runs (clips) over a vocabulary of a few dozen frames and their near
+    variants (an element dropped, a GLI one step off): runs of one frame with the odd variant,
+    so that a query has exact duplicates in many places (more than k: the tie rule by row
+    decides) and many near-ties."""
+    def element():
+        return (int(rng.choice(LARGE_PAIRS)), int(rng.integers(0, 4)), int(rng.integers(0, 3)),
+                float(rng.integers(8, 33) * rng.choice([-1, 1])) / 16.0)
+
+    vocabulary = [[element() for _ in range(rng.integers(0, 6))] for _ in range(int(rng.integers(5, 40)))]
+    for f in list(vocabulary):
+        if f:
+            vocabulary.append(f[:-1])
+            p, k, t, g = f[0]
+            vocabulary.append([(p, k, t, g + np.sign(g) / 16.0)] + f[1:])
     frames = []
     while len(frames) < n:
-        base = [(int(rng.choice(LARGE_PAIRS)), int(rng.integers(0, 4)), int(rng.integers(0, 3)),
-                 float(rng.integers(8, 33) * rng.choice([-1, 1])) / 16.0) for _ in range(rng.integers(0, 6))]
-        for _ in range(int(rng.integers(5, 60))):
-            f = [e for e in base if rng.random() > 0.1]
-            f = [(p, k, t, g + float(rng.integers(-1, 2)) / 16.0 * (abs(g) > 0.6)) for p, k, t, g in f]
-            if rng.random() < 0.2:
-                f.append((int(rng.choice(LARGE_PAIRS)), int(rng.integers(0, 4)), 0, 0.5))
-            frames.append(f)
+        base = int(rng.integers(len(vocabulary)))
+        for _ in range(int(rng.integers(3, 40))):
+            frames.append(vocabulary[base] if rng.random() < 0.8 else vocabulary[int(rng.integers(len(vocabulary)))])
     return table_of(frames[:n])
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(300, 2500), k=st.integers(1, 12), swap=st.booleans(),
-       mirror=st.booleans(), exclude=st.booleans())
-def test_search_on_large_indexes_equals_the_plain_python_oracle(seed, n, k, swap, mirror, exclude):
+       mirror=st.booleans(), exclude=st.booleans(), untangled_query=st.integers(0, 5),
+       first_level=st.sampled_from([1, 3, 2048]), block=st.sampled_from([1, 16, 256]),
+       first_block=st.sampled_from([1, 64]), class_batch=st.sampled_from([1, 5, 1024]),
+       mass_block=st.sampled_from([1, 3, 32]))
+def test_search_on_large_indexes_equals_the_plain_python_oracle(seed, n, k, swap, mirror, exclude, untangled_query,
+                                                                first_level, block, first_block, class_batch,
+                                                                mass_block):
     rng = np.random.default_rng(seed)
     table = clip_like_table(rng, n)
+    knobs = ("FIRST_LEVEL", "BLOCK", "FIRST_BLOCK", "CLASS_BATCH", "MASS_BLOCK")
+    old = [getattr(S, name) for name in knobs]
     with tempfile.TemporaryDirectory() as tmp:
         clips = [ClipRecord(name=f"c{i}", file_a="a", file_b="b", sha256_a="0" * 64, sha256_b="1" * 64,
                             frame_time=0.01, n_frames_a=m, n_frames_b=m, n_frames=m, n_indexed=m)
@@ -493,8 +507,13 @@ def test_search_on_large_indexes_equals_the_plain_python_oracle(seed, n, k, swap
         try:
             frames = oracle.frames_of(idx.table)
             tangled = np.flatnonzero(np.diff(idx.table.offsets) > 0)
-            row = int(rng.choice(tangled)) if len(tangled) else 0
+            # One query in six is untangled: every untangled frame ties with it at s = 1.
+            row = int(rng.choice(tangled)) if len(tangled) and untangled_query else int(np.argmin(np.diff(idx.table.offsets)))
             skip = range(0, n // 2) if exclude else range(0)
+            # Small levels, batches and blocks make the search prune row by row, where a bound
+            # a little too tight or the tie rule turned round changes the hits.
+            for name, value in zip(knobs, (first_level, block, first_block, class_batch, mass_block)):
+                setattr(S, name, value)
             hits = search(idx, idx.table.take([row]), k=k, swap=swap, mirror=mirror,
                           exclude_clip="c0" if exclude else None)
             want = oracle.top_k(frames[row], frames, k, swap, mirror, skip=skip)
@@ -504,6 +523,8 @@ def test_search_on_large_indexes_equals_the_plain_python_oracle(seed, n, k, swap
             assert np.allclose([h.similarity for h in hits], [s for _, s, _ in want], rtol=0, atol=1e-12)
             assert np.allclose([h.distance for h in hits], [d for _, _, d in want], rtol=0, atol=1e-12)
         finally:
+            for name, value in zip(knobs, old):
+                setattr(S, name, value)
             idx.close()
 
 
@@ -535,7 +556,7 @@ def test_the_large_indexes_are_pruned_and_full_of_ties(tmp_path):
     finally:
         S.similarities = real
         idx.close()
-    # Of 18 queries: every one evaluated at most 64 of the 2,000 frames exactly (measured), and
-    # in 10 the k-th best tied with a frame left out of the top k (so the tie rule decided).
+    # Of 18 queries: every one evaluated at most 65 of the 2,000 frames exactly (measured), and
+    # in every one the k-th best tied with a frame left out of the top k (the tie rule decided).
     assert pruned == 18
-    assert ties >= 6
+    assert ties >= 15
