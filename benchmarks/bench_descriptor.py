@@ -4,9 +4,12 @@ In: the tangled frames of the contact sample clips (headlock x3, hug, piggyback,
 and the real CMU capture 18_02/19_02 (skipped with a note when ../shared/data/cmu is absent),
 perturbed (:func:`common.perturbed_frames`: random rigid motion, ~2 cm joint noise) into
 10^3, 10^4, 10^5 distinct frames. Out: tables of frames/s (best of repeats, one core), the
-share of frames tangled and elements per frame; the same-run baselines (the Python
-reference of :mod:`reference`, Topoly's ``gln``) with the ratio; the cross-checks; and a
-stage profile of describe (:mod:`profile_descriptor`).
+share of frames tangled and elements per frame; the same-run baselines with the ratio: the
+descriptor a user would write from the library's readable numpy functions
+(:func:`reference.numpy_describe`, per frame and batched; it is also the unfiltered
+computation the timed describe output is checked against), the cell-by-cell Python reference
+of :mod:`reference` and Topoly's ``gln``; the cross-checks; and a stage profile of describe
+(:mod:`profile_descriptor`).
 """
 
 from __future__ import annotations
@@ -110,7 +113,7 @@ def _topoly_section(pos_a, pos_b, n_frames, n_full, ours_fps, results):
         t_whole, g_whole = best_of(whole, 1)
         t_max, g_max = best_of(max_scan, 1)
         t_full, tables = best_of(lambda: full_tables(n_full), 1) if n_full else (float("nan"), [])
-    rows = Table("Descriptor baseline (b): Topoly gln on the same path-pair polylines",
+    rows = Table("Descriptor baseline (c): Topoly gln on the same path-pair polylines (~0.7 ms a Python call)",
                  ["scan", "frames", "calls/frame", "frames/s", "tangleidx/topoly"])
     fps_whole, fps_max = n_frames / t_whole, n_frames / t_max
     rows.add("whole-chain GLN (1 call per path pair)", n_frames, 100, fps_whole, ours_fps / fps_whole)
@@ -210,6 +213,7 @@ def run(quick: bool, results: dict) -> list[Table]:
     from tangleidx.descriptor import path_pair_bound
     from tangleidx.gli import segment_matrix
     fps_at = {}
+    timed = {}
     for n in sizes:
         pa, pb = perturbed_frames(pool, n, seed=n)
         log(f"descriptor: {n} frames")
@@ -218,6 +222,7 @@ def run(quick: bool, results: dict) -> list[Table]:
         cand = float((path_pair_bound(segment_matrix(pa[:2000], pb[:2000])) > 0.5).sum(axis=(1, 2)).mean())
         fps = n / t
         fps_at[n] = fps
+        timed[n] = (pa, pb, table)
         tab.add(n, "samples, tangled", repeats[n], t, fps, n / t_cpu, percent(steal), float((counts > 0).mean()),
                 float(counts.mean()), cand, verdict(fps, TARGET_FPS))
         res[str(n)] = {"seconds": t, "fps": fps, "cpu_fps": n / t_cpu, "steal": steal,
@@ -242,7 +247,38 @@ def run(quick: bool, results: dict) -> list[Table]:
     tab.note += "\n" + "\n".join(notes)
     ours_ref = fps_at[10_000]
 
-    # Baseline (a): the straightforward reference.
+    # Baseline (a): the descriptor a user would write from the library's numpy functions, on
+    # the first frames of the timed 10^4 run; its tables are the unfiltered computation (all
+    # 100 path pairs, no bound) that the timed describe() output must equal.
+    from reference import numpy_describe, tables_agree
+    n_np = 10 if quick else 40
+    pa, pb, timed_table = timed[10_000]
+    pa, pb = pa[:n_np], pb[:n_np]
+    timed_table = timed_table.take(np.arange(n_np))
+    log(f"descriptor: numpy descriptor on {n_np} frames, per frame and batched")
+    np_tab = Table("Descriptor baseline (a): the same pipeline from the library's readable numpy functions",
+                   ["implementation", "frames", "seconds", "frames/s", "tangleidx/numpy",
+                    "frames equal to timed describe"],
+                   note="numpy: gli.segment_gli over all 21 x 21 segment pairs at once (per frame, or over all "
+                        "the frames at once: batched), then per frame each of the 100 path pairs' matrices by "
+                        "numpy indexing, subtangles.minimal_subtangles (every block at once) on each, and "
+                        "tanglelist.untangle on those with a subtangle (benchmarks/reference.py numpy_describe). "
+                        "The frames are the first of the timed 10^4-frame run; the last column compares that run's "
+                        "describe() output with these unfiltered tables (types, twists and order exact, GLI "
+                        "within 1e-9: the numpy and compiled GLI formulas round differently).")
+    res["numpy"] = {"frames": n_np}
+    for label, batched in (("numpy, per frame", False), ("numpy, batched", True)):
+        t_np, out = best_of(lambda: numpy_describe(pa, pb, batched=batched), 1)
+        same, total = tables_agree(timed_table, out)
+        np_tab.add(label, n_np, t_np, n_np / t_np, ours_ref / (n_np / t_np), f"{same}/{total}")
+        res["numpy"]["batched" if batched else "per_frame"] = {"fps": n_np / t_np, "ratio": ours_ref / (n_np / t_np),
+                                                               "agree": same}
+        if same != total:
+            log(f"descriptor: WARNING: the timed describe() differs from the unfiltered computation on "
+                f"{total - same}/{total} frames: the code being timed is wrong")
+    np_tab.add("tangleidx.describe, 10^4 frames", 10_000, 10_000 / ours_ref, ours_ref, 1.0, "")
+
+    # Baseline (b): the straightforward reference.
     n_ref = 3 if quick else 30
     pa, pb = perturbed_frames(pool, n_ref, seed=11)
     log(f"descriptor: Python reference on {n_ref} frames")
@@ -257,7 +293,7 @@ def run(quick: bool, results: dict) -> list[Table]:
                                                                   rtol=0, atol=1e-9) for k in lib):
             same += 1
     t_ours_small, _ = best_of(lambda: tangleidx.describe(pa, pb), 5)
-    base = Table("Descriptor baseline (a): straightforward Python reference (benchmarks/reference.py)",
+    base = Table("Descriptor baseline (b): cell-by-cell Python reference (benchmarks/reference.py)",
                  ["implementation", "frames", "seconds", "frames/s", "tangleidx/reference", "target 100x"],
                  note=f"Reference: 441 segment_gli calls per frame in Python loops, every block of every "
                       f"path-pair matrix summed afresh, minimality by brute force over sub-blocks; no "
@@ -271,11 +307,11 @@ def run(quick: bool, results: dict) -> list[Table]:
              verdict(ours_ref / fps_ref, TARGET_RATIO))
     res["reference"] = {"frames": n_ref, "fps": fps_ref, "ratio": ours_ref / fps_ref, "agree": same}
 
-    # Baseline (b): Topoly.
+    # Baseline (c): Topoly.
     n_topo = 3 if quick else 20
     log(f"descriptor: topoly on {n_topo} frames")
     topo_tab, topo_notes = _topoly_section(pa, pb, min(n_topo, n_ref), 0 if quick else 2, ours_ref, res)
-    tables = [tab, base]
+    tables = [tab, np_tab, base]
     if topo_tab is not None:
         topo_tab.note = "\n".join(topo_notes)
         tables.append(topo_tab)

@@ -99,3 +99,60 @@ def library_subtangles(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float = 
             if len(subs):
                 found[a * body.N_PATHS + b] = [tuple(r) for r in subs]
     return found
+
+
+def numpy_describe(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float = 0.5, batched: bool = True):
+    """The descriptor as a user would write it from tangleidx's readable numpy functions.
+
+    The GLI of every segment pair at once (:func:`tangleidx.gli.segment_gli` broadcast over
+    (frames, 21, 21) when ``batched``, one call per frame otherwise); then, frame by frame, each
+    of the 100 path pairs' matrices read out with numpy indexing, its minimal subtangles by
+    :func:`tangleidx.subtangles.minimal_subtangles` (every block at once), and the path pairs
+    that have some untangled by :func:`tangleidx.tanglelist.untangle`. No bound skips a path
+    pair: this is also the unfiltered computation the benchmark checks ``describe`` against.
+    Returns a TangleTable of the F frames.
+    """
+    from tangleidx.subtangles import minimal_subtangles
+    from tangleidx.tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable, untangle
+
+    pos_a, pos_b = np.asarray(pos_a, dtype=np.float64), np.asarray(pos_b, dtype=np.float64)
+    start, end = body.SEGMENT_START, body.SEGMENT_END
+
+    def gli_of(a, b):
+        return segment_gli(a[..., start, None, :], a[..., end, None, :], b[..., None, start, :], b[..., None, end, :])
+
+    g_all = gli_of(pos_a, pos_b) if batched else None
+    frame, pair, kind, twist, gli = [], [], [], [], []
+    for f in range(len(pos_a)):
+        g = g_all[f] if batched else gli_of(pos_a[f], pos_b[f])
+        for a in range(body.N_PATHS):
+            m = body.PATH_LENGTH[a]
+            joints_a = pos_a[f, body.PATH_JOINT[a, : m + 1]]
+            for b in range(body.N_PATHS):
+                n = body.PATH_LENGTH[b]
+                matrix = (g[np.ix_(body.PATH_SEGMENT[a, :m], body.PATH_SEGMENT[b, :n])]
+                          * np.outer(body.PATH_SIGN[a, :m], body.PATH_SIGN[b, :n]))
+                if not len(minimal_subtangles(matrix, threshold)):
+                    continue
+                joints_b = pos_b[f, body.PATH_JOINT[b, : n + 1]]
+                for k, v, t in untangle(matrix, threshold, np.linalg.norm(np.diff(joints_a, axis=0), axis=1),
+                                        np.linalg.norm(np.diff(joints_b, axis=0), axis=1), joints_a, joints_b):
+                    frame.append(f); pair.append(a * body.N_PATHS + b)
+                    kind.append(KIND_NAMES.index(k)); twist.append(TWIST_NAMES.index(t)); gli.append(v)
+    return TangleTable.from_elements(len(pos_a), np.array(frame, dtype=np.int64), np.array(pair, dtype=np.uint8),
+                                     np.array(kind, dtype=np.uint8), np.array(twist, dtype=np.uint8),
+                                     np.array(gli, dtype=np.float64))
+
+
+def tables_agree(got, want, atol: float = 1e-9) -> tuple[int, int]:
+    """(frames whose elements agree, frames): same path pairs, types and twists in the same
+    order, GLIs within ``atol`` (the numpy and compiled GLI formulas round differently)."""
+    same = 0
+    for f in range(got.n_frames):
+        a = slice(int(got.offsets[f]), int(got.offsets[f + 1]))
+        b = slice(int(want.offsets[f]), int(want.offsets[f + 1]))
+        same += bool(a.stop - a.start == b.stop - b.start
+                     and np.array_equal(got.path_pair[a], want.path_pair[b])
+                     and np.array_equal(got.kind[a], want.kind[b]) and np.array_equal(got.twist[a], want.twist[b])
+                     and np.allclose(got.gli[a], want.gli[b], rtol=0, atol=atol))
+    return same, got.n_frames
