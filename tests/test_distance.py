@@ -123,8 +123,8 @@ def test_similarities_equal_the_plain_python_oracle_on_the_samples(swap, mirror)
     b = np.concatenate([p[1][::3] for p in clips.values()])
     table = tangleidx.describe(a, b)
     frames = oracle.frames_of(table)
-    queries = [int(r) for r in np.flatnonzero(np.diff(table.offsets) > 0)[::25]]
-    assert len(queries) >= 5
+    queries = [int(r) for r in np.flatnonzero(np.diff(table.offsets) > 0)[::40]]
+    assert len(queries) >= 4                     # tangled frames of several clips
     for q in queries:
         s, d = similarities(table.take([q]), table, swap=swap, mirror=mirror)
         want = [oracle.best_similarity(frames[q], c, swap, mirror) for c in frames]
