@@ -251,7 +251,7 @@ def run(quick: bool, results: dict) -> list[Table]:
     # the first frames of the timed 10^4 run; its tables are the unfiltered computation (all
     # 100 path pairs, no bound) that the timed describe() output must equal.
     from reference import numpy_describe, tables_agree
-    n_np = 10 if quick else 40
+    n_np = 20 if quick else 60
     pa, pb, timed_table = timed[10_000]
     pa, pb = pa[:n_np], pb[:n_np]
     timed_table = timed_table.take(np.arange(n_np))
@@ -267,6 +267,7 @@ def run(quick: bool, results: dict) -> list[Table]:
                         "describe() output with these unfiltered tables (types, twists and order exact, GLI "
                         "within 1e-9: the numpy and compiled GLI formulas round differently).")
     res["numpy"] = {"frames": n_np}
+    numpy_describe(pa[:2], pb[:2], batched=False)     # untangle's first call from Python compiles (~30 s)
     for label, batched in (("numpy, per frame", False), ("numpy, batched", True)):
         t_np, out = best_of(lambda: numpy_describe(pa, pb, batched=batched), 1)
         same, total = tables_agree(timed_table, out)
