@@ -222,7 +222,7 @@ def run(quick: bool, results: dict) -> list[Table]:
         cand = float((path_pair_bound(segment_matrix(pa[:2000], pb[:2000])) > 0.5).sum(axis=(1, 2)).mean())
         fps = n / t
         fps_at[n] = fps
-        timed[n] = (pa, pb, table)
+        timed[n] = (pa, pb, table, n / t_cpu)
         tab.add(n, "samples, tangled", repeats[n], t, fps, n / t_cpu, percent(steal), float((counts > 0).mean()),
                 float(counts.mean()), cand, verdict(fps, TARGET_FPS))
         res[str(n)] = {"seconds": t, "fps": fps, "cpu_fps": n / t_cpu, "steal": steal,
@@ -252,32 +252,35 @@ def run(quick: bool, results: dict) -> list[Table]:
     # 100 path pairs, no bound) that the timed describe() output must equal.
     from reference import numpy_describe, tables_agree
     n_np = 20 if quick else 60
-    pa, pb, timed_table = timed[10_000]
+    pa, pb, timed_table, ours_cpu = timed[10_000]
     pa, pb = pa[:n_np], pb[:n_np]
     timed_table = timed_table.take(np.arange(n_np))
     log(f"descriptor: numpy descriptor on {n_np} frames, per frame and batched")
     np_tab = Table("Descriptor baseline (a): the same pipeline from the library's readable numpy functions",
-                   ["implementation", "frames", "seconds", "frames/s", "tangleidx/numpy",
-                    "frames equal to timed describe"],
+                   ["implementation", "frames", "seconds", "frames/s", "CPU-time frames/s", "tangleidx/numpy",
+                    "tangleidx/numpy by CPU time", "frames equal to timed describe"],
                    note="numpy: gli.segment_gli over all 21 x 21 segment pairs at once (per frame, or over all "
                         "the frames at once: batched), then per frame each of the 100 path pairs' matrices by "
                         "numpy indexing, subtangles.minimal_subtangles (every block at once) on each, and "
                         "tanglelist.untangle on those with a subtangle (benchmarks/reference.py numpy_describe). "
                         "The frames are the first of the timed 10^4-frame run; the last column compares that run's "
                         "describe() output with these unfiltered tables (types, twists and order exact, GLI "
-                        "within 1e-9: the numpy and compiled GLI formulas round differently).")
+                        "within 1e-9: the numpy and compiled GLI formulas round differently). The ratios are of "
+                        "describe's 10^4-frame row; by CPU time they do not depend on what else the host runs.")
     res["numpy"] = {"frames": n_np}
     numpy_describe(pa[:2], pb[:2], batched=False)     # untangle's first call from Python compiles (~30 s)
     for label, batched in (("numpy, per frame", False), ("numpy, batched", True)):
-        t_np, out = best_of(lambda: numpy_describe(pa, pb, batched=batched), 1)
+        t_np, t_np_cpu, _, out = best_of_clocks(lambda: numpy_describe(pa, pb, batched=batched), 1)
         same, total = tables_agree(timed_table, out)
-        np_tab.add(label, n_np, t_np, n_np / t_np, ours_ref / (n_np / t_np), f"{same}/{total}")
-        res["numpy"]["batched" if batched else "per_frame"] = {"fps": n_np / t_np, "ratio": ours_ref / (n_np / t_np),
-                                                               "agree": same}
+        np_tab.add(label, n_np, t_np, n_np / t_np, n_np / t_np_cpu, ours_ref / (n_np / t_np),
+                   ours_cpu / (n_np / t_np_cpu), f"{same}/{total}")
+        res["numpy"]["batched" if batched else "per_frame"] = {
+            "fps": n_np / t_np, "cpu_fps": n_np / t_np_cpu, "ratio": ours_ref / (n_np / t_np),
+            "cpu_ratio": ours_cpu / (n_np / t_np_cpu), "agree": same}
         if same != total:
             log(f"descriptor: WARNING: the timed describe() differs from the unfiltered computation on "
                 f"{total - same}/{total} frames: the code being timed is wrong")
-    np_tab.add("tangleidx.describe, 10^4 frames", 10_000, 10_000 / ours_ref, ours_ref, 1.0, "")
+    np_tab.add("tangleidx.describe, 10^4 frames", 10_000, 10_000 / ours_ref, ours_ref, ours_cpu, 1.0, 1.0, "")
 
     # Baseline (b): the straightforward reference.
     n_ref = 3 if quick else 30
