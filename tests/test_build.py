@@ -181,6 +181,26 @@ def test_new_parameters_reindex_everything(tmp_path, capture):
     assert (report.indexed, report.reused) == (3, 0)
 
 
+def test_build_params_keep_an_existing_index(tmp_path, capture):
+    """A rebuild keeps the index's stride and threshold unless they are given (so its clips stay
+    reusable); a new index, or a file that is no index, gets 1 and the default threshold."""
+    from tangleidx.build import build_params
+    from tangleidx.subtangles import DEFAULT_THRESHOLD
+
+    _, sources = capture
+    path = tmp_path / "i.h5"
+    assert build_params(path) == (1, DEFAULT_THRESHOLD)
+    build_index(sources[:1], path, progress=False, stride=3, threshold=0.4)
+    assert build_params(path) == (3, 0.4)
+    assert build_params(path, stride=2) == (2, 0.4)
+    assert build_params(path, threshold=0.7) == (3, 0.7)
+    stride, threshold = build_params(path)
+    assert build_index(sources[:1], path, progress=False, stride=stride, threshold=threshold).reused == 1
+    junk = tmp_path / "junk.h5"
+    junk.write_text("not an index")
+    assert build_params(junk) == (1, DEFAULT_THRESHOLD)
+
+
 def test_skeleton_map_is_a_parameter(tmp_path, capture):
     _, sources = capture
     cmu = [s for s in sources if s.name != "hug"]
@@ -285,7 +305,7 @@ def test_join_clips_is_concatenation_and_empties_the_entries():
         t = tangleidx.TangleTable.from_elements(n, frame, rng.integers(0, 100, len(frame)),
                                                 rng.integers(0, 4, len(frame)), rng.integers(0, 3, len(frame)),
                                                 rng.normal(size=len(frame)))
-        entries[name] = ({}, t, np.arange(n) * 3 + len(name))
+        entries[name] = B._Entry({}, t, np.arange(n) * 3 + len(name))
     names = ["c", "a", "b", "d"]
     tables = [entries[n][1] for n in names]
     numbers = np.concatenate([entries[n][2] for n in names])
@@ -408,6 +428,9 @@ def test_damaged_staging_file_is_recomputed(tmp_path, capture, monkeypatch):
 
 
 def test_progress_bar_counts_frames(tmp_path, capture, monkeypatch):
+    """The CLI's bar, driven by build_index's progress(done, total) callback."""
+    from tangleidx_cli.common import progress_bar
+
     _, sources = capture
     seen = {}
     import tqdm as tqdm_module
@@ -423,10 +446,12 @@ def test_progress_bar_counts_frames(tmp_path, capture, monkeypatch):
             super().close()
 
     monkeypatch.setattr(tqdm_module, "tqdm", Bar)
-    build_index(sources, tmp_path / "i.h5", progress=True, stride=4)
+    with progress_bar("indexing", unit="frame", unit_scale=True) as progress:
+        build_index(sources, tmp_path / "i.h5", progress=progress, stride=4)
     # ceil(24/4) + ceil(18/4) + ceil(12/4) frames; disable=None: tqdm shows it on a terminal only.
     assert seen == {"disable": None, "total": 6 + 5 + 3, "n": 6 + 5 + 3, "unit": "frame"}
-    build_index(sources, tmp_path / "i.h5", progress=False, stride=3)
+    with progress_bar("indexing", unit="frame", unit_scale=True, quiet=True) as progress:
+        build_index(sources, tmp_path / "i.h5", progress=progress, stride=3)
     assert seen["disable"] is True and seen["total"] == seen["n"] == 8 + 6 + 4
 
 
