@@ -243,14 +243,14 @@ def build_on_cluster(sources: Sequence, index_path: str | os.PathLike, *, schedu
     ignored: the cluster's workers do the work). Returns the BuildReport."""
     from .build import build_index
 
-    from .build import _warm_up
+    from .build import load_kernels
 
     build_args.pop("jobs", None)
     with connect(scheduler) as client:
         executor = DaskExecutor(client, upload=upload)
         # Each worker loads the compiled kernels while the client hashes the files (the
         # futures are kept: a released one would be cancelled).
-        executor.warming = [client.submit(_warm_up, workers=[w], pure=False) for w in workers(client)]
+        executor.warming = [client.submit(load_kernels, workers=[w], pure=False) for w in workers(client)]
         return build_index(sources, index_path, executor=executor, **build_args)
 
 
