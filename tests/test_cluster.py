@@ -153,7 +153,7 @@ def test_bad_files_reported_as_locally(client, tmp_path):
 
 
 def test_killed_client_then_rerun(client, capture, reference, tmp_path):
-    from tangleidx.index import verify
+    from tangleidx.verify import verify
 
     exe = tangleidx_executable()
     path = tmp_path / "i.h5"
