@@ -189,19 +189,32 @@ class Archive:
         paths = index_paths(specs)
         labels = _labels(paths)
         members = []
-        for path, label in zip(paths, labels):
-            with open_index(path) as idx:
+        opened: dict[int, Index] = {}       # the last one (every one with keep_open) stays open
+        try:
+            for i, (path, label) in enumerate(zip(paths, labels)):
+                idx = open_index(path)
                 members.append(Member(path=path, label=label, params=idx.params, clips=tuple(idx.clips),
                                       n_frames=idx.n_frames, name_ordered=_in_name_order(idx.clips)))
+                if not keep_open:
+                    for other in opened.values():
+                        other.close()
+                    opened.clear()
+                opened[i] = idx
+        except BaseException:
+            for other in opened.values():
+                other.close()
+            raise
         thresholds = {m.params.threshold for m in members}
         if len(thresholds) > 1:
+            for other in opened.values():
+                other.close()
             shown = ", ".join(f"{m.params.threshold:g} in {m.path}" for m in members)
             raise InputError(f"the indexes were built with different thresholds ({shown}): their "
                              f"similarities do not compare; rebuild them with one --threshold")
         self.members: list[Member] = members
         self.keep_open = keep_open
         self.client = client
-        self._open: dict[int, Index] = {}
+        self._open: dict[int, Index] = opened
         owners: dict[str, list[int]] = {}
         for i, m in enumerate(members):
             for c in m.clips:
