@@ -511,7 +511,7 @@ class _Rounds:
             if a.client is not None:
                 from .cluster import search_archive
 
-                jobs = {m: [(self._table(qi), self._exclude(qi, m), self._floor(qi, m)) for qi in qis]
+                jobs = {m: [(qi, self._table(qi), self._exclude(qi, m), self._floor(qi, m)) for qi in qis]
                         for m, qis in work.items() if qis}
                 for m, lists in search_archive(a, a.client, jobs, self.search_args).items():
                     for qi, hits in zip(work[m], lists):

@@ -277,13 +277,32 @@ def _worker_index(path: str):
         return index
 
 
-def _search_member(path: str, jobs: list, search_args: dict):
-    """A worker's task: for each (query table, clip to exclude or None, min_similarity or
-    None) of ``jobs``, the top k in the index at ``path``, as plain Hits."""
+def _search_members(members: list[tuple[str, list]], search_args: dict) -> list[list]:
+    """A worker's task: for each (index path, jobs) of ``members``, for each (query id, query
+    table, clip to exclude or None, min_similarity or None) of the jobs, the top k in that
+    index, as plain Hits. The members are searched one after the other, and a query's floor
+    rises to the k-th best similarity this task has found for it (k frames at or above it are
+    known, so nothing below it can enter the top k; equal ones are kept for the merge)."""
+    import heapq
+
     from .search import search
 
-    index = _worker_index(path)
-    return [search(index, table, exclude_clip=ex, min_similarity=floor, **search_args) for table, ex, floor in jobs]
+    k = int(search_args["k"])
+    best: dict[int, list[float]] = {}        # query id -> the k best similarities found (a min-heap)
+    out = []
+    for path, jobs in members:
+        index = _worker_index(path)
+        lists = []
+        for qid, table, exclude, floor in jobs:
+            seen = best.setdefault(qid, [])
+            if len(seen) == k:
+                floor = seen[0] if floor is None else max(floor, seen[0])
+            hits = search(index, table, exclude_clip=exclude, min_similarity=floor, **search_args)
+            for h in hits:
+                (heapq.heappush if len(seen) < k else heapq.heappushpop)(seen, h.similarity)
+            lists.append(hits)
+        out.append(lists)
+    return out
 
 
 def _resolve_member(path: str, text: str):
@@ -321,14 +340,22 @@ def resolve_on_cluster(archive, client, member: int, text: str):
 
 def search_archive(archive, client, jobs: dict[int, list], search_args: dict) -> dict[int, list]:
     """For each member m of ``archive`` in ``jobs``, the hits of each of its ``jobs[m]``
-    (query table, clip to exclude, min_similarity), searched on the worker that holds m (see
-    the module docstring); all members at once."""
+    (query id, query table, clip to exclude, min_similarity): one task per worker, searching
+    the members assigned to it (see the module docstring); all workers at once."""
     addresses = workers(client)
     if not addresses:
         raise ClusterError("the Dask cluster has no workers")
+    per_worker: dict[str, list[int]] = {}
+    for m in jobs:
+        per_worker.setdefault(_member_worker(addresses, m), []).append(m)
     futures = {}
-    for m, member_jobs in jobs.items():
-        path = str(Path(archive.members[m].path).resolve())
-        futures[m] = client.submit(_search_member, path, member_jobs, dict(search_args),
-                                   workers=[_member_worker(addresses, m)], allow_other_workers=True, pure=False)
-    return {m: _run(f, str(archive.members[m].path)) for m, f in futures.items()}
+    for where, members in per_worker.items():
+        work = [(str(Path(archive.members[m].path).resolve()), jobs[m]) for m in members]
+        futures[where] = client.submit(_search_members, work, dict(search_args), workers=[where],
+                                       allow_other_workers=True, pure=False)
+    out: dict[int, list] = {}
+    for where, members in per_worker.items():
+        what = ", ".join(str(archive.members[m].path) for m in members)
+        for m, lists in zip(members, _run(futures[where], what)):
+            out[m] = lists
+    return out
