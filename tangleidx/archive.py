@@ -308,11 +308,19 @@ class Archive:
         cut = max(parsed.text.rfind(":"), parsed.text.rfind("@"))
         return member, clip + parsed.text[cut:]
 
-    def _resolved(self, member: int | None, text: str, own_text: str, skeleton_map) -> ArchiveQuery:
+    def _resolved(self, member: int | None, text: str, own_text: str, skeleton_map, found=None) -> ArchiveQuery:
+        """The ArchiveQuery of REF ``text`` (``own_text`` as its member reads it): resolved
+        here, or ``found`` (the Query or error a worker gave)."""
         try:
-            if member is not None and self.client is not None:
+            if isinstance(found, BaseException):
+                raise found
+            if found is not None:
+                q = found
+            elif member is not None and self.client is not None:
                 from .cluster import resolve_on_cluster
-                q = resolve_on_cluster(self, self.client, member, own_text)
+                q = resolve_on_cluster(self, self.client, {member: [own_text]})[member][0]
+                if isinstance(q, BaseException):
+                    raise q
             else:
                 index = self.index(member if member is not None else next(iter(self._open), 0))
                 q = resolve_ref(index, own_text, skeleton_map=skeleton_map)
@@ -331,13 +339,20 @@ class Archive:
         return self._resolved(member, str(text).strip(), own, skeleton_map)
 
     def resolve_many(self, texts: Sequence[str], skeleton_map=None) -> list[ArchiveQuery | TangleIdxError]:
-        """:meth:`resolve` of every REF, each member opened once (REFs grouped by member); a
-        bad REF gives its error in its place."""
+        """:meth:`resolve` of every REF, each member opened once (REFs grouped by member; on a
+        cluster, one task per member, all at once); a bad REF gives its error in its place."""
         out: list[ArchiveQuery | TangleIdxError | None] = [None] * len(texts)
-        for member, group in self._grouped_targets(texts, out):
-            for pos, own in group:
+        groups = self._grouped_targets(texts, out)
+        remote: dict[int, list] = {}
+        if self.client is not None:
+            from .cluster import resolve_on_cluster
+            remote = resolve_on_cluster(self, self.client, {m: [own for _, own in g] for m, g in groups
+                                                            if m is not None})
+        for member, group in groups:
+            for i, (pos, own) in enumerate(group):
                 try:
-                    out[pos] = self._resolved(member, str(texts[pos]).strip(), own, skeleton_map)
+                    found = remote[member][i] if member in remote else None
+                    out[pos] = self._resolved(member, str(texts[pos]).strip(), own, skeleton_map, found)
                 except TangleIdxError as exc:
                     out[pos] = exc
         return out        # type: ignore[return-value]

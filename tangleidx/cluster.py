@@ -305,12 +305,19 @@ def _search_members(members: list[tuple[str, list]], search_args: dict) -> list[
     return out
 
 
-def _resolve_member(path: str, text: str):
-    """A worker's task: :func:`tangleidx.refs.resolve_ref` of a REF naming a clip of the index
-    at ``path`` (kept loaded, as for the searches)."""
+def _resolve_member(path: str, texts: list[str]) -> list:
+    """A worker's task: :func:`tangleidx.refs.resolve_ref` of each REF (naming clips of the
+    index at ``path``, kept loaded as for the searches): the Query, or the TangleIdxError."""
     from .refs import resolve_ref
 
-    return resolve_ref(_worker_index(path), text)
+    index = _worker_index(path)
+    out = []
+    for text in texts:
+        try:
+            out.append(resolve_ref(index, text))
+        except TangleIdxError as exc:
+            out.append(exc)
+    return out
 
 
 def _member_worker(addresses: list[str], member: int) -> str:
@@ -326,16 +333,16 @@ def _run(future, what: str):
         raise _one_line(exc, what) from None
 
 
-def resolve_on_cluster(archive, client, member: int, text: str):
-    """The Query of REF ``text`` (a clip of member ``member``), resolved on the worker that
-    holds that member."""
+def resolve_on_cluster(archive, client, texts: dict[int, list[str]]) -> dict[int, list]:
+    """For each member m of ``texts``, the Query (or TangleIdxError) of each of its REFs,
+    resolved on the worker that holds m; all members at once."""
     addresses = workers(client)
     if not addresses:
         raise ClusterError("the Dask cluster has no workers")
-    path = archive.members[member].path
-    future = client.submit(_resolve_member, str(Path(path).resolve()), text,
-                           workers=[_member_worker(addresses, member)], allow_other_workers=True, pure=False)
-    return _run(future, str(path))
+    futures = {m: client.submit(_resolve_member, str(Path(archive.members[m].path).resolve()), list(refs),
+                                workers=[_member_worker(addresses, m)], allow_other_workers=True, pure=False)
+               for m, refs in texts.items()}
+    return {m: _run(f, str(archive.members[m].path)) for m, f in futures.items()}
 
 
 def search_archive(archive, client, jobs: dict[int, list], search_args: dict) -> dict[int, list]:

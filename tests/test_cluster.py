@@ -247,10 +247,12 @@ def test_archive_query_on_workers_equals_local(client, parts, sample_index):
     assert sorted(p for ps in held.values() for p in ps) == sorted(str(p.resolve()) for p in parts)
     # the command
     args = ["query", "--index", parts[0], "--index", parts[1], "-", "-k", "5", "--format", "json"]
-    local = run(args, input="headlock:40\nhug:30\n")
-    remote = run([*args, "--scheduler", client.scheduler.address], input="headlock:40\nhug:30\n")
-    assert remote.exit_code == local.exit_code == 0, remote.stderr
+    refs = "headlock:40\nhug:999\nhug:30\n"          # line 2: a frame out of range, found by a worker
+    local = run(args, input=refs)
+    remote = run([*args, "--scheduler", client.scheduler.address], input=refs)
+    assert remote.exit_code == local.exit_code == 2, remote.stderr
     assert [json.loads(x) for x in remote.stdout.splitlines()] == [json.loads(x) for x in local.stdout.splitlines()]
+    assert remote.stderr == local.stderr and "stdin line 2: REF 'hug:999': frame 999 is out of range" in local.stderr
 
 
 # ----------------------------------------------------------------------------------- errors
