@@ -47,13 +47,14 @@ def _check_output(path: Path) -> None:
     "",
     REF_TEXT,
     FORMAT_TEXT,
-    "Colours: A blue, B green; segments in a tangle vermilion, thicker and more",
-    "opaque the more twist regions (by |GLI|) they are in. The caption lists the",
-    "frame's TangleLists: path pairs by name, heaviest first, with type, GLI, twist.",
+    "Colours: A blue, B green; vermilion: the fewest bones that carry 70 % of the",
+    "|GLI| inside the frame's twist regions, thicker and more opaque the larger",
+    "their share. The caption lists the frame's TangleLists: path pairs by name,",
+    "heaviest first, with type, GLI, twist.",
     "",
     "--view auto looks along the direction (front, side, or a grid of azimuths",
-    "at elevations 0-45 degrees) in which A's and B's tangled segments overlap",
-    "least on screen; see docs/VIZ.md.",
+    "at elevations 10-45 degrees) in which A's and B's marked bones and their",
+    "heads overlap least on screen; see docs/VIZ.md.",
 ))
 @click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
 @click.argument("ref", metavar="REF")
@@ -73,14 +74,15 @@ def render(index_path, ref, out, view, size, skeleton_map):
     The joint positions come from the clip's BVH files, reloaded from the paths in the index
     (they must not have moved or changed since the build).
     """
-    from tangleidx.render import DEFAULT_POSTURE_SIZE, render_ref
+    from tangleidx.render import DEFAULT_POSTURE_SIZE, MARK_SHARE, render_ref
 
     _check_output(out)
     index = _open(index_path)
     drawn = render_ref(index, ref, out, view=view, size=size or DEFAULT_POSTURE_SIZE,
                        skeleton_map=skeleton_map)
     n = sum(d.tangled for d in drawn)
-    note_line(f"wrote {out} ({n} of {len(drawn)} segments in a tangle)")
+    note_line(f"wrote {out} ({n} of {len(drawn)} bones marked: those that carry "
+              f"{MARK_SHARE:.0%} of the tangle's |GLI|)")
 
 
 @click.command(epilog=epilog(

@@ -61,6 +61,7 @@ from . import body
 from .distance import similarities
 from .errors import InputError
 from .index import ClipRecord, Index, replaced_atomically
+from .placement import ALIGN_INDEX, ALIGN_JOINTS, best_turn, horizontal  # noqa: F401 (ALIGN_JOINTS)
 
 __all__ = ["GraphParams", "ClipData", "Transition", "MotionGraph", "GRAPH_FORMAT",
            "DEFAULT_MIN_SIMILARITY", "DEFAULT_MAX_POSE_DISTANCE", "DEFAULT_MIN_CLIP_GAP",
@@ -75,7 +76,6 @@ DEFAULT_MIN_SIMILARITY = 0.8
 DEFAULT_MAX_POSE_DISTANCE = 0.06
 DEFAULT_MIN_CLIP_GAP = 15            # frames (0.5 s at 30 fps)
 DEFAULT_WINDOW = 0.3                 # seconds
-ALIGN_JOINTS = ("pelvis", "l_hip", "r_hip")
 UP_COSINE = 0.8                      # the rest pose's pelvis -> head must point this much along +Y
 BOUND_SLACK_ABS = 1e-4               # the masses are float32 sums: slack on the lower bound of D
 BOUND_SLACK_REL = 3e-5
@@ -312,13 +312,8 @@ def mass_bound_grid(mass_p: np.ndarray, total_p: np.ndarray, mass_q: np.ndarray,
     return out
 
 
-def _horizontal(p: np.ndarray) -> np.ndarray:
-    """w = z + i x of positions (..., 3): a turn by a about +Y is w -> e^(i a) w."""
-    return p[..., 2] + 1j * p[..., 0]
-
-
-_ALIGN = np.array([body.JOINT_INDEX[j] for j in ALIGN_JOINTS] +
-                  [body.N_JOINTS + body.JOINT_INDEX[j] for j in ALIGN_JOINTS], dtype=np.intp)
+_horizontal = horizontal                 # w = z + i x (tangleidx.placement)
+_ALIGN = ALIGN_INDEX
 
 
 def pose_distance_grid(joints_p: np.ndarray, joints_q: np.ndarray, n_i: int, n_j: int, w: int,
@@ -341,9 +336,7 @@ def pose_distance_grid(joints_p: np.ndarray, joints_q: np.ndarray, n_i: int, n_j
     for m in range(w):
         cross += X[m:m + n_i] @ np.conj(Y[m:m + n_j]).T
     cross -= n_pts * xbar[:, None] * np.conj(ybar)[None, :]
-    mag = np.abs(cross)
-    rot = np.where(mag > 1e-12, cross / np.where(mag > 1e-12, mag, 1.0), 1.0 + 0j)
-    shift = xbar[:, None] - rot * ybar[None, :]
+    rot, shift = best_turn(cross, xbar[:, None], ybar[None, :])
 
     Pw, Py = _horizontal(joints_p), joints_p[..., 1]
     Qw, Qy = _horizontal(joints_q), joints_q[..., 1]

@@ -42,11 +42,20 @@ from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable
 COLOR_A = "#0072B2"
 COLOR_B = "#009E73"
 COLOR_TANGLE = "#D55E00"
-WIDTH_PLAIN = 2.0            # points: a segment that takes part in no tangle
-WIDTH_TANGLE_MIN = 3.5       # points: a tangled segment in the fewest / weakest regions ...
-WIDTH_TANGLE_MAX = 9.0       # ... and in the most (by summed |GLI|)
-WIDTH_CORE = 1.2             # points: the character-coloured line along a tangled segment
-ALPHA_TANGLE_MIN = 0.35      # opacity of the weakest tangled segment (the heaviest: 1)
+COLOR_HEAD = {"A": "#cfe3f1", "B": "#cdeee3"}   # light tints of A's and B's colours
+WIDTH_PLAIN = 2.0            # points: a bone that carries little or none of the tangle
+WIDTH_CORE = 1.2             # points: the character-coloured line along a marked bone
+# A bone is marked when it is among the heaviest bones of its character that together carry
+# MARK_SHARE of the |GLI| inside the frame's twist regions; it is graded by its own share.
+MARK_SHARE = 0.7
+GRADES = ((0.15, 9.0, 1.0, ">= 15 %"),    # (least share, width in points, opacity, legend)
+          (0.08, 6.0, 0.8, "8-15 %"),
+          (0.00, 3.5, 0.55, "< 8 %"))
+WIDTH_TANGLE_MAX = GRADES[0][1]
+WIDTH_TANGLE_MIN = GRADES[-1][1]
+HEAD_RADIUS = 0.045          # head disc radius, as a share of the character's standing height
+SHADOW_ALPHA = 0.35          # opacity of the shadow of a bone that touches the ground ...
+SHADOW_REACH = 0.35          # ... fading to none at this height (share of the standing height)
 DPI = 100
 FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
 MAGIC = {"png": b"\x89PNG\r\n\x1a\n", "svg": b"<?xml", "pdf": b"%PDF-"}
@@ -58,10 +67,12 @@ CAPTION_ITEMS = 4                      # TangleList elements shown per path pair
 VIEW_ELEVATION = 12.0                  # degrees above the horizon for front and side
 # auto view: candidate camera directions and the overlap measure (docs/VIZ.md)
 AUTO_AZIMUTHS = np.arange(0.0, 360.0, 15.0)
-AUTO_ELEVATIONS = (0.0, 15.0, 30.0, 45.0)   # steeper views make bodies hard to read
+AUTO_ELEVATIONS = (10.0, 20.0, 30.0, 45.0)  # from a little above (the floor shows) to 45 (steeper
+                                            # views make bodies hard to read)
 AUTO_SAMPLES = 12            # points sampled along each tangled segment
 AUTO_RADIUS = 0.03           # overlap radius, as a share of the scene's bounding-box diagonal
 AUTO_TIE_WEIGHT = 0.01       # overlap share traded for one radian away from the front view
+AUTO_HEAD_WEIGHT = 0.3       # overlap share traded for two heads in one place (see head_overlap)
 MISSING_MESSAGE = "matplotlib is not installed; drawing needs it: pip install 'tangleidx[viz]'"
 
 
@@ -149,7 +160,7 @@ def _check_tangles(tangles: Tangles | None) -> list[tuple[int, np.ndarray, np.nd
 def segment_weights(tangles: Tangles | None) -> tuple[np.ndarray, np.ndarray]:
     """Summed |GLI| of the twist regions each segment is in, for A and for B, each (21,).
 
-    A segment with weight > 0 takes part in a tangle (the union over the frame's regions).
+    A segment with weight > 0 lies in some twist region (the union over the frame's regions).
     """
     wa = np.zeros(body.N_SEGMENTS)
     wb = np.zeros(body.N_SEGMENTS)
@@ -159,11 +170,66 @@ def segment_weights(tangles: Tangles | None) -> tuple[np.ndarray, np.ndarray]:
     return wa, wb
 
 
+def bone_shares(position_a, position_b, tangles: Tangles | None) -> tuple[np.ndarray, np.ndarray]:
+    """Each bone's share of the tangle's |GLI|, for A and for B, each (21,), summing to 1.
+
+    The segment pairs (i of A, j of B) that lie in some twist region (the union of the frame's
+    region boxes, each pair counted once however many path pairs share it) carry |g_ij|, their
+    segment-pair GLI (:func:`tangleidx.gli.segment_matrix`); bone i of A carries the sum over j,
+    bone j of B the sum over i, divided by the total. All zeros when the frame has no tangle.
+    The same numbers for any turn or shift of the pair (the GLI is invariant under them).
+    """
+    from .gli import segment_matrix
+
+    regions = _check_tangles(tangles)
+    if not regions:
+        return np.zeros(body.N_SEGMENTS), np.zeros(body.N_SEGMENTS)
+    a, b = _one_frame(position_a, "position_a"), _one_frame(position_b, "position_b")
+    inside = np.zeros((body.N_SEGMENTS, body.N_SEGMENTS), dtype=bool)
+    for _, sa, sb, _ in regions:
+        inside[np.ix_(sa, sb)] = True
+    w = np.where(inside, np.abs(segment_matrix(a[None], b[None])[0]), 0.0)
+    total = float(w.sum())
+    if total <= 0:
+        return np.zeros(body.N_SEGMENTS), np.zeros(body.N_SEGMENTS)
+    return w.sum(axis=1) / total, w.sum(axis=0) / total
+
+
+def bone_grades(share: np.ndarray, mark_share: float = MARK_SHARE) -> np.ndarray:
+    """Grade of each bone (21,) from its share (normalised to sum 1 first): 0 = not marked,
+    else 1 + index into ``GRADES`` reversed (3 = the heaviest grade). Marked are the fewest bones, heaviest first, whose
+    shares add up to ``mark_share`` (ties broken by segment order)."""
+    share = np.asarray(share, dtype=np.float64).reshape(-1)
+    grades = np.zeros(len(share), dtype=np.int64)
+    if share.sum() <= 0:
+        return grades
+    share = share / share.sum()
+    order = np.argsort(-share, kind="stable")
+    cum = np.cumsum(share[order])
+    n = int(np.searchsorted(cum, mark_share * cum[-1] - 1e-12)) + 1     # reach the share
+    chosen = order[:n]
+    chosen = chosen[share[chosen] > 0]
+    for g, (least, *_rest) in enumerate(GRADES):
+        sel = chosen[share[chosen] >= least]
+        grades[sel] = np.where(grades[sel] == 0, len(GRADES) - g, grades[sel])
+    return grades
+
+
+def _grade_style(grade: int) -> tuple[float, float]:
+    """(width, opacity) of a bone of ``grade`` (0: plain)."""
+    if grade <= 0:
+        return WIDTH_PLAIN, 1.0
+    _, width, alpha, _ = GRADES[len(GRADES) - grade]
+    return width, alpha
+
+
 @dataclass(frozen=True)
 class DrawnSegment:
     """One bone as drawn: ``character`` "A" or "B", ``segment`` index into ``body.SEGMENTS``,
     its ``name``, end points ``start``/``end`` in plot coordinates, ``color`` (hex), ``width``
-    (points), ``alpha`` (opacity) and whether it is ``tangled``."""
+    (points), ``alpha`` (opacity), whether it is marked as carrying the tangle (``tangled``),
+    its ``share`` of the tangle's |GLI| (:func:`bone_shares`) and its ``grade``
+    (:func:`bone_grades`)."""
 
     character: str
     segment: int
@@ -174,6 +240,8 @@ class DrawnSegment:
     width: float
     tangled: bool
     alpha: float = 1.0
+    share: float = 0.0
+    grade: int = 0
 
 
 # ------------------------------------------------------------------------------ coordinates
@@ -284,6 +352,7 @@ class ViewChoice:
     elev: float
     azim: float
     overlap: float
+    heads: float = 0.0
 
 
 def _named_views(pos_a: np.ndarray, pos_b: np.ndarray) -> dict[str, tuple[float, float]]:
@@ -314,25 +383,29 @@ def _scene_segments(pos: np.ndarray, which: np.ndarray) -> np.ndarray:
     return np.stack([pos[body.SEGMENT_START[which]], pos[body.SEGMENT_END[which]]], axis=1)
 
 
-def choose_view(position_a, position_b, tangles: Tangles | None = None, view: str = "auto",
+def choose_view(position_a, position_b, tangles: Tangles | None = None, view: "str | ViewChoice" = "auto",
                 rotation: np.ndarray | None = None) -> ViewChoice:
     """The camera for ``view`` ("front", "side", "top" or "auto") of one frame.
 
     ``position_a``/``position_b`` (22, 3) in file coordinates; ``rotation`` the file -> plot
     rotation (default :func:`up_rotation`). ``auto`` evaluates the front and side views and a
     grid of directions (azimuth every 15 degrees, elevation 0, 15, 30 and 45 degrees: steeper
-    views make bodies hard to read), projects the tangled segments of A and B (all segments
-    when nothing is tangled) along each, and keeps the one whose projections overlap least
-    (:func:`view_overlap`, weighted by each segment's summed |GLI|, radius 3 % of the scene's
-    diagonal), ties going to the direction nearest the front view (a penalty of
-    ``AUTO_TIE_WEIGHT`` overlap per radian away from it).
+    views make bodies hard to read), projects the marked bones of A and B (those that carry
+    the tangle, :func:`bone_grades`; all bones when nothing is tangled) along each, and keeps
+    the one whose projections overlap least (:func:`view_overlap`, weighted by each bone's
+    share of the tangle's |GLI|, radius 3 % of the scene's diagonal), ties going to the
+    direction nearest the front view (a penalty of ``AUTO_TIE_WEIGHT`` overlap per radian away
+    from it). A :class:`ViewChoice` given as ``view`` is returned as it is (a shared camera).
     """
+    if isinstance(view, ViewChoice):
+        return view
     if view not in VIEWS:
         raise InputError(f"view {view!r} is not one of {', '.join(VIEWS)}")
     a, b = _one_frame(position_a, "position_a"), _one_frame(position_b, "position_b")
     rot = up_rotation(a, b) if rotation is None else np.asarray(rotation, dtype=np.float64)
     pa, pb = a @ rot.T, b @ rot.T
-    wa, wb = segment_weights(tangles)
+    wa, wb = bone_shares(a, b, tangles)
+    wa, wb = np.where(bone_grades(wa) > 0, wa, 0.0), np.where(bone_grades(wb) > 0, wb, 0.0)
     ia, ib = np.flatnonzero(wa > 0), np.flatnonzero(wb > 0)
     if len(ia) == 0 or len(ib) == 0:
         ia = ib = np.arange(body.N_SEGMENTS)
@@ -344,123 +417,322 @@ def choose_view(position_a, position_b, tangles: Tangles | None = None, view: st
     named = _named_views(pa, pb)
     if view != "auto":
         elev, azim = named[view]
-        ov = view_overlap(seg_a, seg_b, camera_direction(elev, azim)[None], radius, w_a, w_b)[0]
-        return ViewChoice(view, elev, azim, float(ov))
+        d = camera_direction(elev, azim)[None]
+        ov = view_overlap(seg_a, seg_b, d, radius, w_a, w_b)[0]
+        return ViewChoice(view, elev, azim, float(ov), float(head_overlap(pa, pb, d)[0]))
     cands = [named["front"], named["side"]] + [(e, float(az)) for e in AUTO_ELEVATIONS for az in AUTO_AZIMUTHS]
     dirs = np.array([camera_direction(e, az) for e, az in cands])
     ov = view_overlap(seg_a, seg_b, dirs, radius, w_a, w_b)
+    hd = head_overlap(pa, pb, dirs)
     front = camera_direction(*named["front"])
     away = np.arccos(np.clip(dirs @ front, -1.0, 1.0))
-    k = int(np.argmin(ov + AUTO_TIE_WEIGHT * away))
-    return ViewChoice("auto", float(cands[k][0]), float(cands[k][1]), float(ov[k]))
+    k = int(np.argmin(ov + AUTO_HEAD_WEIGHT * hd + AUTO_TIE_WEIGHT * away))
+    return ViewChoice("auto", float(cands[k][0]), float(cands[k][1]), float(ov[k]), float(hd[k]))
+
+
+def head_of(pos: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre and radius of a character's head marker (plot or file coordinates): the middle of
+    the head bone, ``HEAD_RADIUS`` of the standing height (at least covering the head bone)."""
+    J = body.JOINT_INDEX
+    centre = 0.5 * (pos[J["head"]] + pos[J["head_end"]])
+    r = max(HEAD_RADIUS * standing_height(pos), 0.55 * float(np.linalg.norm(pos[J["head_end"]] - pos[J["head"]])))
+    return centre, r
+
+
+def head_overlap(pos_a: np.ndarray, pos_b: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """(K,) how much the two head discs cover each other seen along each direction: 1 - d / (r_a +
+    r_b) for projected centres d apart, 0 when the discs are apart (1: concentric)."""
+    (ca, ra), (cb, rb) = head_of(pos_a), head_of(pos_b)
+    basis = _screen_basis(np.asarray(directions, dtype=np.float64).reshape(-1, 3))
+    d = np.linalg.norm(np.einsum("kcj,j->kc", basis, ca - cb), axis=1)
+    return np.clip(1.0 - d / (ra + rb), 0.0, 1.0)
 
 
 # ----------------------------------------------------------------------------------- drawing
 
-def _width_alpha(weight: float, max_weight: float) -> tuple[float, float]:
-    if weight <= 0:
-        return WIDTH_PLAIN, 1.0
-    share = weight / max_weight if max_weight > 0 else 1.0
-    return (WIDTH_TANGLE_MIN + (WIDTH_TANGLE_MAX - WIDTH_TANGLE_MIN) * share,
-            ALPHA_TANGLE_MIN + (1.0 - ALPHA_TANGLE_MIN) * share)
-
-
-def _set_limits(ax, points: np.ndarray) -> None:
-    """Equal scale on the three axes, the box shaped like the scene (so little is empty)."""
-    lo, hi = points.min(0), points.max(0)
+def scene_limits(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) of a box around ``points`` (N, 3), plot coordinates: every side at least a
+    quarter of the longest, 8 % margin. Pass it to :func:`draw_pair` to give panels one scale."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    lo, hi = pts.min(0), pts.max(0)
     centre = 0.5 * (lo + hi)
     span = np.maximum(hi - lo, 0.25 * float(max(hi - lo)) + 1e-9) * 1.08
-    ax.set_xlim(centre[0] - span[0] / 2, centre[0] + span[0] / 2)
-    ax.set_ylim(centre[1] - span[1] / 2, centre[1] + span[1] / 2)
-    ax.set_zlim(centre[2] - span[2] / 2, centre[2] + span[2] / 2)
+    return centre - span / 2, centre + span / 2
+
+
+def _set_limits(ax, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Equal scale on the three axes, the box shaped like the scene (so little is empty)."""
+    span = hi - lo
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
     ax.set_box_aspect(tuple(span / span.max()), zoom=1.1)
 
 
-def _floor(ax, points: np.ndarray) -> None:
-    """A faint square under both characters at the lowest joint (a Poly3DCollection, not a line)."""
+def _nice_step(length: float) -> float:
+    """1, 2 or 5 times a power of ten, near ``length``."""
+    if not length > 0:
+        return 1.0
+    e = math.floor(math.log10(length))
+    m = length / 10 ** e
+    return (1.0 if m < 1.5 else 2.0 if m < 3.5 else 5.0 if m < 7.5 else 10.0) * 10 ** e
+
+
+def standing_height(pos: np.ndarray) -> float:
+    """A character's size from its bone lengths (head end to left foot end along the body):
+    the same in every pose, so head markers and grids keep their size while a body bends."""
+    path = body.PATH_NAMES.index("head-l_foot")
+    segs = body.PATH_SEGMENT[path, :body.PATH_LENGTH[path]]
+    return float(np.linalg.norm(pos[body.SEGMENT_END[segs]] - pos[body.SEGMENT_START[segs]], axis=1).sum())
+
+
+def _floor_rect(pa: np.ndarray, pb: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """(x0, y0, x1, y1, z, grid step) of the floor: under both characters' footprint with a
+    margin of an eighth of a body, at their lowest joint."""
+    both = np.concatenate([pa, pb])
+    size = max(standing_height(pa), standing_height(pb))
+    pad = 0.08 * size
+    (x0, y0), (x1, y1) = both[:, :2].min(0) - pad, both[:, :2].max(0) + pad
+    return float(x0), float(y0), float(x1), float(y1), float(both[:, 2].min()), _nice_step(size / 4)
+
+
+def scene_points(position_a: np.ndarray, position_b: np.ndarray) -> np.ndarray:
+    """What a picture of the pair (plot coordinates) must hold: both bodies and the floor's corners."""
+    x0, y0, x1, y1, z0, _ = _floor_rect(position_a, position_b)
+    floor = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0]])
+    return np.concatenate([position_a, position_b, floor])
+
+
+def _ground(ax, pa: np.ndarray, pb: np.ndarray, zorder: float) -> float:
+    """A faint floor with a grid under both characters at their lowest joint, and the bones'
+    shadows on it (straight down): where a body touches the ground, and where the two stand."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+
+    x0, y0, x1, y1, z0, step = _floor_rect(pa, pb)
+    quad = [[(x0, y0, z0), (x1, y0, z0), (x1, y1, z0), (x0, y1, z0)]]
+    ax.add_collection3d(Poly3DCollection(quad, facecolor="0.93", edgecolor="0.85", linewidths=0.5,
+                                         zorder=zorder))
+    xs = np.arange(math.ceil(x0 / step), math.floor(x1 / step) + 1) * step
+    ys = np.arange(math.ceil(y0 / step), math.floor(y1 / step) + 1) * step
+    grid = [[(x, y0, z0), (x, y1, z0)] for x in xs] + [[(x0, y, z0), (x1, y, z0)] for y in ys]
+    if grid:
+        ax.add_collection3d(Line3DCollection(grid, colors="0.82", linewidths=0.6, zorder=zorder + 0.01))
+    # contact shadow: each bone straight down onto the floor, darker the nearer the floor it is
+    # (a foot on the ground casts a dark patch, a raised arm almost none)
+    bones = np.concatenate([np.stack([p[body.SEGMENT_START], p[body.SEGMENT_END]], axis=1) for p in (pa, pb)])
+    size = max(standing_height(pa), standing_height(pb))
+    height = (bones[..., 2].min(axis=1) - z0) / size
+    alpha = SHADOW_ALPHA * np.clip(1.0 - height / SHADOW_REACH, 0.0, 1.0)
+    keep = alpha > 0.005
+    shadow = bones[keep].copy()
+    shadow[..., 2] = z0
+    if len(shadow):
+        colours = np.zeros((len(shadow), 4))
+        colours[:, 3] = alpha[keep]
+        ax.add_collection3d(Line3DCollection(shadow, colors=colours, linewidths=6.0, capstyle="round",
+                                             zorder=zorder + 0.02))
+    return z0
+
+
+def _head_disc(ax, pos: np.ndarray, basis: np.ndarray, face: str, edge: str, width: float, zorder: float):
+    """The head as a disc facing the camera (a sphere's outline) round the head bone's middle."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    lo, hi = points.min(0), points.max(0)
-    pad = 0.15 * float(max(hi[:2] - lo[:2]))
-    x0, y0, x1, y1 = lo[0] - pad, lo[1] - pad, hi[0] + pad, hi[1] + pad
-    quad = [[(x0, y0, lo[2]), (x1, y0, lo[2]), (x1, y1, lo[2]), (x0, y1, lo[2])]]
-    ax.add_collection3d(Poly3DCollection(quad, facecolor="0.85", edgecolor="0.75", alpha=0.5,
-                                         linewidth=0.5))
+    centre, r = head_of(pos)
+    t = np.linspace(0.0, 2.0 * np.pi, 33)[:-1]
+    ring = centre + r * (np.cos(t)[:, None] * basis[0] + np.sin(t)[:, None] * basis[1])
+    disc = Poly3DCollection([ring], facecolor=face, edgecolor=edge, linewidths=width, alpha=0.9,
+                            zorder=zorder)
+    ax.add_collection3d(disc)
+    return disc, centre, r
 
 
-def draw_pair(ax, position_a, position_b, tangles: Tangles | None = None, view: str = "auto",
-              legend: bool = True, label_heads: bool = True) -> list[DrawnSegment]:
+def _overlap_area(a, b) -> float:
+    w = min(a.x1, b.x1) - max(a.x0, b.x0)
+    h = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return max(w, 0.0) * max(h, 0.0)
+
+
+def _place_labels(ax, heads: dict, basis: np.ndarray, avoid: Sequence) -> dict:
+    """The ``A`` and ``B`` labels next to the heads, in figure space, kept clear of each other,
+    of the boxes in ``avoid`` (titles, legend; display pixels) and of the figure's edge.
+
+    Each label tries, in order: above its head, above-outward, outward, higher outward, below,
+    inward; the first place that overlaps nothing is kept, else the one that overlaps least.
+    The label of the head further left goes out to the left, the other to the right.
+    """
+    from matplotlib import patheffects
+    from mpl_toolkits.mplot3d import proj3d
+
+    fig = ax.figure
+    renderer = fig.canvas.get_renderer()
+    ax.apply_aspect()
+    M = ax.get_proj()
+
+    def to_screen(p):
+        x, y, _ = proj3d.proj_transform(*p, M)
+        return np.asarray(ax.transData.transform((x, y)))
+
+    screen = {}
+    for c, (_, centre, r) in heads.items():
+        mid = to_screen(centre)
+        screen[c] = (mid, float(np.linalg.norm(to_screen(centre + r * basis[1]) - mid)))
+    order = sorted(screen, key=lambda c: screen[c][0][0])
+    out = {c: (-1.0 if i == 0 and len(order) > 1 else 1.0) for i, c in enumerate(order)}
+    placed = [b for b in avoid if b is not None]
+    from matplotlib.transforms import Bbox
+    for (mid, rp) in screen.values():          # neither label covers a head
+        placed.append(Bbox.from_extents(mid[0] - rp, mid[1] - rp, mid[0] + rp, mid[1] + rp))
+    fw, fh = fig.bbox.width, fig.bbox.height
+    inv = fig.transFigure.inverted()
+    labels = {}
+    for c in order:
+        (px, py), rp = screen[c]
+        s = out[c]
+        side, back = ("left", "right") if s > 0 else ("right", "left")
+        cands = [(0.0, rp + 4, "center", "bottom"), (s * (rp + 2), rp + 2, side, "bottom"),
+                 (s * (rp + 5), 0.0, side, "center"), (s * (rp + 5), rp + 18, side, "bottom"),
+                 (0.0, -(rp + 4), "center", "top"), (-s * (rp + 5), 0.0, back, "center"),
+                 (0.0, rp + 22, "center", "bottom"), (s * (rp + 24), 0.0, side, "center"),
+                 (-s * (rp + 24), 0.0, back, "center"), (0.0, -(rp + 22), "center", "top")]
+        text = fig.text(0, 0, c, color=COLOR_A if c == "A" else COLOR_B, fontsize=12,
+                        fontweight="bold", zorder=5,
+                        path_effects=[patheffects.withStroke(linewidth=3, foreground="white")])
+        best = None
+        for dx, dy, ha, va in cands:
+            text.set_position(inv.transform((px + dx, py + dy)))
+            text.set_ha(ha)
+            text.set_va(va)
+            box = text.get_window_extent(renderer)
+            cost = sum(_overlap_area(box, b) for b in placed)
+            cost += max(0.0, -box.x0) + max(0.0, box.x1 - fw) + max(0.0, -box.y0) + max(0.0, box.y1 - fh)
+            if best is None or cost < best[0]:
+                best = (cost, dx, dy, ha, va, box)
+            if cost == 0:
+                break
+        _, dx, dy, ha, va, box = best
+        text.set_position(inv.transform((px + dx, py + dy)))
+        text.set_ha(ha)
+        text.set_va(va)
+        placed.append(box.padded(3))
+        labels[c] = text
+    return labels
+
+
+def _legend(ax, drawn: Sequence[DrawnSegment]):
+    """A, B, and the grades of the marked bones present (share of the tangle's |GLI|)."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=COLOR_A, lw=WIDTH_PLAIN * 1.5, label="A"),
+               Line2D([], [], color=COLOR_B, lw=WIDTH_PLAIN * 1.5, label="B")]
+    present = {d.grade for d in drawn if d.grade}
+    for g, (_, width, alpha, text) in enumerate(GRADES):
+        if len(GRADES) - g in present:
+            handles.append(Line2D([], [], color=COLOR_TANGLE, lw=width, alpha=alpha, label=text))
+    title = f"bones with {MARK_SHARE:.0%} of the\ntangle's |GLI|, by share" if present else None
+    # anchored at the top left of the panel's rectangle (not of the 3-D box, which the box
+    # aspect shrinks towards the middle): the corner bodies leave free
+    x0, y0, _, h = getattr(ax, "tangleidx_rect", (0.0, 0.0, 1.0, 1.0))
+    fig = ax.figure
+    leg = fig.legend(handles=handles, loc="upper left", bbox_to_anchor=(x0 + 4.0 / fig.bbox.width, y0 + h),
+                     fontsize=7, frameon=False, title=title, title_fontsize=7, alignment="left")
+    return leg
+
+
+def draw_pair(ax, position_a, position_b, tangles: Tangles | None = None, view: "str | ViewChoice" = "auto",
+              legend: bool = True, label_heads: bool = True, rotation: np.ndarray | None = None,
+              limits: tuple[np.ndarray, np.ndarray] | None = None, avoid: Sequence = ()) -> list[DrawnSegment]:
     """Draw both skeletons of one frame on a 3-D matplotlib axes; return what was drawn.
 
     Parameters
     ----------
     ax : mpl_toolkits.mplot3d.Axes3D
-        An empty 3-D axes (``fig.add_subplot(projection="3d")``).
+        An empty 3-D axes (:func:`_add_3d`: depth order is set here, bone by bone).
     position_a, position_b : (22, 3)
         Canonical joint positions of A and B (file coordinates, any unit).
     tangles : list of (path_pair, segments_a, segments_b, gli), optional
-        The frame's twist regions (:func:`tangleidx.descriptor.tangled_segments`). A segment in
-        any of them (the union over the frame) is drawn in ``COLOR_TANGLE``, its width growing
-        from ``WIDTH_TANGLE_MIN`` to ``WIDTH_TANGLE_MAX`` and its opacity from
-        ``ALPHA_TANGLE_MIN`` to 1 with the summed |GLI| of its regions (relative to the
-        character's heaviest segment), with a thin line of the character's
-        colour along its middle so that it stays clear whose bone it is; the other segments
-        are drawn in the character's colour, ``WIDTH_PLAIN`` wide.
-    view : "front", "side", "top" or "auto" (see :func:`choose_view`).
+        The frame's twist regions (:func:`tangleidx.descriptor.tangled_segments`). The bones
+        that carry the tangle (:func:`bone_grades` of :func:`bone_shares`: the fewest that hold
+        ``MARK_SHARE`` of the |GLI| inside the regions) are drawn in ``COLOR_TANGLE``, their
+        width and opacity graded by their share (``GRADES``), with a thin line of the
+        character's colour along the middle so it stays clear whose bone it is; the others in
+        the character's colour, ``WIDTH_PLAIN`` wide.
+    view : "front", "side", "top", "auto" (see :func:`choose_view`) or a :class:`ViewChoice`
+        (one camera for several panels).
+    rotation : (3, 3), optional
+        File -> plot rotation (default :func:`up_rotation` of this frame).
+    limits : (lo, hi), optional
+        The plot box (:func:`scene_limits`); default: around this frame.
+    avoid : bounding boxes (display pixels) the A/B labels must not cover (a title).
+
+    Each head is a disc facing the camera; a floor with a grid lies under the lowest joint,
+    with the bones' shadows on it. The labels ``A`` and ``B`` stand next to the heads in
+    figure space (:func:`_place_labels`), clear of each other, of ``avoid`` and of the legend.
 
     Returns
     -------
     list of DrawnSegment
-        42 entries (21 segments of A, then 21 of B) in drawing order. ``ax.tangleidx_artists``
-        pairs each with its Line3D artists ``(segment, line, core_line_or_None)``;
-        ``ax.tangleidx_view`` is the camera (a :class:`ViewChoice`).
+        42 entries (21 segments of A, then 21 of B). ``ax.tangleidx_artists`` pairs each with
+        its Line3D artists ``(segment, line, core_line_or_None)``; ``ax.tangleidx_view`` is the
+        camera (a :class:`ViewChoice`), ``ax.tangleidx_labels`` the label Text artists by
+        character, ``ax.tangleidx_heads`` the head discs ``(artist, centre, radius)``.
     """
     a, b = _one_frame(position_a, "position_a"), _one_frame(position_b, "position_b")
     tangles = _check_tangles(tangles)
-    rot = up_rotation(a, b)
+    rot = up_rotation(a, b) if rotation is None else np.asarray(rotation, dtype=np.float64)
     choice = choose_view(a, b, tangles, view, rotation=rot)
     pa, pb = a @ rot.T, b @ rot.T
     both = np.concatenate([pa, pb])
-    wa, wb = segment_weights(tangles)
+    lo, hi = scene_limits(scene_points(pa, pb)) if limits is None else (np.asarray(limits[0]), np.asarray(limits[1]))
+    shares = bone_shares(a, b, tangles)
+    cam = camera_direction(choice.elev, choice.azim)
+    basis = _screen_basis(cam[None])[0]
+    _ground(ax, pa, pb, zorder=0.5)
+    # depth order by hand (computed_zorder is off): far bones first, every bone above the floor
+    mids = {c: 0.5 * (p[body.SEGMENT_START] + p[body.SEGMENT_END]) @ cam for c, p in (("A", pa), ("B", pb))}
+    depths = np.concatenate([mids["A"], mids["B"]])
+    rank = np.empty(len(depths))
+    rank[np.argsort(depths, kind="stable")] = np.arange(len(depths))
+    zorder = {("A", s): 2.0 + 0.01 * rank[s] for s in range(body.N_SEGMENTS)}
+    zorder.update({("B", s): 2.0 + 0.01 * rank[body.N_SEGMENTS + s] for s in range(body.N_SEGMENTS)})
     drawn: list[DrawnSegment] = []
     artists = []
-    for char, pos, w, base in (("A", pa, wa, COLOR_A), ("B", pb, wb, COLOR_B)):
-        wmax = float(w.max())
+    heads = {}
+    head_seg = body.SEGMENT_NAMES.index("head")
+    for char, pos, share, base in (("A", pa, shares[0], COLOR_A), ("B", pb, shares[1], COLOR_B)):
+        grades = bone_grades(share)
         for s in range(body.N_SEGMENTS):
             p0, p1 = pos[body.SEGMENT_START[s]], pos[body.SEGMENT_END[s]]
-            tangled = bool(w[s] > 0)
-            width, alpha = _width_alpha(float(w[s]), wmax)
+            grade = int(grades[s])
+            width, alpha = _grade_style(grade)
             seg = DrawnSegment(char, s, body.SEGMENT_NAMES[s], tuple(map(float, p0)), tuple(map(float, p1)),
-                               COLOR_TANGLE if tangled else base, width, tangled, alpha)
+                               COLOR_TANGLE if grade else base, width, grade > 0, alpha, float(share[s]), grade)
             xyz = ([p0[0], p1[0]], [p0[1], p1[1]], [p0[2], p1[2]])
+            z = zorder[(char, s)]
             (line,) = ax.plot(*xyz, color=seg.color, linewidth=seg.width, alpha=seg.alpha,
-                              solid_capstyle="round")
+                              solid_capstyle="round", zorder=z)
             core = None
-            if tangled:
-                (core,) = ax.plot(*xyz, color=base, linewidth=WIDTH_CORE, solid_capstyle="round")
+            if grade:
+                (core,) = ax.plot(*xyz, color=base, linewidth=WIDTH_CORE, solid_capstyle="round", zorder=z + 0.001)
             drawn.append(seg)
             artists.append((seg, line, core))
-    for char, pos, base in (("A", pa, COLOR_A), ("B", pb, COLOR_B)):
-        # joints as small dots in the character's colour: which body a tangled bone belongs to
-        ax.scatter(pos[:, 0], pos[:, 1], pos[:, 2], s=7, color=base, depthshade=False)
-        if label_heads:
-            top = pos[body.JOINT_INDEX["head_end"]]
-            lift = 0.03 * float(both[:, 2].max() - both[:, 2].min())
-            ax.text(top[0], top[1], top[2] + lift, char, color=base, fontsize=11, fontweight="bold",
-                    ha="center", va="bottom")
-    _set_limits(ax, both)
+        hw, _ = _grade_style(int(grades[head_seg]))
+        heads[char] = _head_disc(ax, pos, basis, COLOR_HEAD[char], COLOR_TANGLE if grades[head_seg] else base,
+                                 max(1.5, 0.6 * hw), zorder[(char, head_seg)] + 0.005)
+    _set_limits(ax, lo, hi)
     ax.set_proj_type("ortho")
     ax.view_init(elev=choice.elev, azim=choice.azim)
     ax.set_axis_off()
+    boxes = list(avoid)
     if legend:
-        from matplotlib.lines import Line2D
-        handles = [Line2D([], [], color=COLOR_A, lw=WIDTH_PLAIN * 1.5, label="A"),
-                   Line2D([], [], color=COLOR_B, lw=WIDTH_PLAIN * 1.5, label="B")]
-        if any(d.tangled for d in drawn):
-            handles.append(Line2D([], [], color=COLOR_TANGLE, lw=WIDTH_TANGLE_MAX, label="in a tangle"))
-        ax.legend(handles=handles, loc="upper left", fontsize=8, frameon=False)
+        leg = _legend(ax, drawn)
+        ax.tangleidx_legend = leg
+        boxes.append(leg.get_window_extent(ax.figure.canvas.get_renderer()))
+    labels = _place_labels(ax, heads, basis, boxes) if label_heads else {}
     ax.tangleidx_view = choice
     ax.tangleidx_artists = artists
+    ax.tangleidx_labels = labels
+    ax.tangleidx_heads = heads
     return drawn
 
 
@@ -515,15 +787,32 @@ def _figure(size: tuple[int, int]):
 
 def _add_3d(fig, rect):
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3d projection)
-    return fig.add_axes(rect, projection="3d", computed_zorder=True)
+    ax = fig.add_axes(rect, projection="3d", computed_zorder=False)
+    ax.tangleidx_rect = tuple(rect)
+    return ax
+
+
+def _fit_width(text, width: float, smallest: float = 7.0) -> None:
+    """Shrink a one-line Text to ``width`` pixels: smaller type down to ``smallest`` points, then
+    an ellipsis in the middle (long file-pair REFs keep both ends readable)."""
+    renderer = text.figure.canvas.get_renderer()
+    while text.get_window_extent(renderer).width > width and text.get_fontsize() > smallest:
+        text.set_fontsize(max(smallest, text.get_fontsize() - 1))
+    full = text.get_text()
+    keep = len(full)
+    while text.get_window_extent(renderer).width > width and keep > 8:
+        keep -= max(1, keep // 10)
+        text.set_text(full[:keep // 2] + "..." + full[len(full) - keep // 2:])
 
 
 def posture_figure(position_a, position_b, table: TangleTable | None = None, tangles: Tangles | None = None,
-                   title: str = "", view: str = "auto", size: tuple[int, int] = DEFAULT_POSTURE_SIZE):
-    """A figure of one frame: both skeletons in 3-D with the tangled segments marked, a
-    title, and the frame's TangleLists (``table``, 1 frame) as a caption below.
+                   title: str = "", view: "str | ViewChoice" = "auto",
+                   size: tuple[int, int] = DEFAULT_POSTURE_SIZE):
+    """A figure of one frame: both skeletons in 3-D with the bones that carry the tangle
+    marked, a title, and the frame's TangleLists (``table``, 1 frame) as a caption below.
 
-    Returns ``(figure, drawn)`` with ``drawn`` the :func:`draw_pair` list.
+    Returns ``(figure, drawn)`` with ``drawn`` the :func:`draw_pair` list; ``figure.tangleidx_title``
+    is the title's Text (None without a title) and ``figure.tangleidx_axes`` the 3-D axes.
     """
     if table is not None and table.n_frames != 1:
         raise InputError(f"table must hold the one frame drawn, got {table.n_frames} frames")
@@ -534,16 +823,54 @@ def posture_figure(position_a, position_b, table: TangleTable | None = None, tan
     cap = min(0.45, (len(lines) * line_px + 16) / h) if lines else 0.0
     top = 1.0 - (40.0 / h if title else 8.0 / h)
     ax = _add_3d(fig, [0.0, cap, 1.0, max(top - cap, 0.2)])
-    drawn = draw_pair(ax, position_a, position_b, tangles, view=view)
+    title_text = fig.text(0.5, 1.0 - 10.0 / h, title, ha="center", va="top", fontsize=12) if title else None
+    if title_text is not None:
+        _fit_width(title_text, w - 16)
+    avoid = [title_text.get_window_extent(fig.canvas.get_renderer()).padded(2)] if title_text else []
+    drawn = draw_pair(ax, position_a, position_b, tangles, view=view, avoid=avoid)
     choice = ax.tangleidx_view
-    if title:
-        fig.text(0.5, 1.0 - 10.0 / h, title, ha="center", va="top", fontsize=12)
     fig.text(0.99, cap + 4.0 / h, f"view {choice.name}: elev {choice.elev:.0f}, azim {choice.azim:.0f}",
              ha="right", va="bottom", fontsize=7, color="0.4")
     if lines:
         fig.text(0.02, cap - 6.0 / h, "\n".join(lines), ha="left", va="top", fontsize=8,
                  family="monospace", linespacing=1.25)
+    fig.tangleidx_title = title_text
+    fig.tangleidx_axes = ax
     return fig, drawn
+
+
+# plot coordinates (Z up) -> the Y-up frame tangleidx.placement works in (a proper rotation)
+_Y_UP_FROM_PLOT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+def aligned_pairs(pairs: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Every pair turned about the vertical and shifted onto the first, in the first's plot
+    coordinates (Z up).
+
+    ``pairs``: (position_a, position_b) of each frame, (22, 3) file coordinates (each pair
+    may have its own up axis). Each is brought to plot coordinates with its own
+    :func:`up_rotation`, then placed onto the first pair by the heading and horizontal
+    least-squares fit of both characters' pelvis and hips that the motion graph uses
+    (:func:`tangleidx.placement.fit_placement`); heights are kept. Draw the result with
+    ``rotation=np.eye(3)``.
+    """
+    plot = []
+    for a, b in pairs:
+        a, b = _one_frame(a, "position_a"), _one_frame(b, "position_b")
+        rot = up_rotation(a, b)
+        plot.append(np.concatenate([a, b]) @ rot.T)
+    if not plot:
+        return []
+    from .placement import apply_placement, fit_placement
+
+    ref = plot[0] @ _Y_UP_FROM_PLOT.T
+    out = []
+    for k, joints in enumerate(plot):
+        if k:
+            y = joints @ _Y_UP_FROM_PLOT.T
+            joints = apply_placement(y, fit_placement(ref, y)) @ _Y_UP_FROM_PLOT
+        out.append((joints[:body.N_JOINTS], joints[body.N_JOINTS:]))
+    return out
 
 
 @dataclass(frozen=True)
@@ -558,10 +885,17 @@ class Panel:
 
 
 def contact_sheet(panels: Sequence[Panel], title: str = "", columns: int | None = None,
-                  panel_size: tuple[int, int] = PANEL_SIZE, view: str = "auto"):
+                  panel_size: tuple[int, int] = PANEL_SIZE, view: "str | ViewChoice" = "auto",
+                  shared: bool = True):
     """Panels in a grid (``columns`` per row; default: rows of at most 4, as evenly filled as
-    possible), each drawn like a posture figure without caption, ``panel_size`` pixels each;
-    returns ``(figure, [drawn list per panel])``."""
+    possible), each drawn like a posture figure without caption, ``panel_size`` pixels each.
+
+    With ``shared`` (the default) every panel is turned and shifted onto the first
+    (:func:`aligned_pairs`) and all are seen by one camera, the first panel's ``view``, in
+    one box at one scale, so that they compare at a glance; otherwise each panel chooses its
+    own. Returns ``(figure, [drawn list per panel])``; ``figure.tangleidx_axes`` lists the
+    panels' axes.
+    """
     if not panels:
         raise InputError("a contact sheet needs at least one panel")
     n = len(panels)
@@ -573,21 +907,33 @@ def contact_sheet(panels: Sequence[Panel], title: str = "", columns: int | None 
     head = 40 if title else 0
     W, H = pw * cols, ph * rows + head
     fig = _figure((W, H))
+    renderer = fig.canvas.get_renderer()
     if title:
         fig.text(0.5, 1.0 - 10.0 / H, title, ha="center", va="top", fontsize=12)
-    out = []
-    for i, p in enumerate(panels):
+    if shared:
+        placed = aligned_pairs([(p.position_a, p.position_b) for p in panels])
+        rotation = np.eye(3)
+        camera = choose_view(*placed[0], panels[0].tangles, view, rotation=rotation)
+        limits = scene_limits(np.concatenate([scene_points(*pair) for pair in placed]))
+    else:
+        placed = [(p.position_a, p.position_b) for p in panels]
+        rotation, camera, limits = None, view, None
+    out, axes = [], []
+    for i, (p, (pa, pb)) in enumerate(zip(panels, placed)):
         r, c = divmod(i, cols)
         x0, y_top = c * pw / W, 1.0 - (head + r * ph) / H
         text_h = 44.0 / H
-        ax = _add_3d(fig, [x0, y_top - ph / H, pw / W, ph / H - text_h])
-        out.append(draw_pair(ax, p.position_a, p.position_b, p.tangles, view=view, legend=(i == 0),
-                             label_heads=True))
-        fig.text(x0 + 0.5 * pw / W, y_top - 6.0 / H, p.title, ha="center", va="top", fontsize=10,
-                 fontweight="bold" if i == 0 else "normal")
+        texts = [fig.text(x0 + 0.5 * pw / W, y_top - 6.0 / H, p.title, ha="center", va="top", fontsize=10,
+                          fontweight="bold" if i == 0 else "normal")]
         if p.subtitle:
-            fig.text(x0 + 0.5 * pw / W, y_top - 24.0 / H, p.subtitle, ha="center", va="top", fontsize=8,
-                     color="0.3")
+            texts.append(fig.text(x0 + 0.5 * pw / W, y_top - 24.0 / H, p.subtitle, ha="center", va="top",
+                                  fontsize=8, color="0.3"))
+        ax = _add_3d(fig, [x0, y_top - ph / H, pw / W, ph / H - text_h])
+        out.append(draw_pair(ax, pa, pb, p.tangles, view=camera, legend=(i == 0), label_heads=True,
+                             rotation=rotation, limits=limits,
+                             avoid=[t.get_window_extent(renderer).padded(2) for t in texts]))
+        axes.append(ax)
+    fig.tangleidx_axes = axes
     return fig, out
 
 

@@ -24,6 +24,7 @@ from matplotlib.colors import to_hex, to_rgb  # noqa: E402
 
 from tangleidx import body, render  # noqa: E402
 from tangleidx.descriptor import describe, tangled_segments  # noqa: E402
+from tangleidx.gli import segment_gli  # noqa: E402
 from tangleidx.errors import InputError  # noqa: E402
 from tangleidx.index import open_index  # noqa: E402
 from tangleidx.skeleton import load_character  # noqa: E402
@@ -214,31 +215,82 @@ def test_named_views_of_a_pair_side_by_side():
 
 # --------------------------------------------------------------------------- what is drawn
 
-def test_headlock_frame_draws_the_tangled_segments_in_the_tangle_colour(samples_dir):
+def shares_by_hand(a, b, tangles):
+    """Each bone's share of the |GLI| inside the twist regions, from the numpy statement of the
+    segment GLI (tangleidx.gli.segment_gli), pair by pair: the oracle for render.bone_shares."""
+    pairs = {(i, j) for _, sa, sb, _ in tangles for i in sa for j in sb}
+    wa, wb = np.zeros(body.N_SEGMENTS), np.zeros(body.N_SEGMENTS)
+    for i, j in pairs:
+        g = abs(float(segment_gli(a[body.SEGMENT_START[i]], a[body.SEGMENT_END[i]],
+                                  b[body.SEGMENT_START[j]], b[body.SEGMENT_END[j]])))
+        wa[i] += g
+        wb[j] += g
+    return wa / wa.sum(), wb / wb.sum()
+
+
+def test_bone_shares_match_the_segment_gli(samples_dir):
+    for clip, f in (("headlock", 40), ("hug", 60)):
+        a, b = frame(samples_dir, clip, f)
+        t = tangled_segments(a, b)
+        sa, sb = render.bone_shares(a, b, t)
+        ea, eb = shares_by_hand(a, b, t)
+        # the compiled kernel and the numpy formula agree to float rounding (~1e-12 relative)
+        np.testing.assert_allclose(sa, ea, atol=1e-9)
+        np.testing.assert_allclose(sb, eb, atol=1e-9)
+        assert sa.sum() == pytest.approx(1.0) and sb.sum() == pytest.approx(1.0)
+    z = render.bone_shares(a, b, [])
+    assert not z[0].any() and not z[1].any()
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(0.0, 1.0), min_size=21, max_size=21), st.floats(0.1, 1.0))
+def test_bone_grades_mark_the_fewest_bones_that_reach_the_share(raw, mark):
+    share = np.asarray(raw)
+    grades = render.bone_grades(share, mark)
+    if share.sum() == 0:
+        assert not grades.any()
+        return
+    share = share / share.sum()
+    marked = grades > 0
+    assert share[marked].sum() >= mark - 1e-9                    # they carry the share ...
+    if marked.any():
+        lightest = share[marked].min()
+        # ... and no smaller set does: dropping the lightest marked bone falls short
+        assert share[marked].sum() - lightest < mark + 1e-9 or lightest == 0
+        assert (share[~marked] <= lightest + 1e-15).all()          # the heaviest are the marked
+    for g, (least, *_rest) in enumerate(render.GRADES):        # grade by own share
+        level = len(render.GRADES) - g
+        assert (share[grades == level] >= least).all()
+
+
+def test_headlock_frame_marks_the_bones_that_carry_the_tangle(samples_dir):
     a, b = frame(samples_dir, "headlock", 40)
     tangles = tangled_segments(a, b)
     assert tangles, "headlock frame 40 must be tangled"
     fig, ax = axes3d()
     drawn = render.draw_pair(ax, a, b, tangles, view="front")
     assert len(drawn) == 2 * body.N_SEGMENTS
-    expect = {"A": {body.SEGMENT_NAMES[s] for _, sa, _, _ in tangles for s in sa},
-              "B": {body.SEGMENT_NAMES[s] for _, _, sb, _ in tangles for s in sb}}
-    for char, base in (("A", render.COLOR_A), ("B", render.COLOR_B)):
+    shares = shares_by_hand(a, b, tangles)
+    for k, (char, base) in enumerate((("A", render.COLOR_A), ("B", render.COLOR_B))):
         mine = [d for d in drawn if d.character == char]
-        in_tangle = {d.name for d in mine if d.color == render.COLOR_TANGLE}
-        assert in_tangle == expect[char]
-        assert all(d.tangled == (d.color == render.COLOR_TANGLE) for d in mine)
-        assert all(d.color == base for d in mine if not d.tangled)
-        assert all(d.width > render.WIDTH_PLAIN for d in mine if d.tangled)
+        np.testing.assert_allclose([d.share for d in mine], shares[k], atol=1e-9)
+        expect = render.bone_grades(shares[k])
+        assert [d.grade for d in mine] == list(expect)
+        assert all(d.tangled == (d.color == render.COLOR_TANGLE) == (d.grade > 0) for d in mine)
+        assert all(d.color == base and d.width == render.WIDTH_PLAIN for d in mine if not d.tangled)
+        marked = [d for d in mine if d.tangled]
+        assert sum(d.share for d in marked) >= render.MARK_SHARE
+        # heavier grades are drawn wider and more opaque
+        for d in marked:
+            assert (d.width, d.alpha) == render.GRADES[len(render.GRADES) - d.grade][1:3]
     names_a = {d.name for d in drawn if d.character == "A" and d.tangled}
     names_b = {d.name for d in drawn if d.character == "B" and d.tangled}
-    assert {"r_upper_arm", "r_forearm", "r_hand"} <= names_a      # the arm round the neck ...
-    assert {"neck", "head", "lower_neck"} <= names_b              # ... and the neck it goes round
-    widest_a = sorted((d for d in drawn if d.character == "A"), key=lambda d: -d.width)[:3]
-    widest_b = sorted((d for d in drawn if d.character == "B"), key=lambda d: -d.width)[:3]
-    assert {d.name for d in widest_a} <= RIGHT_ARM
-    assert {d.name for d in widest_b} <= NECK_HEAD
-    assert max(d.width for d in drawn if d.character == "A") == pytest.approx(render.WIDTH_TANGLE_MAX)
+    assert {"r_upper_arm", "r_forearm", "r_hand"} <= names_a <= RIGHT_ARM | {"thorax", "r_thigh"}
+    assert {"neck", "head", "lower_neck"} <= names_b
+    top_a = {d.name for d in drawn if d.character == "A" and d.grade == len(render.GRADES)}
+    assert top_a and top_a <= RIGHT_ARM                          # the arm round the neck ...
+    top_b = {d.name for d in drawn if d.character == "B" and d.grade == len(render.GRADES)}
+    assert "neck" in top_b                                       # ... and the neck it goes round
     # the artists on the axes are exactly these: colour, width, end points
     artists = ax.tangleidx_artists
     assert [x[0] for x in artists] == drawn
@@ -253,14 +305,27 @@ def test_headlock_frame_draws_the_tangled_segments_in_the_tangle_colour(samples_
     assert len(ax.lines) == 2 * body.N_SEGMENTS + sum(d.tangled for d in drawn)
 
 
+def test_a_hug_marks_the_arms_and_trunks_not_the_legs(samples_dir):
+    # the issue: in a hug every one of the 42 bones was highlighted
+    a, b = frame(samples_dir, "hug", 60)
+    _, ax = axes3d()
+    drawn = render.draw_pair(ax, a, b, tangled_segments(a, b), view="front")
+    marked = {(d.character, d.name) for d in drawn if d.tangled}
+    assert 6 <= len(marked) <= 24
+    legs = {"l_shin", "r_shin", "l_foot", "r_foot"}
+    assert not {n for _, n in marked} & legs
+    assert {n for c, n in marked if c == "A"} & {"l_forearm", "r_forearm"}
+
+
 def test_swapped_headlock_marks_the_other_roles(samples_dir):
     a, b = frame(samples_dir, "headlock_swapped", 40)
     _, ax = axes3d()
     drawn = render.draw_pair(ax, a, b, tangled_segments(a, b), view="front")
-    widest_a = sorted((d for d in drawn if d.character == "A"), key=lambda d: -d.width)[:3]
-    widest_b = sorted((d for d in drawn if d.character == "B"), key=lambda d: -d.width)[:3]
-    assert {d.name for d in widest_a} <= NECK_HEAD       # B holds A's neck here
-    assert {d.name for d in widest_b} <= RIGHT_ARM
+    top = len(render.GRADES)
+    top_a = {d.name for d in drawn if d.character == "A" and d.grade == top}
+    top_b = {d.name for d in drawn if d.character == "B" and d.grade == top}
+    assert top_a & NECK_HEAD                  # B holds A's neck here
+    assert top_b and top_b <= RIGHT_ARM
 
 
 def test_apart_frame_has_no_tangle_coloured_segment(samples_dir):
@@ -327,7 +392,8 @@ def test_posture_png_default_size_not_blank_and_marked(samples_dir, tmp_path):
     img = read_png(render.save_figure(fig, tmp_path / "h.png"))
     assert img.shape == (1000, 1000, 4)
     assert_not_blank(img, 20000)
-    assert colour_pixels(img, render.COLOR_TANGLE) > 3000
+    # the 12 marked bones at 3.5-9 pt over ~100-200 px each, less what overlaps: > 1500
+    assert colour_pixels(img, render.COLOR_TANGLE) > 1500
     assert colour_pixels(img, render.COLOR_A) > 100     # untangled bones and the cores of tangled ones
     assert colour_pixels(img, render.COLOR_B) > 100
 
@@ -415,7 +481,7 @@ def test_cli_render_png_default_size(sample_index, tmp_path):
     assert f"wrote {out}" in result.stderr
     img = read_png(out)
     assert img.shape == (1000, 1000, 4)
-    assert colour_pixels(img, render.COLOR_TANGLE) > 3000
+    assert colour_pixels(img, render.COLOR_TANGLE) > 1500      # as in the posture test above
 
 
 def test_cli_render_views_sizes_and_formats(sample_index, tmp_path):
@@ -433,9 +499,10 @@ def test_cli_render_file_pair_ref(sample_index, samples_dir, tmp_path):
     result = run(["render", sample_index, ref, "-o", out, "--size", "400x400"])
     assert result.exit_code == 0, result.stderr
     a, b = frame(samples_dir, "headlock", 40)
-    n = len({s for _, sa, _, _ in tangled_segments(a, b) for s in sa}) + \
-        len({s for _, _, sb, _ in tangled_segments(a, b) for s in sb})
-    assert f"({n} of 42 segments in a tangle)" in result.stderr
+    sa, sb = render.bone_shares(a, b, tangled_segments(a, b))
+    n = int((render.bone_grades(sa) > 0).sum() + (render.bone_grades(sb) > 0).sum())
+    assert 0 < n < 42
+    assert f"({n} of 42 bones marked: those that carry 70% of the tangle's |GLI|)" in result.stderr
     assert read_png(out).shape == (400, 400, 4)
 
 
@@ -563,3 +630,132 @@ def test_cli_render_when_source_files_moved_or_changed(one_clip_index, tmp_path)
     assert result.exit_code == 2
     assert "contents changed since the index was built" in one_line_error(result)
     assert not (tmp_path / "x.png").exists()
+
+
+# ------------------------------------------------------------- shared view, heads, labels
+
+def turned(pos, degrees, shift):
+    """pos (22, 3), Y up, turned about +Y by ``degrees`` and shifted by ``shift`` (x, z)."""
+    c, s = math.cos(math.radians(degrees)), math.sin(math.radians(degrees))
+    rot = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return pos @ rot.T + np.array([shift[0], 0.0, shift[1]])
+
+
+def test_aligned_pairs_put_a_turned_copy_back_onto_the_original(samples_dir):
+    a, b = frame(samples_dir, "headlock", 40)
+    ta, tb = turned(a, 70.0, (3.0, -2.0)), turned(b, 70.0, (3.0, -2.0))
+    rot = render.up_rotation(a, b)
+    za, zb = ta @ rot.T, tb @ rot.T                  # the copy stored Z-up, as some exports are
+    (qa, qb), (ra, rb), (sa, sb) = render.aligned_pairs([(a, b), (ta, tb), (za, zb)])
+    np.testing.assert_allclose(qa, a @ rot.T, atol=1e-12)        # the first is only brought upright
+    # a rigid copy lands exactly on it (float rounding of a turn and a shift: ~1e-12 of ~100)
+    for x, y in ((ra, qa), (rb, qb), (sa, qa), (sb, qb)):
+        np.testing.assert_allclose(x, y, atol=1e-9)
+
+
+def test_aligned_pairs_is_the_least_squares_fit(samples_dir):
+    from tangleidx.placement import ALIGN_INDEX
+    q = frame(samples_dir, "headlock", 40)
+    r = frame(samples_dir, "headlock_b", 70)
+    (qa, qb), (ra, rb) = render.aligned_pairs([q, r])
+    target = np.concatenate([qa, qb])[ALIGN_INDEX]
+    moved = np.concatenate([ra, rb])[ALIGN_INDEX]
+
+    def cost(m):           # horizontal (plot x, y) squared distance of the root joints
+        return float(((m[:, :2] - target[:, :2]) ** 2).sum())
+
+    best = cost(moved)
+    centre = moved[:, :2].mean(0)
+    for angle in (-5.0, 5.0):
+        c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+        m = moved.copy()
+        m[:, :2] = (moved[:, :2] - centre) @ np.array([[c, -s], [s, c]]).T + centre
+        assert cost(m) > best
+    for dx, dy in ((1, 0), (0, 1), (-1, 0), (0, -1)):
+        m = moved.copy()
+        m[:, :2] += 0.5 * np.array([dx, dy])
+        assert cost(m) > best
+    # heights are kept
+    np.testing.assert_allclose(np.sort(np.concatenate([ra, rb])[:, 2]),
+                               np.sort((np.concatenate(r) @ render.up_rotation(*r).T)[:, 2]), atol=1e-9)
+
+
+def test_contact_sheet_shares_one_camera_and_box(samples_dir, tmp_path):
+    refs = [("headlock", 40), ("headlock_b", 70), ("hug", 60), ("apart", 30)]
+    panels = []
+    for clip, f in refs:
+        a, b = frame(samples_dir, clip, f)
+        panels.append(render.Panel(a, b, f"{clip}:{f}", tangled_segments(a, b)))
+    fig, drawn = render.contact_sheet(panels, title="shared", panel_size=(300, 340))
+    axes = fig.tangleidx_axes
+    assert len(axes) == 4
+    query_view = render.choose_view(*render.aligned_pairs([(panels[0].position_a, panels[0].position_b)])[0],
+                                    panels[0].tangles, "auto", rotation=np.eye(3))
+    for ax in axes:
+        assert ax.tangleidx_view == query_view                     # the query's camera, everywhere
+        assert (ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()) == \
+            (axes[0].get_xlim3d(), axes[0].get_ylim3d(), axes[0].get_zlim3d())
+    # the drawn end points are the aligned ones
+    placed = render.aligned_pairs([(p.position_a, p.position_b) for p in panels])
+    for d, (pa, pb) in zip(drawn, placed):
+        ends = np.array([x.end for x in d])
+        np.testing.assert_allclose(ends[:21], pa[body.SEGMENT_END], atol=1e-12)
+        np.testing.assert_allclose(ends[21:], pb[body.SEGMENT_END], atol=1e-12)
+    # without sharing, panels choose their own cameras (this set has more than one)
+    fig2, _ = render.contact_sheet(panels, shared=False, panel_size=(300, 340))
+    assert len({(ax.tangleidx_view.elev, ax.tangleidx_view.azim) for ax in fig2.tangleidx_axes}) > 1
+
+
+def _label_boxes(fig, ax):
+    r = fig.canvas.get_renderer()
+    return {c: t.get_window_extent(r) for c, t in ax.tangleidx_labels.items()}
+
+
+def test_heads_are_discs_round_the_head_bone(samples_dir, tmp_path):
+    a, b = frame(samples_dir, "apart", 30)
+    fig, _ = render.posture_figure(a, b, None, [], size=(500, 500))
+    ax = fig.tangleidx_axes
+    rot = render.up_rotation(a, b)
+    for char, pos in (("A", a @ rot.T), ("B", b @ rot.T)):
+        disc, centre, radius = ax.tangleidx_heads[char]
+        J = body.JOINT_INDEX
+        np.testing.assert_allclose(centre, 0.5 * (pos[J["head"]] + pos[J["head_end"]]), atol=1e-12)
+        # a head is about an eighth of a body: radius 4.5 % of the standing height (covering the bone)
+        assert radius == pytest.approx(max(render.HEAD_RADIUS * render.standing_height(pos),
+                                           0.55 * np.linalg.norm(pos[J["head_end"]] - pos[J["head"]])))
+        assert 0.03 < radius / render.standing_height(pos) < 0.08
+        ring = disc.get_paths() if hasattr(disc, "get_paths") else None
+        assert ring is not None
+    img = read_png(render.save_figure(fig, tmp_path / "heads.png"))
+    # the discs' fill: light tints at 90 % over white; a few hundred pixels each at this size
+    for char in "AB":
+        tint = 0.9 * np.asarray(to_rgb(render.COLOR_HEAD[char])) + 0.1
+        assert int((np.abs(img[..., :3] - tint) < 0.03).all(axis=-1).sum()) > 100, char
+
+
+@pytest.mark.parametrize("clip,f,view,size", [("hug", 60, "auto", (1000, 1000)),
+                                              ("headlock", 60, "front", (1000, 1000)),
+                                              ("piggyback", 30, "auto", (400, 400)),
+                                              ("walk_assist", 46, "auto", (400, 400)),
+                                              ("front_headlock", 19, "side", (500, 400))])
+def test_labels_clear_of_title_and_each_other_and_drawn(samples_dir, tmp_path, clip, f, view, size):
+    a, b = frame(samples_dir, clip, f)
+    fig, _ = render.posture_figure(a, b, describe(a[None], b[None]), tangled_segments(a, b),
+                                   title=f"{clip}@{f / 30:.1f} (clip {clip}, frame {f}, {f / 30:.3f} s)",
+                                   view=view, size=size)
+    path = render.save_figure(fig, tmp_path / "p.png")     # positions as drawn in the file
+    ax = fig.tangleidx_axes
+    r = fig.canvas.get_renderer()
+    title = fig.tangleidx_title.get_window_extent(r)
+    boxes = _label_boxes(fig, ax)
+    assert set(boxes) == {"A", "B"}
+    for c, box in boxes.items():
+        assert not box.overlaps(title), c
+        assert 0 <= box.x0 and box.x1 <= size[0] and 0 <= box.y0 and box.y1 <= size[1], c
+    assert not boxes["A"].overlaps(boxes["B"])
+    img = read_png(path)
+    h = img.shape[0]
+    for c, colour in (("A", render.COLOR_A), ("B", render.COLOR_B)):
+        box = boxes[c]
+        crop = img[int(h - box.y1):int(h - box.y0) + 1, int(box.x0):int(box.x1) + 1]
+        assert colour_pixels(crop, colour) > 10, f"label {c} is not in the PNG"
