@@ -223,8 +223,12 @@ def _stdin_refs():
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
                    "DIR/query-<ref>.png and one DIR/query-<ref>-<rank>.png per result ('<ref>' with "
                    "characters other than letters, digits and . _ @ - turned into _).")
+@click.option("--animate", is_flag=True,
+              help="With --render: also DIR/query-<ref>-<rank>.gif, each result's clip from 0.5 s "
+                   "before the match to 0.5 s after.")
 @click.pass_context
-def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir):
+def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir,
+          animate):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -234,6 +238,8 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     from tangleidx.refs import resolve_ref
     from tangleidx.search import search
 
+    if animate and render_dir is None:
+        raise click.UsageError("--animate needs --render DIR (the folder for the GIFs)")
     if render_dir is not None:
         from tangleidx.render import picture_folder, require_matplotlib
         require_matplotlib()
@@ -280,15 +286,18 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
         if render_dir is not None:
             from tangleidx.render import render_query_results
             try:
-                pictures = render_query_results(index, q, hits, render_dir, skeleton_map=skeleton_map)
+                pictures = render_query_results(index, q, hits, render_dir, skeleton_map=skeleton_map,
+                                                animate=animate)
             except TangleIdxError as exc:
                 if not batch:
                     raise
                 click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
                 status = EXIT_BAD
                 continue
-            note_line(f"wrote {pictures[0]} and {len(pictures) - 1} result picture"
-                      f"{'s' if len(pictures) != 2 else ''}")
+            gifs = sum(p.suffix == ".gif" for p in pictures)
+            still = len(pictures) - 1 - gifs
+            note_line(f"wrote {pictures[0]} and {still} result picture{'s' if still != 1 else ''}"
+                      + (f" and {gifs} animation{'s' if gifs != 1 else ''}" if gifs else ""))
     if batch and seen == 0:
         raise CLIError("no REF on stdin (expected one REF per line)")
     ctx.exit(status)

@@ -29,13 +29,21 @@ def _size(ctx, param, value):
         raise click.BadParameter(str(exc)) from None
 
 
-def _check_output(path: Path) -> None:
-    """Extension and folder of the picture, before any work (one-line errors, exit 2)."""
+def _check_output(path: Path, span: bool = False) -> None:
+    """Extension and folder of the picture, before any work (one-line errors, exit 2); a GIF
+    only for a SPAN."""
     from tangleidx.render import output_format, require_matplotlib
     from tangleidx.errors import InputError
 
     require_matplotlib()
-    output_format(path)
+    if span:
+        from tangleidx.animation import animation_format
+        animation_format(path)
+    elif path.suffix.lower() == ".gif":
+        raise InputError("a GIF shows a SPAN of frames: write CLIP:START-END or CLIP@T0-T1 "
+                         "(e.g. hug:10-70), or pick .png, .svg or .pdf for one frame", path)
+    else:
+        output_format(path)
     if not path.parent.is_dir():
         raise InputError(f"cannot write the picture: folder {path.parent} does not exist", path)
 
@@ -44,6 +52,8 @@ def _check_output(path: Path) -> None:
     "  tangleidx render samples.h5 headlock:40 -o headlock.png",
     "  tangleidx render samples.h5 hug@2.0 -o hug.svg --view front",
     "  tangleidx render samples.h5 mine_A.bvh,mine_B.bvh:12 -o mine.pdf --size 800x800",
+    "  tangleidx render samples.h5 headlock:20-50 -o headlock.gif",
+    "  tangleidx render samples.h5 hug@0.5-2.5 -o hug-strip.png",
     "",
     REF_TEXT,
     FORMAT_TEXT,
@@ -52,30 +62,46 @@ def _check_output(path: Path) -> None:
     "their share. The caption lists the frame's TangleLists: path pairs by name,",
     "heaviest first, with type, GLI, twist.",
     "",
+    "SPAN (CLIP:START-END frames, CLIP@T0-T1 seconds) draws a span of a clip:",
+    "to FILE.gif every frame at the clip's frame rate, to .png/.svg/.pdf a strip of",
+    "up to 8 frames; each frame with its time and its TangleLists' summary, all",
+    "seen by one camera (chosen on the span's most tangled frame).",
+    "",
     "--view auto looks along the direction (front, side, or a grid of azimuths",
     "at elevations 10-45 degrees) in which A's and B's marked bones and their",
     "heads overlap least on screen; see docs/VIZ.md.",
 ))
 @click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
-@click.argument("ref", metavar="REF")
+@click.argument("ref", metavar="REF|SPAN")
 @click.option("-o", "--output", "out", required=True, metavar="FILE",
-              type=click.Path(dir_okay=False, path_type=Path), help="The picture to write (.png, .svg or .pdf).")
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="The picture to write (.png, .svg or .pdf; .gif for a SPAN).")
 @click.option("--view", type=click.Choice(["front", "side", "top", "auto"]), default="auto", show_default=True,
               help="front: both characters side by side; side: along the line between their pelvises; "
                    "top: from above; auto: where the tangled segments overlap least.")
 @click.option("--size", callback=_size, metavar="WxH", default=None,
-              help="Picture size in pixels [default: 1000x1000].")
+              help="Picture size in pixels [default: 1000x1000; a GIF frame 560x640].")
 @click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
               help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
 def render(index_path, ref, out, view, size, skeleton_map):
-    """Draw the frame REF: both skeletons in 3-D, the tangled segments marked, the TangleLists
-    as a caption.
+    """Draw the frame REF: both skeletons in 3-D, the bones that carry the tangle marked, the
+    TangleLists as a caption; or a SPAN of frames as an animated GIF or a strip.
 
     The joint positions come from the clip's BVH files, reloaded from the paths in the index
     (they must not have moved or changed since the build).
     """
+    from tangleidx.refs import is_span
     from tangleidx.render import DEFAULT_POSTURE_SIZE, MARK_SHARE, render_ref
 
+    if is_span(ref):
+        _check_output(out, span=True)
+        from tangleidx.animation import render_span
+        anim = render_span(_open(index_path), ref, out, view=view, size=size)
+        what = (f"{len(anim.frames)} frames, {sum(anim.durations) / 1000:.2f} s" if anim.durations
+                else f"a strip of {len(anim.frames)} frames")
+        note_line(f"wrote {out} ({what}; view {anim.view.name}: elev {anim.view.elev:.0f}, "
+                  f"azim {anim.view.azim:.0f})")
+        return
     _check_output(out)
     index = _open(index_path)
     drawn = render_ref(index, ref, out, view=view, size=size or DEFAULT_POSTURE_SIZE,

@@ -677,6 +677,8 @@ def draw_pair(ax, position_a, position_b, tangles: Tangles | None = None, view: 
         camera (a :class:`ViewChoice`), ``ax.tangleidx_labels`` the label Text artists by
         character, ``ax.tangleidx_heads`` the head discs ``(artist, centre, radius)``.
     """
+    from mpl_toolkits.mplot3d.art3d import Line3D
+
     a, b = _one_frame(position_a, "position_a"), _one_frame(position_b, "position_b")
     tangles = _check_tangles(tangles)
     rot = up_rotation(a, b) if rotation is None else np.asarray(rotation, dtype=np.float64)
@@ -709,11 +711,13 @@ def draw_pair(ax, position_a, position_b, tangles: Tangles | None = None, view: 
                                COLOR_TANGLE if grade else base, width, grade > 0, alpha, float(share[s]), grade)
             xyz = ([p0[0], p1[0]], [p0[1], p1[1]], [p0[2], p1[2]])
             z = zorder[(char, s)]
-            (line,) = ax.plot(*xyz, color=seg.color, linewidth=seg.width, alpha=seg.alpha,
-                              solid_capstyle="round", zorder=z)
+            # Line3D added directly: ax.plot would re-fit the limits 42+ times (most of a frame's time)
+            line = ax.add_line(Line3D(*xyz, color=seg.color, linewidth=seg.width, alpha=seg.alpha,
+                                      solid_capstyle="round", zorder=z))
             core = None
             if grade:
-                (core,) = ax.plot(*xyz, color=base, linewidth=WIDTH_CORE, solid_capstyle="round", zorder=z + 0.001)
+                core = ax.add_line(Line3D(*xyz, color=base, linewidth=WIDTH_CORE, solid_capstyle="round",
+                                          zorder=z + 0.001))
             drawn.append(seg)
             artists.append((seg, line, core))
         hw, _ = _grade_style(int(grades[head_seg]))
@@ -807,9 +811,13 @@ def _fit_width(text, width: float, smallest: float = 7.0) -> None:
 
 def posture_figure(position_a, position_b, table: TangleTable | None = None, tangles: Tangles | None = None,
                    title: str = "", view: "str | ViewChoice" = "auto",
-                   size: tuple[int, int] = DEFAULT_POSTURE_SIZE):
+                   size: tuple[int, int] = DEFAULT_POSTURE_SIZE, rotation: np.ndarray | None = None,
+                   limits: tuple[np.ndarray, np.ndarray] | None = None, max_lines: int = CAPTION_LINES):
     """A figure of one frame: both skeletons in 3-D with the bones that carry the tangle
     marked, a title, and the frame's TangleLists (``table``, 1 frame) as a caption below.
+
+    ``rotation`` and ``limits`` as for :func:`draw_pair` (frames of an animation share them);
+    ``max_lines`` path pairs are listed in the caption.
 
     Returns ``(figure, drawn)`` with ``drawn`` the :func:`draw_pair` list; ``figure.tangleidx_title``
     is the title's Text (None without a title) and ``figure.tangleidx_axes`` the 3-D axes.
@@ -817,7 +825,7 @@ def posture_figure(position_a, position_b, table: TangleTable | None = None, tan
     if table is not None and table.n_frames != 1:
         raise InputError(f"table must hold the one frame drawn, got {table.n_frames} frames")
     fig = _figure(size)
-    lines = caption_lines(table, 0) if table is not None else []
+    lines = caption_lines(table, 0, max_lines=max_lines) if table is not None else []
     w, h = _check_size(size)
     line_px = 13.0
     cap = min(0.45, (len(lines) * line_px + 16) / h) if lines else 0.0
@@ -827,7 +835,8 @@ def posture_figure(position_a, position_b, table: TangleTable | None = None, tan
     if title_text is not None:
         _fit_width(title_text, w - 16)
     avoid = [title_text.get_window_extent(fig.canvas.get_renderer()).padded(2)] if title_text else []
-    drawn = draw_pair(ax, position_a, position_b, tangles, view=view, avoid=avoid)
+    drawn = draw_pair(ax, position_a, position_b, tangles, view=view, avoid=avoid, rotation=rotation,
+                      limits=limits)
     choice = ax.tangleidx_view
     fig.text(0.99, cap + 4.0 / h, f"view {choice.name}: elev {choice.elev:.0f}, azim {choice.azim:.0f}",
              ha="right", va="bottom", fontsize=7, color="0.4")
@@ -886,15 +895,16 @@ class Panel:
 
 def contact_sheet(panels: Sequence[Panel], title: str = "", columns: int | None = None,
                   panel_size: tuple[int, int] = PANEL_SIZE, view: "str | ViewChoice" = "auto",
-                  shared: bool = True):
+                  shared: bool = True, align: bool = True):
     """Panels in a grid (``columns`` per row; default: rows of at most 4, as evenly filled as
     possible), each drawn like a posture figure without caption, ``panel_size`` pixels each.
 
     With ``shared`` (the default) every panel is turned and shifted onto the first
     (:func:`aligned_pairs`) and all are seen by one camera, the first panel's ``view``, in
     one box at one scale, so that they compare at a glance; otherwise each panel chooses its
-    own. Returns ``(figure, [drawn list per panel])``; ``figure.tangleidx_axes`` lists the
-    panels' axes.
+    own. With ``shared`` but not ``align`` (frames of one clip: a strip in time) the panels
+    keep their places in the first panel's plot coordinates and share its camera and one box.
+    Returns ``(figure, [drawn list per panel])``; ``figure.tangleidx_axes`` lists the panels' axes.
     """
     if not panels:
         raise InputError("a contact sheet needs at least one panel")
@@ -911,7 +921,13 @@ def contact_sheet(panels: Sequence[Panel], title: str = "", columns: int | None 
     if title:
         fig.text(0.5, 1.0 - 10.0 / H, title, ha="center", va="top", fontsize=12)
     if shared:
-        placed = aligned_pairs([(p.position_a, p.position_b) for p in panels])
+        if align:
+            placed = aligned_pairs([(p.position_a, p.position_b) for p in panels])
+        else:
+            first = up_rotation(_one_frame(panels[0].position_a, "position_a"),
+                                _one_frame(panels[0].position_b, "position_b"))
+            placed = [(_one_frame(p.position_a, "position_a") @ first.T,
+                       _one_frame(p.position_b, "position_b") @ first.T) for p in panels]
         rotation = np.eye(3)
         camera = choose_view(*placed[0], panels[0].tangles, view, rotation=rotation)
         limits = scene_limits(np.concatenate([scene_points(*pair) for pair in placed]))
@@ -1184,11 +1200,14 @@ def picture_folder(folder: str | Path) -> Path:
 
 
 def render_query_results(index, query, hits: Sequence, folder: str | Path, skeleton_map=None,
-                         view: str = "auto") -> list[Path]:
+                         view: str = "auto", animate: bool = False) -> list[Path]:
     """Pictures of a query and its results in ``folder`` (created if missing, not its parents).
 
     Writes the contact sheet ``query-<ref>.png`` (the query, then each hit: clip, frame,
-    similarity) and one posture picture per hit, ``query-<ref>-<rank>.png`` (rank 01, 02, ...).
+    similarity; every result turned and shifted onto the query and all seen by the query's
+    camera, :func:`contact_sheet`) and one posture picture per hit, ``query-<ref>-<rank>.png``
+    (rank 01, 02, ...); with ``animate`` also ``query-<ref>-<rank>.gif``, the result's clip
+    within ``tangleidx.animation.ANIMATE_AROUND`` seconds of the match.
     ``query`` is a :class:`tangleidx.refs.Query`, ``hits`` the :class:`tangleidx.search.Hit`
     list. Returns the paths written, the sheet first.
     """
@@ -1211,6 +1230,11 @@ def render_query_results(index, query, hits: Sequence, folder: str | Path, skele
                                 title=f"#{rank} for {query.label}: {h.clip}:{h.frame} ({h.time:.3f} s), "
                                       f"similarity {h.similarity:.3f}")
         written.append(save_figure(fig, folder / f"{stem}-{rank:0{width}d}.png"))
+        if animate:
+            from .animation import ANIMATE_SIZE, animate_span, span_around
+            written.append(animate_span(index, span_around(index, h.clip, h.frame),
+                                        folder / f"{stem}-{rank:0{width}d}.gif", view=view,
+                                        size=ANIMATE_SIZE).path)
     sheet, _ = contact_sheet(panels, title=f"query {query.label}: {len(hits)} result"
                                            f"{'s' if len(hits) != 1 else ''}", view=view)
     return [save_figure(sheet, folder / f"{stem}.png")] + written
