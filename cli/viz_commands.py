@@ -138,4 +138,52 @@ def timeline(index_path, clip, out, size):
     note_line(f"wrote {out} ({len(rows)} path pair{'s' if len(rows) != 1 else ''} tangled in some frame)")
 
 
-COMMANDS = [render, timeline]
+@click.command(epilog=epilog(
+    "  tangleidx view samples.h5 headlock:40 -o headlock.html",
+    "  tangleidx view samples.h5 hug@2.0 -k 5 --exclude-clip --swap -o hug.html",
+    "",
+    REF_TEXT,
+    "The page is one file with no network use (data and viewer inline): the query and",
+    "its results as 3-D skeletons, each result turned and shifted onto the query; drag",
+    "to turn all panels, wheel to zoom, Play or the slider to move in time (the clip",
+    "from --seconds before each match to --seconds after); the bones that carry the",
+    "tangle in vermilion; the result table beside. URL parameters: #elev=20&azim=120",
+    "&zoom=1.5&t=0.3 (see docs/VIZ.md).",
+))
+@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("ref", metavar="REF")
+@click.option("-o", "--output", "out", required=True, metavar="FILE.html",
+              type=click.Path(dir_okay=False, path_type=Path), help="The page to write.")
+@click.option("-k", "k", type=click.IntRange(min=1, max=50), default=10, show_default=True,
+              help="Number of results shown.")
+@click.option("--swap", is_flag=True, help="Also match the frame with characters A and B exchanged.")
+@click.option("--mirror", is_flag=True, help="Also match the left/right mirror image of the frame.")
+@click.option("--min-similarity", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True, metavar="S",
+              help="Leave out results with similarity below S (0..1).")
+@click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
+@click.option("--seconds", type=click.FloatRange(0.0, 10.0), default=1.0, show_default=True,
+              help="Clip shown before and after each match, seconds.")
+@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
+              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+def view(index_path, ref, out, k, swap, mirror, min_similarity, exclude_clip, seconds, skeleton_map):
+    """Write an HTML page to explore REF and its results in 3-D: rotate, zoom, play, scrub."""
+    from tangleidx.errors import InputError
+    from tangleidx.refs import resolve_ref
+    from tangleidx.search import search
+    from tangleidx.viewer import write_viewer
+
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise InputError(f"the viewer is an HTML page: name it .html, not {out.suffix or 'no extension'!r}", out)
+    if not out.parent.is_dir():
+        raise InputError(f"cannot write the page: folder {out.parent} does not exist", out)
+    index = _open(index_path)
+    q = resolve_ref(index, ref, skeleton_map=skeleton_map)
+    hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
+                  exclude_clip=q.clip if exclude_clip else None)
+    write_viewer(index, q, hits, out, seconds=seconds, skeleton_map=skeleton_map)
+    size = out.stat().st_size
+    note_line(f"wrote {out} (the query and {len(hits)} result{'s' if len(hits) != 1 else ''}, "
+              f"{size / 1e6:.1f} MB; open it in a browser)")
+
+
+COMMANDS = [render, timeline, view]
