@@ -6,17 +6,23 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 INDEX := out/sample.h5
 
-.PHONY: install demo test samples bench bench-quick clean clean-cache
+.PHONY: install demo test samples bench bench-quick clean clean-cache warmup
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e ".[test]"
+	$(BIN)/python -m tangleidx.warmup
 	touch $(STAMP)
 
 install: $(STAMP)
 
-demo: $(STAMP)
+# Compile numba's kernels ahead (about 20 s, once) unless they are cached already, so that the
+# demo's first command does not wait for them.
+warmup: $(STAMP)
+	$(BIN)/python -m tangleidx.warmup --if-cold
+
+demo: $(STAMP) warmup
 	$(BIN)/tangleidx build sample_bvh -o $(INDEX)
 	$(BIN)/tangleidx info $(INDEX)
 	$(BIN)/tangleidx query $(INDEX) headlock:60 -k 5 --exclude-clip

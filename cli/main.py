@@ -30,8 +30,10 @@ class _TangleGroup(click.Group):
     def invoke(self, ctx: click.Context):
         from tangleidx.errors import TangleIdxError
 
+        announce = None
         if not {"--help", "-h"} & set(ctx.args):     # the sub-command's own arguments
             _load_numba_without_blas_probe()
+            announce = _announce_compiles()
         try:
             return super().invoke(ctx)
         except TangleIdxError as exc:
@@ -46,6 +48,32 @@ class _TangleGroup(click.Group):
             where = exc.filename if exc.filename is not None else ""
             reason = exc.strerror or str(exc)
             raise commands.CLIError(f"{where}: {reason}" if where else reason) from None
+        finally:
+            if announce is not None:
+                announce()
+
+
+COMPILE_NOTE = "compiling tangleidx's kernels, once, about 20 s (make install does it ahead)"
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def _announce_compiles():
+    """While a command runs, say on stderr at once when numba starts compiling a tangleidx
+    kernel (its on-disk cache is cold: the first run after an install or an edit), so that the
+    ~20 s do not look hung. Only for a person at a terminal (progress bars follow the same
+    rule); returns the function that removes the listener again."""
+    if not _stderr_is_terminal():
+        return None
+    from tangleidx.warmup import on_compile, stop_listening
+
+    listener = on_compile(lambda: click.echo(f"tangleidx: {COMPILE_NOTE}", err=True))
+    return lambda: stop_listening(listener)
 
 
 def _load_numba_without_blas_probe() -> None:
