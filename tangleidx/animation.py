@@ -36,6 +36,7 @@ ANIMATE_SIZE = (420, 480)        # ... in frames this size (one GIF per result)
 CAPTION_PAIRS = 3                # path pairs listed under each frame of an animation
 ANIMATION_FORMATS = {".gif": "gif"}
 GIF_MAGIC = (b"GIF87a", b"GIF89a")
+GIF_COLOURS = 96                 # palette size: the drawing's few colours and their anti-aliasing
 
 
 @dataclass(frozen=True)
@@ -196,17 +197,27 @@ def draw_animation(pos_a, pos_b, frames: np.ndarray, frame_time: float, out: str
         return Animation(out, frames[pick], [], camera)
     from PIL import Image
 
-    images = []
-    for k in range(len(frames)):
+    def picture(k: int):
         fig, _ = render.posture_figure(pa[k], pb[k], table.take([k]), tangles[k],
                                        title=_frame_title(name, int(frames[k]), float(frames[k] * frame_time),
                                                           first, last),
                                        view=camera, size=size, rotation=rot, limits=limits,
                                        max_lines=CAPTION_PAIRS)
         fig.canvas.draw()
-        rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3]
-        images.append(Image.fromarray(rgb).quantize(colors=128, method=Image.Quantize.MEDIANCUT,
-                                                    dither=Image.Dither.NONE))
+        return Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3])
+
+    # one palette for all frames, from the most tangled frame (it has every colour the drawing
+    # uses), so that the GIF stores each frame as its change from the last: far fewer bytes
+    palette = picture(int(np.argmax(table.mass.sum(axis=1)))).quantize(
+        colors=GIF_COLOURS, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    entries = np.asarray(palette.getpalette()[:3 * GIF_COLOURS], dtype=np.int64).reshape(-1, 3)
+    # the background stays pure white: Pillow maps colours to the palette through a coarse
+    # cache, so near-white entries would take white pixels; make them all white
+    entries[entries.min(axis=1) >= 240] = 255
+    palette.putpalette(entries.reshape(-1).tolist())
+    images = []
+    for k in range(len(frames)):
+        images.append(picture(k).quantize(palette=palette, dither=Image.Dither.NONE))
         if progress is not None:
             progress(k + 1, len(frames))
     durations = gif_durations(len(images), frame_time)

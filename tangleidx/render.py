@@ -17,9 +17,11 @@ matplotlib is an optional dependency (``pip install 'tangleidx[viz]'``); importi
 does not need it, drawing does (:func:`require_matplotlib` raises :class:`VizUnavailable`).
 
 Colours (Okabe-Ito, distinguishable with the common colour-vision deficiencies): character A
-blue ``#0072B2``, character B bluish green ``#009E73``, segments that take part in a tangle
-vermilion ``#D55E00``, drawn thicker (more so the more twist regions, weighted by |GLI|, they
-take part in).
+blue ``#0072B2``, character B bluish green ``#009E73``; the bones that carry the tangle (the
+fewest holding ``MARK_SHARE`` of the |GLI| in the twist regions, :func:`bone_shares`) vermilion
+``#D55E00``, graded by their share. A contact sheet places every panel onto the first
+(:func:`aligned_pairs`, the motion graph's placement) and shows all with one camera. docs/VIZ.md
+explains the choices.
 """
 
 from __future__ import annotations
