@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from .commands import _open, epilog, note_line
+from .common import epilog, index_argument, note_line, open_index, skeleton_map_option
 
 REF_TEXT = "REF is CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (see 'tangleidx query --help')."
 FORMAT_TEXT = "The picture is PNG, SVG or PDF by the extension of FILE (PNG when it has none)."
@@ -29,23 +29,10 @@ def _size(ctx, param, value):
         raise click.BadParameter(str(exc)) from None
 
 
-def _check_output(path: Path, span: bool = False) -> None:
-    """Extension and folder of the picture, before any work (one-line errors, exit 2); a GIF
-    only for a SPAN."""
-    from tangleidx.render import output_format, require_matplotlib
-    from tangleidx.errors import InputError
-
-    require_matplotlib()
-    if span:
-        from tangleidx.animation import animation_format
-        animation_format(path)
-    elif path.suffix.lower() == ".gif":
-        raise InputError("a GIF shows a SPAN of frames: write CLIP:START-END or CLIP@T0-T1 "
-                         "(e.g. hug:10-70), or pick .png, .svg or .pdf for one frame", path)
-    else:
-        output_format(path)
-    if not path.parent.is_dir():
-        raise InputError(f"cannot write the picture: folder {path.parent} does not exist", path)
+def _check_span_output(path: Path) -> None:
+    """A SPAN's FILE: .gif (an animation) or .png/.svg/.pdf (a strip), in a folder that exists."""
+    from tangleidx.animation import check_animation_output
+    check_animation_output(path)
 
 
 @click.command(epilog=epilog(
@@ -71,7 +58,7 @@ def _check_output(path: Path, span: bool = False) -> None:
     "at elevations 10-45 degrees) in which A's and B's marked bones and their",
     "heads overlap least on screen; see docs/VIZ.md.",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.argument("ref", metavar="REF|SPAN")
 @click.option("-o", "--output", "out", required=True, metavar="FILE",
               type=click.Path(dir_okay=False, path_type=Path),
@@ -81,8 +68,7 @@ def _check_output(path: Path, span: bool = False) -> None:
                    "top: from above; auto: where the tangled segments overlap least.")
 @click.option("--size", callback=_size, metavar="WxH", default=None,
               help="Picture size in pixels [default: 1000x1000; a GIF frame 560x640].")
-@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
-              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+@skeleton_map_option()
 def render(index_path, ref, out, view, size, skeleton_map):
     """Draw the frame REF: both skeletons in 3-D, the bones that carry the tangle marked, the
     TangleLists as a caption; or a SPAN of frames as an animated GIF or a strip.
@@ -91,19 +77,23 @@ def render(index_path, ref, out, view, size, skeleton_map):
     (they must not have moved or changed since the build).
     """
     from tangleidx.refs import is_span
-    from tangleidx.render import DEFAULT_POSTURE_SIZE, MARK_SHARE, render_ref
+    from tangleidx.render import DEFAULT_POSTURE_SIZE, MARK_SHARE, check_output, render_ref
 
     if is_span(ref):
-        _check_output(out, span=True)
+        _check_span_output(out)    # before the index is opened: a bad FILE costs no work
         from tangleidx.animation import render_span
-        anim = render_span(_open(index_path), ref, out, view=view, size=size)
+        anim = render_span(open_index(index_path), ref, out, view=view, size=size)
         what = (f"{len(anim.frames)} frames, {sum(anim.durations) / 1000:.2f} s" if anim.durations
                 else f"a strip of {len(anim.frames)} frames")
         note_line(f"wrote {out} ({what}; view {anim.view.name}: elev {anim.view.elev:.0f}, "
                   f"azim {anim.view.azim:.0f})")
         return
-    _check_output(out)
-    index = _open(index_path)
+    if out.suffix.lower() == ".gif":
+        from tangleidx.errors import InputError
+        raise InputError("a GIF shows a SPAN of frames: write CLIP:START-END or CLIP@T0-T1 "
+                         "(e.g. hug:10-70), or pick .png, .svg or .pdf for one frame", out)
+    check_output(out)          # before the index is opened: a bad FILE costs no work
+    index = open_index(index_path)
     drawn = render_ref(index, ref, out, view=view, size=size or DEFAULT_POSTURE_SIZE,
                        skeleton_map=skeleton_map)
     n = sum(d.tangled for d in drawn)
@@ -121,7 +111,7 @@ def render(index_path, ref, out, view, size, skeleton_map):
     "mass (sum over its TangleList); grey below the threshold, yellow to red",
     "above it, white where the path pair has no element.",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.argument("clip", metavar="CLIP")
 @click.option("-o", "--output", "out", required=True, metavar="FILE",
               type=click.Path(dir_okay=False, path_type=Path), help="The picture to write (.png, .svg or .pdf).")
@@ -130,10 +120,10 @@ def render(index_path, ref, out, view, size, skeleton_map):
 def timeline(index_path, clip, out, size):
     """Draw which path pairs of CLIP are tangled when: a heat map of the path pairs' |GLI| mass
     over the clip's frames, with the threshold marked on the colour bar."""
-    from tangleidx.render import render_timeline
+    from tangleidx.render import check_output, render_timeline
 
-    _check_output(out)
-    index = _open(index_path)
+    check_output(out)
+    index = open_index(index_path)
     rows = render_timeline(index, clip, out, size=size)
     note_line(f"wrote {out} ({len(rows)} path pair{'s' if len(rows) != 1 else ''} tangled in some frame)")
 
@@ -150,7 +140,7 @@ def timeline(index_path, clip, out, size):
     "tangle in vermilion; the result table beside. URL parameters: #elev=20&azim=120",
     "&zoom=1.5&t=0.3 (see docs/VIZ.md).",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.argument("ref", metavar="REF")
 @click.option("-o", "--output", "out", required=True, metavar="FILE.html",
               type=click.Path(dir_okay=False, path_type=Path), help="The page to write.")
@@ -163,8 +153,7 @@ def timeline(index_path, clip, out, size):
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
 @click.option("--seconds", type=click.FloatRange(0.0, 10.0), default=1.0, show_default=True,
               help="Clip shown before and after each match, seconds.")
-@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
-              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+@skeleton_map_option()
 def view(index_path, ref, out, k, swap, mirror, min_similarity, exclude_clip, seconds, skeleton_map):
     """Write an HTML page to explore REF and its results in 3-D: rotate, zoom, play, scrub."""
     from tangleidx.errors import InputError
@@ -176,7 +165,7 @@ def view(index_path, ref, out, k, swap, mirror, min_similarity, exclude_clip, se
         raise InputError(f"the viewer is an HTML page: name it .html, not {out.suffix or 'no extension'!r}", out)
     if not out.parent.is_dir():
         raise InputError(f"cannot write the page: folder {out.parent} does not exist", out)
-    index = _open(index_path)
+    index = open_index(index_path)
     q = resolve_ref(index, ref, skeleton_map=skeleton_map)
     hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
                   exclude_clip=q.clip if exclude_clip else None)

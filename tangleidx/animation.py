@@ -25,7 +25,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .errors import InputError, ReferenceError_
+from .errors import InputError, RefError
 from . import render
 
 ANIMATION_SIZE = (560, 640)      # pixels of a GIF frame
@@ -78,9 +78,20 @@ def animation_format(path: str | Path) -> str:
                          f".png, .svg, .pdf (a strip of frames)", path) from None
 
 
+def check_animation_output(path: str | Path) -> Path:
+    """``path`` as a Path, if a SPAN can be drawn there: .gif (an animation) or .png/.svg/.pdf
+    (a strip) in a folder that exists, matplotlib installed; one-line errors, before any work."""
+    render.require_matplotlib()
+    path = Path(path)
+    animation_format(path)
+    if not path.parent.is_dir():
+        raise InputError(f"cannot write the picture: folder {path.parent} does not exist", path)
+    return path
+
+
 def resolve_span(index, text: str) -> Span:
     """The :class:`Span` of SPAN ``text`` in ``index``: every file frame from START to END (both
-    included), or from the frame nearest T0 to the frame nearest T1. One-line ReferenceError_
+    included), or from the frame nearest T0 to the frame nearest T1. One-line RefError
     for an unknown clip or a range outside the clip."""
     from .refs import parse_span
 
@@ -90,19 +101,19 @@ def resolve_span(index, text: str) -> Span:
         import difflib
         close = difflib.get_close_matches(parsed.clip, names, n=3, cutoff=0.6)
         hint = f"did you mean {', '.join(close)}? " if close else ""
-        raise ReferenceError_(f"SPAN {text!r}: no clip {parsed.clip!r} in {index.path} ({hint}"
+        raise RefError(f"SPAN {text!r}: no clip {parsed.clip!r} in {index.path} ({hint}"
                               f"a SPAN names an indexed clip)")
     c = index.clip(parsed.clip)
     last = c.n_frames - 1
     if parsed.start is not None:
         start, end = parsed.start, parsed.end
         if end > last:
-            raise ReferenceError_(f"SPAN {text!r}: frame {end} is out of range: clip {c.name!r} has "
+            raise RefError(f"SPAN {text!r}: frame {end} is out of range: clip {c.name!r} has "
                                   f"frames 0..{last}")
     else:
         dt = c.frame_time
         if parsed.t1 > last * dt + 0.5 * dt:
-            raise ReferenceError_(f"SPAN {text!r}: {parsed.t1:g} s is out of range: clip {c.name!r} "
+            raise RefError(f"SPAN {text!r}: {parsed.t1:g} s is out of range: clip {c.name!r} "
                                   f"lasts 0..{last * dt:.6g} s")
         start = int(min(math.floor(parsed.t0 / dt + 0.5 - 1e-9), last))
         end = int(min(math.floor(parsed.t1 / dt + 0.5 - 1e-9), last))
@@ -172,11 +183,8 @@ def draw_animation(pos_a, pos_b, frames: np.ndarray, frame_time: float, out: str
     view : as for :func:`tangleidx.render.choose_view`, chosen once for the whole span.
     progress : called with (frames drawn, frames to draw) after each frame.
     """
-    render.require_matplotlib()
-    out = Path(out)
+    out = check_animation_output(out)
     fmt = animation_format(out)
-    if not out.parent.is_dir():
-        raise InputError(f"cannot write the picture: folder {out.parent} does not exist", out)
     pa = np.asarray(pos_a, dtype=np.float64)
     pb = np.asarray(pos_b, dtype=np.float64)
     frames = np.asarray(frames).reshape(-1)

@@ -131,7 +131,7 @@ def warm_up() -> float:
     with tempfile.TemporaryDirectory(prefix="tangleidx-warmup-") as tmp:
         folder = Path(tmp) / "clips"
         generate(folder, ["headlock"])
-        build_index(find_pairs(folder), Path(tmp) / "warm.h5", progress=False, warn=lambda _m: None)
+        build_index(find_pairs(folder), Path(tmp) / "warm.h5", warn=lambda _m: None)
         index = open_index(Path(tmp) / "warm.h5")
         try:
             q = resolve_ref(index, "headlock:40")

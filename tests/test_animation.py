@@ -18,7 +18,7 @@ from hypothesis import given, settings, strategies as st  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from tangleidx import animation, render  # noqa: E402
-from tangleidx.errors import ReferenceError_  # noqa: E402
+from tangleidx.errors import RefError  # noqa: E402
 from tangleidx.index import open_index  # noqa: E402
 from tangleidx.refs import is_span, parse_span  # noqa: E402
 
@@ -52,7 +52,7 @@ def test_parse_span_forms():
     ("hug:-3-4", "not a range"), ("hug@1e-1-2", "not a range"), ("hug@1-x", "not a range"),
 ])
 def test_parse_span_errors_are_one_line(text, why):
-    with pytest.raises(ReferenceError_) as err:
+    with pytest.raises(RefError) as err:
         parse_span(text)
     msg = str(err.value)
     assert "\n" not in msg and why in msg and repr(text.strip()) in msg
@@ -83,9 +83,9 @@ def test_resolve_span_frames_and_seconds(index):
     t = animation.resolve_span(index, "hug@0.5-1")
     # nearest frames to 0.5 s and 1 s at 30 fps: 15 and 30
     np.testing.assert_array_equal(t.frames, np.arange(round(0.5 / c.frame_time), round(1.0 / c.frame_time) + 1))
-    with pytest.raises(ReferenceError_, match="out of range"):
+    with pytest.raises(RefError, match="out of range"):
         animation.resolve_span(index, f"hug:0-{c.n_frames}")
-    with pytest.raises(ReferenceError_, match="did you mean hug"):
+    with pytest.raises(RefError, match="did you mean hug"):
         animation.resolve_span(index, "hugg:0-3")
     around = animation.span_around(index, "hug", 2, seconds=0.5)
     assert around.frames[0] == 0 and around.frames[-1] == 2 + round(0.5 / c.frame_time)   # cut at the start
