@@ -137,10 +137,16 @@ def gif_durations(n: int, frame_time: float) -> list[int]:
 
 
 def clip_positions(index, clip: str, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(F, 22, 3) positions of A and B at ``frames`` of ``clip`` (reloaded from the clip's BVH files)."""
-    source = render.PositionSource(index)
-    pairs = [source.clip_frame(clip, int(f)) for f in frames]   # one load, then cached rows
-    return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+    """(F, 22, 3) positions of A and B at ``frames`` of ``clip``, read back from the clip's BVH
+    files (:func:`tangleidx.sources.read_clip`: checked unchanged since the build)."""
+    from .sources import read_clip
+
+    a, b = read_clip(index.clip(clip))
+    frames = np.asarray(frames, dtype=np.intp)
+    n = min(len(a.positions), len(b.positions))
+    if len(frames) and (frames.min() < 0 or frames.max() >= n):
+        raise InputError(f"frames {frames.min()}..{frames.max()} are outside clip {clip!r} (0..{n - 1})")
+    return a.positions[frames], b.positions[frames]
 
 
 def _span_camera(pos_a: np.ndarray, pos_b: np.ndarray, tangles: Sequence, mass: np.ndarray, view):

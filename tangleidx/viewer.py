@@ -40,12 +40,12 @@ def _positions(index, query, skeleton_map) -> tuple[np.ndarray, np.ndarray, floa
         pa, pb = clip_positions(index, c.name, np.arange(c.n_frames))
         return pa, pb, float(c.frame_time)
     from .refs import parse_ref
-    from .skeleton import load_character
+    from .sources import load_pair
 
     parsed = parse_ref(query.label, clip_names=[c.name for c in index.clips])
-    a, b = (load_character(Path(p).expanduser(), skeleton_map) for p in parsed.target)
-    n = min(len(a.positions), len(b.positions))
-    return a.positions[:n], b.positions[:n], float(a.frame_time)
+    file_a, file_b = (Path(p).expanduser() for p in parsed.target)
+    pair = load_pair(file_a, file_b, skeleton_map)
+    return pair.pos_a, pair.pos_b, float(pair.frame_time)
 
 
 def _decimals(height: float) -> int:

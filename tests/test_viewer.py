@@ -161,3 +161,18 @@ def test_page_in_headless_chromium_loads_paints_and_turns(page, tmp_path):
         assert float(img.var()) > 1e-3 and int((img < 0.9).any(axis=-1).sum()) > 20000
     changed = np.abs(img0 - img1).max(axis=-1) > 0.1
     assert changed.mean() > 0.01, changed.mean()
+
+
+def test_viewer_of_a_file_pair_ref(sample_index, samples_dir, tmp_path):
+    ref = f"{samples_dir / 'hug_A.bvh'},{samples_dir / 'hug_B.bvh'}:60"
+    out = tmp_path / "pair.html"
+    result = run(["view", sample_index, ref, "-k", "1", "--seconds", "0.1", "-o", out])
+    assert result.exit_code == 0, result.stderr
+    text = out.read_text(encoding="utf-8")
+    data = json.loads(re.search(r'<script id="tangleidx-data" type="application/json">(.*?)</script>',
+                                text, re.S).group(1))
+    q = data["panels"][0]
+    assert q["clip"] is None and q["frames"][q["match"]] == 60
+    a, b = positions(samples_dir, "hug", 60)
+    np.testing.assert_allclose(np.asarray(q["a"][q["match"]]).reshape(22, 3),
+                               a @ render.up_rotation(a, b).T, atol=10.0 ** -viewer._decimals(data["height"]))
