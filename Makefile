@@ -12,13 +12,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e ".[test]"
-	$(BIN)/python -m tangleidx.warmup
 	touch $(STAMP)
 
-install: $(STAMP)
+install: $(STAMP) warmup
 
 # Compile numba's kernels ahead (about 20 s, once) unless they are cached already, so that the
-# demo's first command does not wait for them.
+# demo's first command does not wait for them. (`make test` clears the cache first, so it does
+# not warm up.)
 warmup: $(STAMP)
 	$(BIN)/python -m tangleidx.warmup --if-cold
 
