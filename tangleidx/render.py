@@ -160,19 +160,6 @@ def _check_tangles(tangles: Tangles | None) -> list[tuple[int, np.ndarray, np.nd
 
 # --------------------------------------------------------------------------- tangled segments
 
-def segment_weights(tangles: Tangles | None) -> tuple[np.ndarray, np.ndarray]:
-    """Summed |GLI| of the twist regions each segment is in, for A and for B, each (21,).
-
-    A segment with weight > 0 lies in some twist region (the union over the frame's regions).
-    """
-    wa = np.zeros(body.N_SEGMENTS)
-    wb = np.zeros(body.N_SEGMENTS)
-    for _, sa, sb, g in _check_tangles(tangles):
-        wa[np.unique(sa)] += abs(g)
-        wb[np.unique(sb)] += abs(g)
-    return wa, wb
-
-
 def bone_shares(position_a, position_b, tangles: Tangles | None) -> tuple[np.ndarray, np.ndarray]:
     """Each bone's share of the tangle's |GLI|, for A and for B, each (21,), summing to 1.
 
@@ -687,7 +674,6 @@ def draw_pair(ax, position_a, position_b, tangles: Tangles | None = None, view: 
     rot = up_rotation(a, b) if rotation is None else np.asarray(rotation, dtype=np.float64)
     choice = choose_view(a, b, tangles, view, rotation=rot)
     pa, pb = a @ rot.T, b @ rot.T
-    both = np.concatenate([pa, pb])
     lo, hi = scene_limits(scene_points(pa, pb)) if limits is None else (np.asarray(limits[0]), np.asarray(limits[1]))
     shares = bone_shares(a, b, tangles)
     cam = camera_direction(choice.elev, choice.azim)
@@ -1179,10 +1165,11 @@ def render_query_results(index, query, hits: Sequence, folder: str | Path, skele
                                       f"similarity {h.similarity:.3f}")
         written.append(save_figure(fig, folder / f"{stem}-{rank:0{width}d}.png"))
         if animate:
-            from .animation import ANIMATE_SIZE, animate_span, span_around
-            written.append(animate_span(index, span_around(index, h.clip, h.frame),
+            from . import animation
+            written.append(animation.animate_span(index, animation.span_around(index, h.clip, h.frame,
+                                                                            animation.ANIMATE_AROUND),
                                         folder / f"{stem}-{rank:0{width}d}.gif", view=view,
-                                        size=ANIMATE_SIZE).path)
+                                        size=animation.ANIMATE_SIZE).path)
     sheet, _ = contact_sheet(panels, title=f"query {query.label}: {len(hits)} result"
                                            f"{'s' if len(hits) != 1 else ''}", view=view)
     return [save_figure(sheet, folder / f"{stem}.png")] + written

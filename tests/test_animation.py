@@ -121,7 +121,7 @@ def tangle_pixels(img):
 
 def test_cli_render_span_gif_frames_and_timing(sample_index, index, tmp_path):
     out = tmp_path / "hl.gif"
-    result = run(["render", sample_index, "headlock:16-28", "-o", out, "--size", "300x340"])
+    result = run(["render", sample_index, "headlock:16-28", "-o", out, "--size", "240x280"])
     assert result.exit_code == 0, result.stderr
     assert out.read_bytes()[:6] in animation.GIF_MAGIC
     n, durations, frames = gif_frames(out)
@@ -129,11 +129,11 @@ def test_cli_render_span_gif_frames_and_timing(sample_index, index, tmp_path):
     dt = index.clip("headlock").frame_time
     assert durations == animation.gif_durations(13, dt)
     assert abs(sum(durations) - 13 * dt * 1000) <= 5             # the clip's own pace
-    assert frames[0].shape == (340, 300, 3)
+    assert frames[0].shape == (280, 240, 3)
     assert f"(13 frames, {sum(durations) / 1000:.2f} s; view auto" in result.stderr
     # the hold forms in this span: no tangle colour at frame 16, plenty at frame 28
     assert tangle_pixels(frames[0]) < 20
-    assert tangle_pixels(frames[-1]) > 200
+    assert tangle_pixels(frames[-1]) > 100       # a dozen marked bones, 3-9 px wide at this size
     # frames differ from each other (it moves; the time in the title changes)
     assert all(np.abs(frames[k] - frames[k + 1]).max() > 0.1 for k in range(n - 1))
 
@@ -176,7 +176,9 @@ def test_cli_render_span_errors(sample_index, tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-def test_cli_query_render_animate(sample_index, index, tmp_path):
+def test_cli_query_render_animate(sample_index, index, tmp_path, monkeypatch):
+    # 0.1 s either side instead of 0.5 (7 frames, not 31): the same code path, a fifth of the time
+    monkeypatch.setattr(animation, "ANIMATE_AROUND", 0.1)
     folder = tmp_path / "q"
     result = run(["query", sample_index, "hug:60", "-k", "1", "--exclude-clip", "--render", folder, "--animate"])
     assert result.exit_code == 0, result.stderr
@@ -186,8 +188,8 @@ def test_cli_query_render_animate(sample_index, index, tmp_path):
     for g in gifs:
         n, durations, frames = gif_frames(folder / g)
         assert frames[0].shape == (animation.ANIMATE_SIZE[1], animation.ANIMATE_SIZE[0], 3)
-        # the result's frame +- 0.5 s (15 frames at 30 fps), cut at the clip's ends
-        assert 16 <= n <= 31
+        # the result's frame +- 0.1 s (3 frames at 30 fps), cut at the clip's ends
+        assert 4 <= n <= 7
         assert abs(sum(durations) - 1000 * n / 30) <= 5
     result = run(["query", sample_index, "hug:60", "--animate"])
     assert result.exit_code == 2 and "--animate needs --render" in result.stderr
