@@ -1140,7 +1140,7 @@ def render_query_results(index, query, hits: Sequence, folder: str | Path, skele
     Writes the contact sheet ``query-<ref>.png`` (the query, then each hit: clip, frame,
     similarity; every result turned and shifted onto the query and all seen by the query's
     camera, :func:`contact_sheet`) and one posture picture per hit, ``query-<ref>-<rank>.png``
-    (rank 01, 02, ...); with ``animate`` also ``query-<ref>-<rank>.gif``, the result's clip
+    (rank 01, 02, ...; placed and seen the same way); with ``animate`` also ``query-<ref>-<rank>.gif``, the result's clip
     within ``tangleidx.animation.ANIMATE_AROUND`` seconds of the match.
     ``query`` is a :class:`tangleidx.refs.Query`, ``hits`` the :class:`tangleidx.search.Hit`
     list. Returns the paths written, the sheet first.
@@ -1153,14 +1153,17 @@ def render_query_results(index, query, hits: Sequence, folder: str | Path, skele
     qa, qb = source.query_frame(query)
     panels = [Panel(qa, qb, f"query {query.label}", _tangles(qa, qb, threshold),
                     subtitle=(f"clip {query.clip}, " if query.clip else "") + f"frame {query.frame}")]
-    written = []
-    width = max(2, len(str(len(hits))))
     for rank, h in enumerate(hits, start=1):
         ha, hb = source.clip_frame(h.clip, h.frame)
-        tangles = _tangles(ha, hb, threshold)
-        panels.append(Panel(ha, hb, f"#{rank} {h.clip}:{h.frame}", tangles,
+        panels.append(Panel(ha, hb, f"#{rank} {h.clip}:{h.frame}", _tangles(ha, hb, threshold),
                             subtitle=f"clip {h.clip}, frame {h.frame}, similarity {h.similarity:.3f}"))
-        fig, _ = posture_figure(ha, hb, index.table.take([h.row]), tangles, view=view,
+    # each result's own picture too: placed onto the query and seen by the query's camera
+    placed = aligned_pairs([(p.position_a, p.position_b) for p in panels])
+    camera = choose_view(*placed[0], panels[0].tangles, view, rotation=np.eye(3))
+    written = []
+    width = max(2, len(str(len(hits))))
+    for rank, (h, p, (ha, hb)) in enumerate(zip(hits, panels[1:], placed[1:]), start=1):
+        fig, _ = posture_figure(ha, hb, index.table.take([h.row]), p.tangles, view=camera, rotation=np.eye(3),
                                 title=f"#{rank} for {query.label}: {h.clip}:{h.frame} ({h.time:.3f} s), "
                                       f"similarity {h.similarity:.3f}")
         written.append(save_figure(fig, folder / f"{stem}-{rank:0{width}d}.png"))
@@ -1168,8 +1171,8 @@ def render_query_results(index, query, hits: Sequence, folder: str | Path, skele
             from . import animation
             written.append(animation.animate_span(index, animation.span_around(index, h.clip, h.frame,
                                                                             animation.ANIMATE_AROUND),
-                                        folder / f"{stem}-{rank:0{width}d}.gif", view=view,
-                                        size=animation.ANIMATE_SIZE).path)
+                                                  folder / f"{stem}-{rank:0{width}d}.gif", view=view,
+                                                  size=animation.ANIMATE_SIZE).path)
     sheet, _ = contact_sheet(panels, title=f"query {query.label}: {len(hits)} result"
                                            f"{'s' if len(hits) != 1 else ''}", view=view)
     return [save_figure(sheet, folder / f"{stem}.png")] + written
