@@ -849,7 +849,8 @@ def aligned_pairs(pairs: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[tuple[
     may have its own up axis). Each is brought to plot coordinates with its own
     :func:`up_rotation`, then placed onto the first pair by the heading and horizontal
     least-squares fit of both characters' pelvis and hips that the motion graph uses
-    (:func:`tangleidx.placement.fit_placement`); heights are kept. Draw the result with
+    (:func:`tangleidx.placement.fit_placement`); heights are kept. A pair in another length
+    unit is first scaled to the first pair's size (:func:`unit_scale`). Draw the result with
     ``rotation=np.eye(3)``.
     """
     plot = []
@@ -865,10 +866,25 @@ def aligned_pairs(pairs: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[tuple[
     out = []
     for k, joints in enumerate(plot):
         if k:
-            y = joints @ _Y_UP_FROM_PLOT.T
+            y = (joints * unit_scale(plot[0], joints)) @ _Y_UP_FROM_PLOT.T
             joints = apply_placement(y, fit_placement(ref, y)) @ _Y_UP_FROM_PLOT
         out.append((joints[:body.N_JOINTS], joints[body.N_JOINTS:]))
     return out
+
+
+UNIT_RATIO = 2.0       # body sizes further apart than this are another length unit, not another person
+
+
+def unit_scale(joints_ref: np.ndarray, joints: np.ndarray) -> float:
+    """Factor that brings ``joints`` (44, 3: A's then B's) to the length unit of ``joints_ref``:
+    1 when the two pairs' mean standing heights are within ``UNIT_RATIO`` of each other (people
+    differ in size; that stays visible), else the ratio of those heights (an index may mix
+    captures in centimetres and metres; the tangle does not depend on the unit)."""
+    def size(j):
+        return 0.5 * (standing_height(j[:body.N_JOINTS]) + standing_height(j[body.N_JOINTS:]))
+
+    ratio = size(joints_ref) / max(size(joints), 1e-12)
+    return float(ratio) if not 1.0 / UNIT_RATIO <= ratio <= UNIT_RATIO else 1.0
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,8 @@ the file opens anywhere with no network.
 
 The panels compare like the contact sheet's (:func:`tangleidx.render.contact_sheet`): every
 result's clip is turned and shifted, as a whole, by the placement that puts its matching frame
-onto the query's frame (:func:`tangleidx.render.aligned_pairs`), and one camera, starting at the
+onto the query's frame (:func:`tangleidx.render.aligned_pairs`; scaled to the query's size when
+it is in another length unit), and one camera, starting at the
 query's automatic view, shows all panels; dragging in any panel turns them all. Time runs from
 ``seconds`` before each match to ``seconds`` after (cut at the clip's ends), all panels in step
 by time from their match. docs/VIZ.md describes the page and its URL parameters (``#elev=..
@@ -106,12 +107,14 @@ def viewer_data(index, query, hits: Sequence, seconds: float = AROUND_SECONDS, s
     from .placement import apply_placement, fit_placement
 
     yup = render._Y_UP_FROM_PLOT
-    ref = np.concatenate(placed_matches[0]) @ yup.T
+    query_match = np.concatenate(placed_matches[0])
+    ref = query_match @ yup.T
     panels = []
     for i, ((pa, pb, dt, m), (ma, mb)) in enumerate(zip(sources, matches)):
         rot = render.up_rotation(ma, mb)
         joints = np.concatenate([pa, pb], axis=1) @ rot.T          # (F, 44, 3) plot coordinates
         if i:
+            joints = joints * render.unit_scale(query_match, joints[m])   # another length unit
             y = joints @ yup.T
             placement = fit_placement(ref, y[m])
             joints = apply_placement(y, placement) @ yup

@@ -32,7 +32,8 @@ window.addEventListener("error", function (ev) {
   #panels { display: flex; flex-wrap: wrap; gap: 10px; flex: 1; }
   .panel { border: 1px solid #ddd; border-radius: 4px; padding: 4px; }
   .panel.flash { border-color: #D55E00; }
-  .panel h2 { font-size: 13px; margin: 2px 4px; font-weight: 600; }
+  .panel { max-width: 322px; }
+  .panel h2 { font-size: 13px; margin: 2px 4px; font-weight: 600; overflow-wrap: anywhere; }
   .panel .sub { font-size: 11px; color: #555; margin: 0 4px; }
   .panel canvas { display: block; cursor: grab; touch-action: none; }
   .panel .cap { font: 11px/1.3 ui-monospace, monospace; color: #333; margin: 2px 4px; min-height: 2.6em; }

@@ -653,6 +653,18 @@ def test_aligned_pairs_put_a_turned_copy_back_onto_the_original(samples_dir):
         np.testing.assert_allclose(x, y, atol=1e-9)
 
 
+def test_aligned_pairs_bring_another_length_unit_to_the_first(samples_dir):
+    a, b = frame(samples_dir, "headlock", 40)
+    cm = (turned(a, 30.0, (1.0, 2.0)) * 100.0, turned(b, 30.0, (1.0, 2.0)) * 100.0)   # metres -> cm
+    (qa, qb), (ra, rb) = render.aligned_pairs([(a, b), cm])
+    np.testing.assert_allclose(ra, qa, atol=1e-9)
+    np.testing.assert_allclose(rb, qb, atol=1e-9)
+    # a person 1.5 times as tall is another person, not another unit: kept at its size
+    big = np.concatenate([a, b]) * 1.5
+    assert render.unit_scale(np.concatenate([a, b]), big) == 1.0
+    assert render.unit_scale(np.concatenate([a, b]), big * 100) == pytest.approx(1 / 150)
+
+
 def test_aligned_pairs_is_the_least_squares_fit(samples_dir):
     from tangleidx.placement import ALIGN_INDEX
     q = frame(samples_dir, "headlock", 40)
