@@ -949,6 +949,8 @@ def contact_sheet(panels: Sequence[Panel], title: str = "", columns: int | None 
         if p.subtitle:
             texts.append(fig.text(x0 + 0.5 * pw / W, y_top - 24.0 / H, p.subtitle, ha="center", va="top",
                                   fontsize=8, color="0.3"))
+        for t in texts:
+            _fit_width(t, pw - 8)          # long file-pair REFs stay inside their panel
         ax = _add_3d(fig, [x0, y_top - ph / H, pw / W, ph / H - text_h])
         out.append(draw_pair(ax, pa, pb, p.tangles, view=camera, legend=(i == 0), label_heads=True,
                              rotation=rotation, limits=limits,
