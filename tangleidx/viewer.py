@@ -94,12 +94,12 @@ def viewer_data(index, query, hits: Sequence, seconds: float = AROUND_SECONDS, s
     for h in hits:
         c = index.clip(h.clip)
         from .animation import clip_positions
-        k = max(1, int(round(seconds / c.frame_time)))
+        k = int(round(seconds / c.frame_time))
         lo, hi = max(0, h.frame - k), min(c.n_frames - 1, h.frame + k)
         pa, pb = clip_positions(index, h.clip, np.arange(lo, hi + 1))
         sources.append((pa, pb, float(c.frame_time), h.frame - lo))
     # query: its own window; placements from each match frame onto the query frame
-    k = max(1, int(round(seconds / q_dt)))
+    k = int(round(seconds / q_dt))
     q_lo, q_hi = max(0, query.frame - k), min(len(qa_all) - 1, query.frame + k)
     sources[0] = (qa_all[q_lo:q_hi + 1], qb_all[q_lo:q_hi + 1], q_dt, query.frame - q_lo)
     matches = [(pa[m], pb[m]) for pa, pb, _, m in sources]
