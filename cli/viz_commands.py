@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from .common import epilog, index_argument, note_line, open_index, skeleton_map_option
+from .common import epilog, index_argument, note_line, open_index, progress_bar, skeleton_map_option
 
 REF_TEXT = "REF is CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (see 'tangleidx query --help')."
 FORMAT_TEXT = "The picture is PNG, SVG or PDF by the extension of FILE (PNG when it has none)."
@@ -82,7 +82,8 @@ def render(index_path, ref, out, view, size, skeleton_map):
     if is_span(ref):
         _check_span_output(out)    # before the index is opened: a bad FILE costs no work
         from tangleidx.animation import render_span
-        anim = render_span(open_index(index_path), ref, out, view=view, size=size)
+        with progress_bar("drawing", "frame", leave=False) as progress:
+            anim = render_span(open_index(index_path), ref, out, view=view, size=size, progress=progress)
         what = (f"{len(anim.frames)} frames, {sum(anim.durations) / 1000:.2f} s" if anim.durations
                 else f"a strip of {len(anim.frames)} frames")
         note_line(f"wrote {out} ({what}; view {anim.view.name}: elev {anim.view.elev:.0f}, "
