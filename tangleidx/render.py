@@ -838,7 +838,7 @@ def posture_figure(position_a, position_b, table: TangleTable | None = None, tan
 
 
 # plot coordinates (Z up) -> the Y-up frame tangleidx.placement works in (a proper rotation)
-_Y_UP_FROM_PLOT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+Y_UP_FROM_PLOT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 
 def aligned_pairs(pairs: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -862,12 +862,12 @@ def aligned_pairs(pairs: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[tuple[
         return []
     from .placement import apply_placement, fit_placement
 
-    ref = plot[0] @ _Y_UP_FROM_PLOT.T
+    ref = plot[0] @ Y_UP_FROM_PLOT.T
     out = []
     for k, joints in enumerate(plot):
         if k:
-            y = (joints * unit_scale(plot[0], joints)) @ _Y_UP_FROM_PLOT.T
-            joints = apply_placement(y, fit_placement(ref, y)) @ _Y_UP_FROM_PLOT
+            y = (joints * unit_scale(plot[0], joints)) @ Y_UP_FROM_PLOT.T
+            joints = apply_placement(y, fit_placement(ref, y)) @ Y_UP_FROM_PLOT
         out.append((joints[:body.N_JOINTS], joints[body.N_JOINTS:]))
     return out
 

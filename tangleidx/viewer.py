@@ -106,7 +106,7 @@ def viewer_data(index, query, hits: Sequence, seconds: float = AROUND_SECONDS, s
     placed_matches = render.aligned_pairs(matches)
     from .placement import apply_placement, fit_placement
 
-    yup = render._Y_UP_FROM_PLOT
+    yup = render.Y_UP_FROM_PLOT
     query_match = np.concatenate(placed_matches[0])
     ref = query_match @ yup.T
     panels = []

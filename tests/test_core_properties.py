@@ -8,20 +8,15 @@ the property tests are not vacuous). Each hypothesis example describes a few suc
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import scenes as S  # noqa: E402
-import tangleidx  # noqa: E402
-from tangleidx import body  # noqa: E402
-from tangleidx.distance import distances, mirrored, similarities, swapped, tanglelist_distance  # noqa: E402
-from tangleidx.gli import segment_gli  # noqa: E402
+import scenes as S
+import tangleidx
+from tangleidx import body
+from tangleidx.distance import distances, mirrored, similarities, swapped, tanglelist_distance
+from tangleidx.gli import segment_gli
 
 # The first describe() compiles numba kernels (~3 s): no per-example deadline.
 PROPERTY = settings(max_examples=40, deadline=None)
@@ -180,3 +175,14 @@ def test_t_posed_characters_side_by_side_stay_untangled_after_a_rotation():
     a, b = S.t_pose(), S.placed(S.t_pose(), 0.0, (2.0, 0.0, 0.0))
     assert tangleidx.describe(a[None], b[None]).n_elements == 0
     assert tangleidx.describe((a @ TILTED.T)[None], (b @ TILTED.T)[None]).n_elements == 0
+
+
+def test_describe_reports_mismatched_characters_with_the_projects_error():
+    """Two characters over different frame counts: an InputError (a one-line TangleIdxError the
+    CLI prints as such), not a bare ValueError."""
+    from tangleidx.errors import InputError
+
+    a = np.zeros((3, body.N_JOINTS, 3))
+    b = np.zeros((4, body.N_JOINTS, 3))
+    with pytest.raises(InputError, match=r"positions_a \(3, 22, 3\) and positions_b \(4, 22, 3\) differ"):
+        tangleidx.describe(a, b)
