@@ -129,9 +129,10 @@ def _stdin_refs():
               help="table: aligned columns for people; json: one object per line; tsv: header + rows.")
 @click.option("--swap", is_flag=True, help="Also match the frame with characters A and B exchanged.")
 @click.option("--mirror", is_flag=True, help="Also match the left/right mirror image of the frame.")
-@click.option("--min-similarity", type=float, default=0.0, show_default=True, metavar="S",
+@click.option("--min-similarity", type=click.FloatRange(0, 1), default=0.0, show_default=True, metavar="S",
               help="Leave out results with similarity below S.")
-@click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
+@click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip (for A.bvh,B.bvh: "
+                   "the indexed clip with the same two files, by content).")
 @skeleton_map_option()
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
@@ -158,12 +159,13 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     status = EXIT_OK
     seen = 0
     tables = 0
+    untangled: list[str] = []      # REFs whose frame has no tangles: one note at the end
     for line_no, text in refs:
         seen += 1
         try:
             q = resolve_ref(index, text, skeleton_map=skeleton_map)
             hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
-                          exclude_clip=q.clip if exclude_clip else None)
+                          exclude_clip=q.own_clip if exclude_clip else None)
         except TangleIdxError as exc:
             if not batch:
                 raise
@@ -171,8 +173,7 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
             status = EXIT_BAD
             continue
         if q.table.n_elements == 0:
-            note_line(f"{q.label}: the frame has no tangles, so every untangled frame matches it at "
-                      "similarity 1 (in index order)")
+            untangled.append(q.label)
         records = [output.hit_record(q.label, rank, h) for rank, h in enumerate(hits, start=1)]
         if fmt == "json":
             for r in records:
@@ -205,6 +206,8 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
                       f"{'s' if len(pictures) != 2 else ''}")
     if batch and seen == 0:
         raise CLIError("no REF on stdin (expected one REF per line)")
+    if untangled:
+        note_line(output.untangled_note(untangled))
     ctx.exit(status)
 
 

@@ -80,6 +80,21 @@ def hits_table(label: str, records: list[dict]) -> str:
                                   right=(True, False, True, True, True, True))
 
 
+def plural(n: int, word: str, many: str | None = None) -> str:
+    """``1 clip``, ``2 clips`` (``many``: the plural when it is not ``word + 's'``)."""
+    return f"{n} {word if n == 1 else (many or word + 's')}"
+
+
+def untangled_note(labels: Sequence[str]) -> str:
+    """The one note for the REFs whose frame has no tangles (first few named)."""
+    if len(labels) == 1:
+        return (f"{labels[0]}: the frame has no tangles, so every untangled frame matches it at "
+                "similarity 1 (in index order)")
+    shown = ", ".join(labels[:3]) + (f" and {len(labels) - 3} more" if len(labels) > 3 else "")
+    return (f"{len(labels)} REFs have no tangles ({shown}): every untangled frame matches them at "
+            "similarity 1 (in index order)")
+
+
 # ------------------------------------------------------------------------------------ build
 
 def build_summary(report) -> str:

@@ -578,6 +578,18 @@ def _offsets_fault(offsets: np.ndarray, n_elements: int) -> str | None:
     return None
 
 
+def clip_choices(name: str, clips) -> str:
+    """What to say after an unknown clip ``name``: the nearest clip names (difflib) and the first
+    few of ``clips`` (ClipRecords), e.g. ``did you mean hug? clips: apart, hug, ... (9 clips)``."""
+    import difflib
+
+    names = [c.name for c in clips]
+    close = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+    hint = f"did you mean {', '.join(close)}? " if close else ""
+    shown = ", ".join(names[:6]) + (f", ... ({len(names)} clips)" if len(names) > 6 else "")
+    return f"{hint}clips: {shown or 'none'}"
+
+
 class Index:
     """An opened index file (use :func:`open_index`).
 
@@ -701,9 +713,7 @@ class Index:
         try:
             return self._by_name[name]
         except KeyError:
-            names = [c.name for c in self.clips]
-            shown = ", ".join(names[:8]) + (f", ... ({len(names)} clips)" if len(names) > 8 else "")
-            raise ReferenceError_(f"no clip named {name!r} in the index (clips: {shown or 'none'})",
+            raise ReferenceError_(f"no clip named {name!r} in the index ({clip_choices(name, self.clips)})",
                                   self.path) from None
 
     def clip(self, name: str) -> ClipRecord:

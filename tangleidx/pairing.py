@@ -48,6 +48,22 @@ _SUFFIX = re.compile(r"^(?P<base>.+)_(?P<role>[AaBb12])$")
 _FIRST_ROLES = {"A": "letter", "a": "letter", "1": "digit"}
 _SECOND_ROLES = {"B": "letter", "b": "letter", "2": "digit"}
 _SEPARATORS = "_-. "
+_PARTNER_ROLE = {"A": "B", "a": "b", "1": "2", "B": "A", "b": "a", "2": "1"}
+
+
+def partner_name(path: Path) -> str | None:
+    """The file name that would pair with ``path`` by the suffix convention (``shake_A.bvh`` ->
+    ``shake_B.bvh``), or None when its name does not follow the convention."""
+    m = _SUFFIX.match(path.stem)
+    if m is None:
+        return None
+    return f"{m['base']}_{_PARTNER_ROLE[m['role']]}{path.suffix}"
+
+
+def _missing_partner(path: Path) -> str | None:
+    """:func:`partner_name` of ``path`` when no such file is beside it, else None."""
+    partner = partner_name(path)
+    return partner if partner is not None and not (path.parent / partner).exists() else None
 
 
 def common_stem(file_a: str | os.PathLike, file_b: str | os.PathLike) -> str:
@@ -245,10 +261,17 @@ def find_pairs(
             raise PairingError("no .bvh files in the capture folder", root)
         shown = ", ".join(str(p.relative_to(root)) for p in sorted(loose)[:3])
         more = f" and {len(loose) - 3} more" if len(loose) > 3 else ""
+        files = f"{len(bvh_files)} .bvh file{'s' if len(bvh_files) != 1 else ''}"
+        partners = [(p, _missing_partner(p)) for p in sorted(loose)]
+        if all(q is not None for _, q in partners):   # every file follows the convention: name the missing ones
+            missing = ", ".join(f"{p.relative_to(root)} has no partner ({q} is missing)" for p, q in partners[:3])
+            raise PairingError(f"no pairs among {files}: {missing}{more}", root)
         raise PairingError(
-            f"no pairs among {len(bvh_files)} .bvh files ({shown}{more}): name them <name>_A.bvh and "
+            f"no pairs among {files} ({shown}{more}): name them <name>_A.bvh and "
             "<name>_B.bvh, list them in pairs.csv, or give --pair A.bvh B.bvh", root)
     for path in sorted(loose) if warn is not None else ():
-        warn(f"{path}: no partner file (expected <name>_A.bvh with <name>_B.bvh, _a/_b or _1/_2)")
+        partner = _missing_partner(path)
+        warn(f"{path}: no partner file ({partner} is missing)" if partner else
+             f"{path}: no partner file (expected <name>_A.bvh with <name>_B.bvh, _a/_b or _1/_2)")
     # Stable sort: manifests, then the suffix convention, then explicit pairs.
     return [clip for _rank, clip in sorted(clips, key=lambda rc: rc[0])]

@@ -24,7 +24,6 @@ frame or time out of range (gives the range), not an indexed frame (the nearest 
 
 from __future__ import annotations
 
-import difflib
 import math
 import re
 from dataclasses import dataclass
@@ -33,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RefError
-from .sources import load_pair
+from .sources import file_sha256, load_pair
 from .tanglelist import TangleTable
 
 FORMS = "expected CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (e.g. hug:12, hug@0.4)"
@@ -56,7 +55,9 @@ class Query:
 
     ``table``: TangleTable of 1 frame; ``label``: the REF text; ``clip``: the indexed clip's
     name, or None for a pair of files; ``frame``: frame number in the files (0-based);
-    ``time``: seconds; ``row``: the index row, or None for a pair of files.
+    ``time``: seconds; ``row``: the index row, or None for a pair of files; ``own_clip``: the
+    clip the frame belongs to: ``clip``, or for a pair of files the indexed clip whose two files
+    have the same contents (sha256, in either order), else None.
     """
 
     table: TangleTable
@@ -65,6 +66,7 @@ class Query:
     frame: int
     time: float
     row: int | None
+    own_clip: str | None = None
 
 
 def _bad(text: str, what: str) -> RefError:
@@ -111,11 +113,17 @@ def parse_ref(text: str, clip_names=()) -> ParsedRef:
 
 
 def _unknown_clip(text: str, clip: str, index) -> RefError:
-    names = [c.name for c in index.clips]
-    close = difflib.get_close_matches(clip, names, n=3, cutoff=0.6)
-    hint = f"did you mean {', '.join(close)}? " if close else ""
-    shown = ", ".join(names[:6]) + (f", ... ({len(names)} clips)" if len(names) > 6 else "")
-    return _bad(text, f"no clip {clip!r} in {index.path} ({hint}clips: {shown or 'none'})")
+    if clip.lower().endswith(".bvh"):      # one file where a pair is needed
+        from .pairing import partner_name
+        partner = partner_name(Path(clip))
+        a, b = (clip, str(Path(clip).with_name(partner))) if partner else (clip, "B.bvh")
+        if partner and partner_name(Path(b)) and Path(clip).stem.endswith(("_B", "_b", "_2")):
+            a, b = b, a
+        sep = text[max(text.rfind(":"), text.rfind("@")):]       # ':3' or '@1.5', as given
+        return _bad(text, f"a file is not a REF on its own: give both characters' files, "
+                          f"A.bvh,B.bvh:FRAME (here {a},{b}{sep})")
+    from .index import clip_choices
+    return _bad(text, f"no clip {clip!r} in {index.path} ({clip_choices(clip, index.clips)})")
 
 
 def _nearby(frames: np.ndarray, frame: int) -> str:
@@ -149,7 +157,8 @@ def _indexed_query(index, parsed: ParsedRef) -> Query:
             raise _bad(text, f"{s:g} s is out of range: clip {clip!r} lasts 0..{c.duration:.6g} s")
         row = index.row_at_seconds(clip, s)
     return Query(table=index.table.take([row]), label=text, clip=c.name,
-                 frame=int(index.frame_number[row]), time=float(index.frame_time(row)), row=row)
+                 frame=int(index.frame_number[row]), time=float(index.frame_time(row)), row=row,
+                 own_clip=c.name)
 
 
 def _files_query(index, parsed: ParsedRef, skeleton_map) -> Query:
@@ -173,7 +182,17 @@ def _files_query(index, parsed: ParsedRef, skeleton_map) -> Query:
             raise _bad(text, f"{s:g} s is out of range: the pair lasts 0..{duration:.6g} s")
         f = int(min(max(math.floor(s / frame_time + 0.5 - 1e-9), 0), n - 1))
     table = describe(pair.pos_a[f:f + 1], pair.pos_b[f:f + 1], threshold=index.params.threshold)
-    return Query(table=table, label=text, clip=None, frame=f, time=f * frame_time, row=None)
+    return Query(table=table, label=text, clip=None, frame=f, time=f * frame_time, row=None,
+                 own_clip=_clip_with_files(index, paths))
+
+
+def _clip_with_files(index, paths) -> str | None:
+    """The indexed clip whose two files have the contents of ``paths`` (in either order), or None."""
+    shas = {file_sha256(p) for p in paths}
+    for c in index.clips:
+        if {c.sha256_a, c.sha256_b} == shas:
+            return c.name
+    return None
 
 
 def resolve_ref(index, text: str, skeleton_map: dict[str, str] | str | Path | None = None) -> Query:

@@ -247,16 +247,17 @@ def test_stdin_empty(sample_index):
 
 
 def test_nothing_found_exits_1(sample_index, most_tangled):
+    # Similarity 1 outside the query's own clip: no other clip holds these tangles exactly.
     f, h = most_tangled["headlock"], most_tangled["hug"]
     for fmt in ("json", "table", "tsv"):
-        result = run(["query", sample_index, f"headlock:{f}", "--min-similarity", "1.01", "--format", fmt])
+        result = run(["query", sample_index, f"headlock:{f}", "--min-similarity", "1", "--exclude-clip", "--format", fmt])
         assert result.exit_code == 1
         assert result.stdout in ("", "query\trank\tclip\tframe\ttime\tsimilarity\tdistance\n")
-        assert result.stderr.strip() == f"tangleidx: headlock:{f}: no result with similarity >= 1.01"
-    batch = run(["query", sample_index, "-", "--min-similarity", "1.01"], input=f"headlock:{f}\nhug:{h}\n")
+        assert result.stderr.strip() == f"tangleidx: headlock:{f}: no result with similarity >= 1"
+    batch = run(["query", sample_index, "-", "--min-similarity", "1", "--exclude-clip"], input=f"headlock:{f}\nhug:{h}\n")
     assert batch.exit_code == 1
-    assert batch.stderr.splitlines() == [f"tangleidx: headlock:{f}: no result with similarity >= 1.01",
-                                         f"tangleidx: hug:{h}: no result with similarity >= 1.01"]
+    assert batch.stderr.splitlines() == [f"tangleidx: headlock:{f}: no result with similarity >= 1",
+                                         f"tangleidx: hug:{h}: no result with similarity >= 1"]
 
 
 def test_untangled_query_says_so(sample_index, most_tangled):

@@ -168,7 +168,7 @@ def test_unpaired_files_only(tmp_path, good):
     folder.mkdir()
     shutil.copy(good / "hug_A.bvh", folder / "take1.bvh")
     result = run(["build", folder, "-o", tmp_path / "idx.h5"])
-    assert_one_error(result, "no pairs among 1 .bvh files (take1.bvh)")
+    assert_one_error(result, "no pairs among 1 .bvh file (take1.bvh)")
 
 
 def test_bad_manifest_line(tmp_path, good):
@@ -311,8 +311,9 @@ def test_bad_ref_in_stdin_batch_names_the_line(good_index):
     result = run(["query", good_index, "-", "--format", "json"], input="hug:1\n\nhug:zz\n")
     assert result.exit_code == 2
     assert [json.loads(line)["query"] for line in result.stdout.splitlines()] == ["hug:1"] * 10
-    # hug:1 (the first frames are before the embrace) is answered with the untangled-frame note
-    note, error = result.stderr.splitlines()
+    # hug:1 (the first frames are before the embrace) is answered; the untangled-frame note comes
+    # once, at the end of the batch
+    error, note = result.stderr.splitlines()
     assert note.startswith("tangleidx: hug:1: the frame has no tangles")
     assert error.startswith("tangleidx: error: stdin line 3: REF 'hug:zz'")
 

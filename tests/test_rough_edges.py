@@ -1,0 +1,98 @@
+"""The rough edges a new user hits (issue 20): each one a message, an exit status or a count that
+was wrong, held here by a test that failed before the fix.
+
+Uses the session's index of sample_bvh/ (conftest.sample_index); nothing here is slow.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from clitools import one_line_error, run
+
+
+def _hits(result) -> list[dict]:
+    return [json.loads(line) for line in result.stdout.splitlines()]
+
+
+# ---------------------------------------------------------------------------------- query options
+
+def test_exclude_clip_with_a_file_pair_ref_excludes_the_clip_of_those_files(sample_index, samples_dir, tmp_path):
+    # The files of clip 'headlock', given as a pair REF: its frame 40 is the indexed headlock:40,
+    # so without --exclude-clip the best hit is headlock itself; with it, no headlock frame is left.
+    ref = f"{samples_dir / 'headlock_A.bvh'},{samples_dir / 'headlock_B.bvh'}:40"
+    plain = _hits(run(["query", sample_index, ref, "-k", "5", "--format", "json"]))
+    assert plain[0]["clip"] == "headlock"
+    excluded = run(["query", sample_index, ref, "-k", "5", "--format", "json", "--exclude-clip"])
+    assert excluded.exit_code == 0
+    hits = _hits(excluded)
+    assert len(hits) == 5 and all(h["clip"] != "headlock" for h in hits)
+    # The same bytes under other names (a copy elsewhere) are still that clip: content, not path.
+    a, b = tmp_path / "x_A.bvh", tmp_path / "x_B.bvh"
+    shutil.copyfile(samples_dir / "headlock_A.bvh", a)
+    shutil.copyfile(samples_dir / "headlock_B.bvh", b)
+    copied = _hits(run(["query", sample_index, f"{a},{b}:40", "-k", "5", "--format", "json", "--exclude-clip"]))
+    assert [(h["clip"], h["frame"]) for h in copied] == [(h["clip"], h["frame"]) for h in hits]
+    # Files that are no indexed clip's (one newline added at the end) exclude nothing.
+    b.write_bytes(b.read_bytes() + b"\n")
+    other = _hits(run(["query", sample_index, f"{a},{b}:40", "-k", "1", "--format", "json", "--exclude-clip"]))
+    assert other[0]["clip"] == "headlock"
+
+
+@pytest.mark.parametrize("value", ["2", "-0.1", "1.5"])
+def test_min_similarity_outside_0_1_is_refused(sample_index, value):
+    result = run(["query", sample_index, "hug:40", "--min-similarity", value])
+    assert result.exit_code == 2
+    assert "--min-similarity" in result.stderr and "0<=x<=1" in result.stderr
+
+
+def test_stdin_batch_of_untangled_refs_prints_one_summary_note(sample_index):
+    refs = [f"apart:{f}" for f in range(0, 21)]         # 'apart' has no tangle in any frame
+    result = run(["query", sample_index, "-", "-k", "1", "--format", "tsv"], input="\n".join(refs) + "\n")
+    assert result.exit_code == 0
+    notes = result.stderr.strip().splitlines()
+    assert len(notes) == 1, notes
+    assert notes[0].startswith("tangleidx: 21 REFs have no tangles (apart:0, apart:1, apart:2 and 18 more)")
+    assert len(result.stdout.splitlines()) == 1 + 21     # the header, then one row per REF: all answered
+
+
+# ---------------------------------------------------------------------------------------- hints
+
+def test_a_lone_A_file_names_its_missing_partner(samples_dir, tmp_path):
+    folder = tmp_path / "cmu"
+    folder.mkdir()
+    shutil.copyfile(samples_dir / "hug_A.bvh", folder / "shake_A.bvh")
+    result = run(["build", folder, "-o", tmp_path / "x.h5"])
+    one_line_error(result, "no pairs among 1 .bvh file:", "shake_A.bvh has no partner (shake_B.bvh is missing)")
+    assert "<name>_A" not in result.stderr
+
+
+def test_a_lone_file_beside_pairs_is_warned_with_its_missing_partner(samples_dir, tmp_path):
+    folder = tmp_path / "cap"
+    folder.mkdir()
+    for name in ("hug_A.bvh", "hug_B.bvh"):
+        shutil.copyfile(samples_dir / name, folder / name)
+    shutil.copyfile(samples_dir / "apart_B.bvh", folder / "shake_b.bvh")
+    result = run(["build", folder, "-o", tmp_path / "x.h5", "-q"])
+    assert result.exit_code == 0
+    assert result.stderr.strip() == (f"tangleidx: warning: {folder / 'shake_b.bvh'}: no partner file "
+                                     "(shake_a.bvh is missing); skipped")
+
+
+def test_a_single_file_ref_hints_at_the_pair_form(sample_index):
+    result = run(["query", sample_index, "cmu/shake_A.bvh:3"])
+    one_line_error(result, "REF 'cmu/shake_A.bvh:3'", "A.bvh,B.bvh:FRAME", "cmu/shake_A.bvh,cmu/shake_B.bvh:3")
+    result = run(["show", sample_index, "take_B.BVH@1.5"])
+    one_line_error(result, "A.bvh,B.bvh:FRAME", "take_A.BVH,take_B.BVH@1.5")
+
+
+def test_timeline_offers_did_you_mean_like_query(sample_index, tmp_path):
+    pytest.importorskip("matplotlib")
+    timeline = one_line_error(run(["timeline", sample_index, "hugg", "-o", tmp_path / "t.png"]))
+    query = one_line_error(run(["query", sample_index, "hugg:3"]))
+    assert "did you mean hug?" in timeline and "did you mean hug?" in query
+    # the same list of clips after the hint, from the same place
+    assert timeline.split("did you mean")[1] == query.split("did you mean")[1]
