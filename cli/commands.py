@@ -15,7 +15,7 @@ import click
 from . import output
 from .common import (CLIError, epilog, index_argument, note_line, open_index, progress_bar,
                      skeleton_map_option, warn_line)
-from .exit_codes import EXIT_BAD, EXIT_NOTHING, EXIT_OK
+from .exit_codes import EXIT_BAD, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_NOTHING, EXIT_OK
 
 # ----------------------------------------------------------------------------------------- build
 
@@ -31,6 +31,13 @@ from .exit_codes import EXIT_BAD, EXIT_NOTHING, EXIT_OK
     "     directory); the clip is named after the common stem (hug_A/hug_B -> hug)",
     "  3. <name>_A.bvh + <name>_B.bvh (also _a/_b, _1/_2), in subfolders too:",
     "     sub/<name>; any other .bvh file is named in a warning and skipped",
+    exits={EXIT_OK: "success: the index is written, or already up to date (a bad file is a "
+                    "warning and skipped)",
+           EXIT_BAD: "bad usage or bad input: no pair found, bad pairs.csv or skeleton map, a file "
+                     "refused with --strict, an existing INDEX that is not an index",
+           EXIT_INTERRUPTED: "interrupted (Ctrl-C; 143 for SIGTERM): INDEX is as it was; running "
+                             "the build again finishes the work",
+           EXIT_BROKEN_PIPE: None},
 ))
 @click.argument("capture_dir", type=click.Path(path_type=Path))
 @click.option("-o", "--output", "index_path", required=True, metavar="INDEX",
@@ -119,6 +126,12 @@ def _stdin_refs():
     "",
     "Output columns: query, rank, clip, frame, time (seconds), similarity",
     "(1 - D/(M1+M2): 1 = same tangles), distance D (TangleList edit distance).",
+    exits={EXIT_OK: None,
+           EXIT_NOTHING: "ran but some REF had no result at or above --min-similarity (the "
+                         "others are still printed)",
+           EXIT_BAD: "bad usage or bad input: bad REF, unreadable BVH files, not an index (in a "
+                     "stdin batch: some line; the others are still answered)",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 @click.argument("ref", metavar="REF")
@@ -221,6 +234,8 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     "REF is CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (see 'tangleidx query --help').",
     "Each TangleList element is (type, GLI, twist): type AB/BA/AA/BB says which ends",
     "were twisted, twist H/V alternates, N marks a non-rational remainder.",
+    exits={EXIT_OK: None, EXIT_BAD: "bad usage or bad input: bad REF, unreadable BVH files, not an index",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 @click.argument("ref", metavar="REF")
@@ -245,6 +260,8 @@ def show(index_path, ref, fmt, skeleton_map):
 @click.command(epilog=epilog(
     "  tangleidx info samples.h5",
     "  tangleidx info samples.h5 --format json | jq '.clips[].name'",
+    exits={EXIT_OK: None, EXIT_BAD: "bad usage, or INDEX is missing or not a usable index",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
@@ -262,6 +279,10 @@ def info(index_path, fmt):
 
 @click.command(epilog=epilog(
     "  tangleidx verify samples.h5 && echo ok",
+    exits={EXIT_OK: "the index is sound ('INDEX: ok')",
+           EXIT_BAD: "a fault was found (each on a line of stdout), or INDEX is missing or not an "
+                     "index, or bad usage",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 def verify(index_path):

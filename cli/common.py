@@ -9,20 +9,22 @@ the functions so that ``tangleidx --help`` stays fast.
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
 import click
 
-from .exit_codes import EXIT_BAD, EXIT_INTERRUPTED, EXIT_TEXT
+from .exit_codes import DEFAULT_EXITS, EXIT_BAD, EXIT_INTERRUPTED, EXIT_TERMINATED, exit_text
 
 # ------------------------------------------------------------------------------- messages
 
 
-def epilog(*lines: str) -> str:
+def epilog(*lines: str, exits: Mapping[int, str | None] | tuple[str, ...] = DEFAULT_EXITS) -> str:
     """A --help epilog: the given lines (an empty string starts a new block; the first block is
-    titled 'Examples:'), then the exit codes; every block is laid out verbatim (click's \\b)."""
+    titled 'Examples:'), then the command's exit codes (``exits``: code -> meaning, None for the
+    common one, see :func:`.exit_codes.exit_text`; or the block's lines); every block is laid out
+    verbatim (click's \\b)."""
     blocks: list[list[str]] = [[]]
     for line in lines:
         if line == "":
@@ -32,7 +34,7 @@ def epilog(*lines: str) -> str:
     blocks = [b for b in blocks if b]
     if blocks:
         blocks[0].insert(0, "Examples:")
-    blocks.append(list(EXIT_TEXT))
+    blocks.append(list(exits if isinstance(exits, tuple) else exit_text(exits)))
     return "\n\n".join("\b\n" + "\n".join(b) for b in blocks)
 
 
@@ -49,16 +51,44 @@ class CLIError(click.ClickException):
         click.echo(f"tangleidx: {self.prefix}{self.message}", err=True)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C raises KeyboardInterrupt, so that the library's clean-up
+    (a build leaves the index as it was) is the same for both (:func:`sigterm_raises`)."""
+
+
+@contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """Inside the block SIGTERM raises :class:`Terminated` (in the main thread, when SIGTERM
+    has its default action; a handler someone else set is left alone)."""
+    import signal
+    import threading
+
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGTERM) != signal.SIG_DFL):
+        yield
+        return
+
+    def terminated(signum, frame):
+        raise Terminated()
+
+    signal.signal(signal.SIGTERM, terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 class Interrupted(CLIError):
-    """Ctrl-C: ``tangleidx: interrupted ...`` on stderr, exit 130."""
+    """Ctrl-C: ``tangleidx: interrupted ...`` on stderr, exit 130; SIGTERM (``terminated``):
+    ``tangleidx: terminated ...``, exit 143."""
 
     prefix = ""
 
-    def __init__(self, command: str | None):
-        what = "interrupted"
+    def __init__(self, command: str | None, terminated: bool = False):
+        what = "terminated (SIGTERM)" if terminated else "interrupted"
         if command == "build":
             what += " (the index is as it was before this build; run the build again to finish it)"
-        super().__init__(what, exit_code=EXIT_INTERRUPTED)
+        super().__init__(what, exit_code=EXIT_TERMINATED if terminated else EXIT_INTERRUPTED)
 
 
 def warn_line(message: str) -> None:

@@ -15,6 +15,7 @@ import click
 
 from . import output
 from .common import LibraryDefault, epilog, index_argument, open_index, progress_bar
+from .exit_codes import EXIT_BAD, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_NOTHING, EXIT_OK
 
 
 def _graph_default(name: str):
@@ -76,6 +77,12 @@ def stats_text(stats: dict, params: dict, json_path: Path, graphml_path: Path) -
     "no mirror); (3) within one clip, |i - j| >= --min-clip-gap. Only clips whose",
     "files share a skeleton hierarchy are joined. The largest strongly connected",
     "component is kept, so a walk never dead-ends. See docs/MOTION_GRAPH.md.",
+    exits={EXIT_OK: "the graph is written (GRAPH and the GraphML)",
+           EXIT_NOTHING: "ran but no transition makes a cycle: no graph is written; the statistics "
+                         "are printed and the hint names what can still move",
+           EXIT_BAD: "bad usage or bad input: not an index, the clips' BVH files moved or changed, "
+                     "GRAPH's folder missing",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 @click.option("-o", "--output", "graph_path", required=True, metavar="GRAPH",
@@ -128,6 +135,10 @@ def graph(index_path, graph_path, graphml_path, min_similarity, max_pose_distanc
     "shifted so the pair continues where the previous segment ended. Files: OUT_DIR/",
     "NAME_A.bvh and NAME_B.bvh (the source skeletons), NAME.walk.json (the walk and",
     "the output frames of every blend window). Same seed, same bytes.",
+    exits={EXIT_OK: "the three files are written",
+           EXIT_BAD: "bad usage or bad input: not an index or graph, a graph of another index, "
+                     "the clips' BVH files moved or changed, --blend longer than the graph's",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 @click.argument("graph_path", metavar="GRAPH", type=click.Path(dir_okay=False, path_type=Path))

@@ -2,7 +2,8 @@
 
 In: command-line arguments (and REFs on stdin for ``query INDEX -``). Out: results on stdout;
 progress bars, warnings and errors on stderr; the exit status 0 (success), 1 (ran but found
-nothing), 2 (bad usage or bad input), 130 (interrupted) (:mod:`.exit_codes`).
+nothing), 2 (bad usage or bad input), 130 (interrupted; 143 for SIGTERM, handled alike), 141
+(the reader of stdout went away) (:mod:`.exit_codes`).
 
 This module only parses options, calls the library and formats what comes back (and, before
 a sub-command runs, loads numba without its BLAS probe: see
@@ -20,8 +21,8 @@ import sys
 import click
 
 from . import commands, graph_commands, viz_commands
-from .common import CLIError, Interrupted, epilog
-from .exit_codes import EXIT_BROKEN_PIPE
+from .common import CLIError, Interrupted, Terminated, epilog, sigterm_raises
+from .exit_codes import EXIT_BROKEN_PIPE, EXIT_TEXT
 
 
 class _TangleGroup(click.Group):
@@ -33,11 +34,12 @@ class _TangleGroup(click.Group):
         if not {"--help", "-h"} & set(ctx.args):     # the sub-command's own arguments
             _load_numba_without_blas_probe()
         try:
-            return super().invoke(ctx)
+            with sigterm_raises():         # SIGTERM ends a command as Ctrl-C does, with its message
+                return super().invoke(ctx)
         except TangleIdxError as exc:
             raise CLIError(str(exc)) from None
-        except KeyboardInterrupt:
-            raise Interrupted(ctx.invoked_subcommand) from None
+        except KeyboardInterrupt as exc:
+            raise Interrupted(ctx.invoked_subcommand, terminated=isinstance(exc, Terminated)) from None
         except BrokenPipeError:
             _quiet_stdout()
             ctx.exit(EXIT_BROKEN_PIPE)
@@ -84,6 +86,7 @@ def _quiet_stdout() -> None:
     "  tangleidx info samples.h5",
     "",
     "Run 'tangleidx COMMAND --help' for the options of a command.",
+    exits=EXIT_TEXT,
 ))
 @click.version_option(package_name="tangleidx", prog_name="tangleidx",
                       message="%(prog)s %(version)s")

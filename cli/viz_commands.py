@@ -13,6 +13,14 @@ from pathlib import Path
 import click
 
 from .common import epilog, index_argument, note_line, open_index, skeleton_map_option
+from .exit_codes import EXIT_BAD, EXIT_INTERRUPTED, EXIT_OK
+
+# The picture commands print nothing on stdout (the note naming the file goes to stderr): no 141.
+PICTURE_EXITS = {EXIT_OK: "the picture is written",
+                 EXIT_BAD: "bad usage or bad input: bad REF or clip, no matplotlib (the viz extra), "
+                           "FILE's folder missing or its extension not .png/.svg/.pdf, the clip's BVH "
+                           "files moved or changed since the build",
+                 EXIT_INTERRUPTED: None}
 
 REF_TEXT = "REF is CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (see 'tangleidx query --help')."
 FORMAT_TEXT = "The picture is PNG, SVG or PDF by the extension of FILE (PNG when it has none)."
@@ -43,6 +51,7 @@ def _size(ctx, param, value):
     "--view auto looks along the direction (front, side, or a grid of azimuths",
     "at elevations 0-45 degrees) in which A's and B's tangled segments overlap",
     "least on screen; see docs/VIZ.md.",
+    exits=PICTURE_EXITS,
 ))
 @index_argument
 @click.argument("ref", metavar="REF")
@@ -80,6 +89,7 @@ def render(index_path, ref, out, view, size, skeleton_map):
     "columns: the clip's indexed frames, by time. Colour: the path pair's |GLI|",
     "mass (sum over its TangleList); grey below the threshold, yellow to red",
     "above it, white where the path pair has no element.",
+    exits=PICTURE_EXITS,
 ))
 @index_argument
 @click.argument("clip", metavar="CLIP")

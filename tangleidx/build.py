@@ -193,8 +193,10 @@ def _watch_parent(parent: int) -> None:
 
 
 def _worker_init(parent: int) -> None:
-    """Pool workers: leave Ctrl-C to the main process; exit if the main process dies."""
+    """Pool workers: leave Ctrl-C to the main process; exit if the main process dies; die at
+    once on SIGTERM (the main process's terminate), whatever handler it inherited by fork."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
@@ -266,8 +268,8 @@ def _stage_key(sha_a: str, sha_b: str, params) -> str:
 
 @contextmanager
 def _ctrl_c_held():
-    """Hold a Ctrl-C (SIGINT) that arrives inside the block until the block is done, then
-    deliver it as it would have been. In the main thread only (signal handlers can be set
+    """Hold a Ctrl-C (SIGINT) or SIGTERM that arrives inside the block until the block is done,
+    then deliver it as it would have been. In the main thread only (signal handlers can be set
     only there, and only the main thread receives KeyboardInterrupt); elsewhere a no-op.
 
     Why: a KeyboardInterrupt raised inside numpy's zip writer, while it closes an entry,
@@ -279,18 +281,23 @@ def _ctrl_c_held():
         yield
         return
     received = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(frame))
-    if previous is None:          # a handler set outside Python: Python's own is the fallback
-        previous = signal.default_int_handler
+    fallback = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
+    previous = {}
+    for signum in fallback:
+        before = signal.signal(signum, lambda signum, frame: received.append((signum, frame)))
+        previous[signum] = fallback[signum] if before is None else before  # None: set outside Python
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for signum, before in previous.items():
+            signal.signal(signum, before)
         if received:
-            if callable(previous):
-                previous(signal.SIGINT, received[0])
-            elif previous == signal.SIG_DFL:
-                signal.raise_signal(signal.SIGINT)
+            signum, frame = received[0]
+            before = previous[signum]
+            if callable(before):
+                before(signum, frame)
+            elif before == signal.SIG_DFL:
+                signal.raise_signal(signum)
             # SIG_IGN: ignored, as it would have been
 
 

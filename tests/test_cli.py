@@ -320,7 +320,7 @@ def test_help_texts_teach_and_document_exit_codes():
         result = run([*cmd, "--help"])
         assert result.exit_code == 0
         assert "Examples:" in result.stdout and "Exit status:" in result.stdout
-        for code in ("0 ", "1 ", "2 "):
+        for code in ("0 ", "2 "):       # 1 only where it means something (test_rough_edges.py)
             assert f"  {code}" in result.stdout
 
 

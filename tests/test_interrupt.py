@@ -1,4 +1,4 @@
-"""Killing a build midway (a real subprocess, SIGKILL and SIGINT) leaves the old index intact,
+"""Killing a build midway (a real subprocess, SIGKILL, SIGINT and SIGTERM) leaves the old index intact,
 and running the build again ends with the same content as one uninterrupted build.
 
 The capture folder holds several copies of the sample clips, each copy moved by a different
@@ -97,7 +97,8 @@ def _same_content(a: Path, b: Path) -> None:
         assert x.params == y.params
 
 
-@pytest.mark.parametrize("sig, jobs", [(signal.SIGKILL, 2), (signal.SIGINT, 1)], ids=["SIGKILL", "SIGINT"])
+@pytest.mark.parametrize("sig, jobs", [(signal.SIGKILL, 2), (signal.SIGINT, 1), (signal.SIGTERM, 2)],
+                         ids=["SIGKILL", "SIGINT", "SIGTERM"])
 def test_interrupted_build(sources, reference, tmp_path, sig, jobs):
     folder = tmp_path / "capture"
     index = tmp_path / "idx.h5"
@@ -124,9 +125,10 @@ def test_interrupted_build(sources, reference, tmp_path, sig, jobs):
             proc.wait()
     if sig == signal.SIGKILL:
         assert proc.returncode == -signal.SIGKILL
-    else:
-        assert proc.returncode == 130, err
-        assert err.strip().splitlines()[-1].startswith("tangleidx: interrupted")
+    else:     # SIGTERM as Ctrl-C: the message, 128 + the signal, no traceback (nor a worker's)
+        said = "tangleidx: interrupted" if sig == signal.SIGINT else "tangleidx: terminated (SIGTERM)"
+        assert proc.returncode == 128 + sig, err
+        assert err.strip().splitlines()[-1].startswith(said + " (the index is as it was"), err
         assert "Traceback" not in err
     # 3. The old index is untouched, opens and verifies; the work done so far is staged.
     assert index.read_bytes() == before

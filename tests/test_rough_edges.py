@@ -96,3 +96,48 @@ def test_timeline_offers_did_you_mean_like_query(sample_index, tmp_path):
     assert "did you mean hug?" in timeline and "did you mean hug?" in query
     # the same list of clips after the hint, from the same place
     assert timeline.split("did you mean")[1] == query.split("did you mean")[1]
+
+
+# ---------------------------------------------------------------------------------- exit codes
+
+# The codes each command can end with. 141 where it prints on stdout (render and timeline write
+# a file and name it on stderr); 1 where "ran but found nothing" has a meaning.
+EXITS = {"build": {0, 2, 130, 141}, "query": {0, 1, 2, 130, 141}, "show": {0, 2, 130, 141},
+         "info": {0, 2, 130, 141}, "verify": {0, 2, 130, 141}, "render": {0, 2, 130},
+         "timeline": {0, 2, 130}, "graph": {0, 1, 2, 130, 141}, "synth": {0, 2, 130, 141}}
+
+
+def _exit_block(args) -> dict[int, str]:
+    """code -> meaning (continuation lines joined) of the 'Exit status:' block of a --help."""
+    text = run([*args, "--help"]).stdout
+    assert "Exit status:" in text, args
+    block: dict[int, str] = {}
+    code = None
+    for line in text.split("Exit status:", 1)[1].splitlines():
+        words = line.split()
+        if not words:
+            continue
+        if words[0].isdigit():
+            code = int(words[0])
+            block[code] = " ".join(words[1:])
+        elif code is not None:
+            block[code] += " " + " ".join(words)
+    return block
+
+
+def test_every_command_documents_its_own_exit_codes():
+    from tangleidx_cli.main import main
+
+    query_wording = _exit_block(["query"])[1]
+    blocks = {}
+    for name in main.commands:
+        block = blocks[name] = _exit_block([name])
+        assert {0, 2, 130} <= set(block), name
+        if name in EXITS:
+            assert set(block) == EXITS[name], name
+        if name != "query":      # query's wording is query's
+            assert query_wording not in block.values() and "REF had no result" not in block.get(1, ""), name
+    assert "--min-similarity" in query_wording
+    assert "143" in blocks["build"][130] and "INDEX is as it was" in blocks["build"][130]
+    # Not one block for all: the commands that differ in what they do say it differently.
+    assert len({tuple(sorted(b.items())) for b in blocks.values()}) >= len(blocks) - 1  # render = timeline
