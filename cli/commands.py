@@ -87,11 +87,13 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
         raise CLIError(f"{index_path}: cannot write the index: {index_path.parent} is not a folder")
     sources = find_pairs(capture_dir, explicit_pairs=pairs, warn=pairing_warn)
     index_path.parent.mkdir(parents=True, exist_ok=True)   # like `mkdir -p`, once there is work to do
-    stride, threshold = build_params(index_path, stride, threshold)
+    notice = None if quiet else note_line
+    stride, threshold = build_params(index_path, stride, threshold, notice=notice)
     with progress_bar("indexing", unit="frame", unit_scale=True, quiet=quiet) as progress:
         report = build_index(
             sources, index_path, jobs=jobs or usable_cpus(), stride=stride, skeleton_map=skeleton_map,
             strict=strict, prune=prune, threshold=threshold, progress=progress, warn=warn_line,
+            notice=notice,
         )
     if not quiet:
         click.echo(output.build_summary(report))

@@ -381,11 +381,14 @@ class _Job:
 
 
 def build_params(index_path: str | os.PathLike, stride: int | None = None,
-                 threshold: float | None = None) -> tuple[int, float]:
+                 threshold: float | None = None,
+                 notice: Callable[[str], None] | None = None) -> tuple[int, float]:
     """(stride, threshold) for a build into ``index_path``: those given; for one left None,
     the existing index's (a rebuild keeps its parameters, so its clips stay reusable), or 1 /
     :data:`tangleidx.subtangles.DEFAULT_THRESHOLD` for a new index. A file there that is not a
-    usable index counts as none (:func:`build_index` refuses to overwrite it, with the reason)."""
+    usable index counts as none (:func:`build_index` refuses to overwrite it, with the reason).
+    ``notice`` receives one line naming the parameters kept from the existing index where they
+    differ from a new index's (a rebuild would otherwise keep them silently)."""
     from .index import read_params
     from .subtangles import DEFAULT_THRESHOLD
 
@@ -395,11 +398,33 @@ def build_params(index_path: str | os.PathLike, stride: int | None = None,
             previous = read_params(index_path)
         except IndexFileError:
             previous = None
+    kept = []
+    if previous is not None and stride is None and previous.stride != 1:
+        kept.append(f"stride {previous.stride}")
+    if previous is not None and threshold is None and previous.threshold != DEFAULT_THRESHOLD:
+        kept.append(f"threshold {previous.threshold:g}")
+    if kept and notice is not None:
+        notice(f"{index_path}: keeping the existing index's {' and '.join(kept)} (not given)")
     if stride is None:
         stride = previous.stride if previous is not None else 1
     if threshold is None:
         threshold = previous.threshold if previous is not None else DEFAULT_THRESHOLD
     return stride, threshold
+
+
+def _params_change(old, new) -> str:
+    """What differs between two IndexParams, for a notice: ``stride 1 -> 2, threshold ...``."""
+    changes = []
+    for field, label in (("stride", "stride"), ("threshold", "threshold"),
+                         ("skeleton_map", "skeleton map"), ("tangleidx_version", "tangleidx version")):
+        a, b = getattr(old, field), getattr(new, field)
+        if a != b:
+            if field == "skeleton_map":
+                a, b = ("given" if a else "auto-detected"), ("given" if b else "auto-detected")
+                if a == b:
+                    a, b = "one", "another"
+            changes.append(f"{label} {a:g} -> {b:g}" if field == "threshold" else f"{label} {a} -> {b}")
+    return ", ".join(changes)
 
 
 ProgressCallback = Callable[[int, int], None]
@@ -409,7 +434,8 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
                 stride: int = 1, skeleton_map: str | os.PathLike | Mapping[str, str] | None = None,
                 strict: bool = False, prune: bool = False, threshold: float = 0.5,
                 progress: ProgressCallback | None = None,
-                warn: Callable[[str], None] | None = None) -> BuildReport:
+                warn: Callable[[str], None] | None = None,
+                notice: Callable[[str], None] | None = None) -> BuildReport:
     """Index ``sources`` into ``index_path`` (created or updated); see the module docstring.
 
     Parameters
@@ -426,6 +452,8 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
     progress : called as ``progress(frames done, frames in total)`` while clips are described
         (the total is corrected as files are parsed); None (or False) for none.
     warn : receives one line per problem (they are in ``BuildReport.warnings`` too).
+    notice : receives one line when a parameter differs from the existing index's, so that
+        its clips are all indexed again.
     """
     from . import __version__
     from .index import ClipRecord, IndexParams, open_index, stale_temp_files, write_index
@@ -470,6 +498,10 @@ def build_index(sources: Sequence[ClipSource], index_path: str | os.PathLike, *,
         old.close()
     old_by_name = {c.name: c for c in old.clips} if old is not None else {}
     old_usable = old is not None and old.params == params
+    if old is not None and not old_usable and old.clips and notice is not None:
+        n = len(old.clips)
+        notice(f"{index_path}: {_params_change(old.params, params)}: the {n} clip{'s' if n != 1 else ''} "
+               f"of the existing index {'are' if n != 1 else 'is'} indexed again")
 
     # The kernels load in a thread while the sources are hashed on two more (hashlib releases the GIL).
     warm_up = threading.Thread(target=_warm_up, name="tangleidx-warm-up", daemon=True)

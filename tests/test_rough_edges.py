@@ -141,3 +141,50 @@ def test_every_command_documents_its_own_exit_codes():
     assert "143" in blocks["build"][130] and "INDEX is as it was" in blocks["build"][130]
     # Not one block for all: the commands that differ in what they do say it differently.
     assert len({tuple(sorted(b.items())) for b in blocks.values()}) >= len(blocks) - 1  # render = timeline
+
+
+# --------------------------------------------------------------------------------------- build
+
+def _two_clips(samples_dir, folder):
+    folder.mkdir()
+    for name in ("handshake_A.bvh", "handshake_B.bvh", "hug_A.bvh", "hug_B.bvh"):
+        shutil.copyfile(samples_dir / name, folder / name)
+    return folder
+
+
+def test_build_says_what_it_keeps_and_when_it_indexes_again(samples_dir, tmp_path):
+    folder = _two_clips(samples_dir, tmp_path / "cap")
+    index = tmp_path / "x.h5"
+    first = run(["build", folder, "-o", index])
+    assert first.exit_code == 0 and first.stderr == ""          # a new index: nothing kept, nothing redone
+    same = run(["build", folder, "-o", index])
+    assert same.stderr == ""           # the defaults kept: nothing to say
+    strided = run(["build", folder, "-o", index, "--stride", "3"])
+    assert strided.stderr.splitlines() == [
+        f"tangleidx: {index}: stride 1 -> 3: the 2 clips of the existing index are indexed again"]
+    assert "2 indexed" in strided.stdout
+    kept = run(["build", folder, "-o", index])
+    assert kept.stderr.splitlines() == [f"tangleidx: {index}: keeping the existing index's stride 3 (not given)"]
+    assert "2 reused" in kept.stdout
+    both = run(["build", folder, "-o", index, "--threshold", "0.4"])
+    assert both.stderr.splitlines() == [
+        f"tangleidx: {index}: keeping the existing index's stride 3 (not given)",
+        f"tangleidx: {index}: threshold 0.5 -> 0.4: the 2 clips of the existing index are indexed again"]
+    quiet = run(["build", folder, "-o", index, "--stride", "1", "-q"])
+    assert quiet.exit_code == 0 and quiet.stderr == "" and quiet.stdout == ""
+
+
+def test_build_params_and_build_index_report_through_notice(samples_dir, tmp_path):
+    from tangleidx.build import build_index, build_params
+    from tangleidx.pairing import find_pairs
+
+    sources = find_pairs(_two_clips(samples_dir, tmp_path / "cap"))
+    index = tmp_path / "x.h5"
+    build_index(sources, index, stride=2, threshold=0.5)
+    said: list[str] = []
+    assert build_params(index, threshold=0.5, notice=said.append) == (2, 0.5)
+    assert said == [f"{index}: keeping the existing index's stride 2 (not given)"]
+    said.clear()
+    report = build_index(sources, index, stride=2, threshold=0.6, notice=said.append)
+    assert said == [f"{index}: threshold 0.5 -> 0.6: the 2 clips of the existing index are indexed again"]
+    assert report.indexed == 2 and report.warnings == []     # a notice is not a warning
