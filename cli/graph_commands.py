@@ -9,12 +9,13 @@ input (index, graph file, options) is one line on stderr and exit 2. The work is
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 import click
 
 from . import output
-from .common import LibraryDefault, epilog, index_argument, open_index, progress_bar
+from .common import LibraryDefault, epilog, index_argument, note_line, open_index, progress_bar
 from .exit_codes import EXIT_BAD, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_NOTHING, EXIT_OK
 
 
@@ -33,28 +34,33 @@ def graph_defaults() -> dict:
             if p.name in ("min_similarity", "max_pose_distance", "min_clip_gap", "blend")}
 
 
-def stats_text(stats: dict, params: dict, json_path: Path, graphml_path: Path) -> str:
-    """The human summary of a graph's statistics."""
-    c = stats["component"]
+def stats_text(stats: dict, params: dict, json_path: Path | None, graphml_path: Path | None) -> str:
+    """The human summary of a graph's statistics (without a graph, ``json_path`` None: what
+    was found before no cycle was left)."""
+    c = stats.get("component")
     k = stats["candidates"]
+    n = output.plural
     lines = [
-        f"motion graph    {json_path} (GraphML {graphml_path})",
-        f"library         {stats['clips']} clips, {stats['frames']} frames ({stats['indexed_frames']} indexed), "
-        f"{len(stats['groups'])} skeleton group{'s' if len(stats['groups']) != 1 else ''}",
+        f"motion graph    {json_path} (GraphML {graphml_path})" if json_path else "motion graph    none written",
+        f"library         {n(stats['clips'], 'clip')}, {n(stats['frames'], 'frame')} ({stats['indexed_frames']} "
+        f"indexed), {n(len(stats['groups']), 'skeleton group')}",
         f"parameters      min similarity {params['min_similarity']:g}, max pose distance "
-        f"{params['max_pose_distance']:g} body heights, min clip gap {params['min_clip_gap']} frames, "
+        f"{params['max_pose_distance']:g} body heights, min clip gap {n(params['min_clip_gap'], 'frame')}, "
         f"blend {params['window']:g} s",
         f"window pairs    {k['grid']} -> mass bound {k['bound']} -> local minima {k['minima']} -> "
         f"pose distance {k['pose']}",
         f"stable windows  {k['exact']} of {k['pose']} ({k['window_pairs']} frame pairs inside: "
         f"{k['window_pairs'] - k['exact_pairs']} ruled out by the mass bound, {k['exact_pairs']} compared exactly)",
-        f"before          {stats['nodes']} nodes, {stats['edges']} edges ({stats['transitions']} transitions, "
-        f"{stats['continuations']} continuations)",
-        f"kept component  {c['nodes']} nodes, {c['edges']} edges ({c['transitions']} transitions, "
-        f"{c['continuations']} continuations), {c['frames']} frames = {c['seconds']:.2f} s "
-        f"({100 * c['share_of_frames']:.1f}% of the frames)",
-        f"its clips       {', '.join(c['clips'])}",
+        f"before          {n(stats['nodes'], 'node')}, {n(stats['edges'], 'edge')} "
+        f"({n(stats['transitions'], 'transition')}, {n(stats['continuations'], 'continuation')})",
     ]
+    if c is not None:
+        lines += [
+            f"kept component  {n(c['nodes'], 'node')}, {n(c['edges'], 'edge')} ({n(c['transitions'], 'transition')}, "
+            f"{n(c['continuations'], 'continuation')}), {n(c['frames'], 'frame')} = {c['seconds']:.2f} s "
+            f"({100 * c['share_of_frames']:.1f}% of the frames)",
+            f"its clips       {', '.join(c['clips'])}",
+        ]
     if stats["transitions_by_clip_pair"]:
         rows = [(t["from"], t["to"], t["found"], t["kept"]) for t in stats["transitions_by_clip_pair"]]
         lines += ["", "transitions by pair of clips:",
@@ -102,7 +108,8 @@ def stats_text(stats: dict, params: dict, json_path: Path, graphml_path: Path) -
               help="The blend window the transitions are checked over (synth may blend less, not more).")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
               help="How to print the statistics.")
-def graph(index_path, graph_path, graphml_path, min_similarity, max_pose_distance, min_clip_gap, blend, fmt):
+@click.pass_context
+def graph(ctx, index_path, graph_path, graphml_path, min_similarity, max_pose_distance, min_clip_gap, blend, fmt):
     """Build the motion graph of INDEX and write it to GRAPH (JSON) and GraphML.
 
     The clips' BVH files are read again from where the index found them (they must be unchanged).
@@ -113,8 +120,16 @@ def graph(index_path, graph_path, graphml_path, min_similarity, max_pose_distanc
     params = G.GraphParams(min_similarity=min_similarity, max_pose_distance=max_pose_distance,
                            min_clip_gap=min_clip_gap, window=blend)
     index = open_index(index_path)
-    with progress_bar("clip pairs", unit="pair", leave=False) as progress:
-        g = G.build_graph(index, params, progress=progress)
+    try:
+        with progress_bar("clip pairs", unit="pair", leave=False) as progress:
+            g = G.build_graph(index, params, progress=progress)
+    except G.NoGraphError as exc:      # ran, found nothing: what it found, then why, exit 1
+        if fmt == "json":
+            click.echo(output.json_line({"graph": None, "graphml": None, "params": asdict(params), **exc.stats}))
+        else:
+            click.echo(stats_text(exc.stats, asdict(params), None, None))
+        note_line(str(exc))
+        ctx.exit(EXIT_NOTHING)
     G.write_graph(g, graph_path, graphml_path)
     if fmt == "json":
         click.echo(output.json_line({"graph": str(graph_path), "graphml": str(graphml_path),
@@ -161,8 +176,10 @@ def synth(index_path, graph_path, seconds, seed, out_dir, blend, name):
     s = synthesize(index, g, seconds, seed=seed, blend=blend)
     pa, pb, pj = write_synthesis(s, out_dir, name, extra={"graph": str(graph_path), "index": str(index_path)})
     clips = sorted({r["clip"] for r in s.runs})
-    click.echo(f"{pa}, {pb}: {s.n_frames} frames ({s.n_frames * s.frame_time:.2f} s), {len(s.windows)} "
-               f"transitions over {len(s.walk)} nodes of clips {', '.join(clips)}; walk in {pj}")
+    n = output.plural
+    click.echo(f"{pa}, {pb}: {n(s.n_frames, 'frame')} ({s.n_frames * s.frame_time:.2f} s), "
+               f"{n(len(s.windows), 'transition')} over {n(len(s.walk), 'node')} of "
+               f"{'clip' if len(clips) == 1 else 'clips'} {', '.join(clips)}; walk in {pj}")
 
 
 COMMANDS = (graph, synth)

@@ -105,8 +105,9 @@ def build_summary(report) -> str:
         if n:
             parts.append(f"{n} {name}")
     state = "written" if report.written else "unchanged"
-    return (f"{report.index_path}: {report.clips} clips, {report.frames} frames ({', '.join(parts)}; "
-            f"{report.frames_indexed} frames described in {report.seconds:.1f} s); index {state}")
+    return (f"{report.index_path}: {plural(report.clips, 'clip')}, {plural(report.frames, 'frame')} "
+            f"({', '.join(parts)}; {plural(report.frames_indexed, 'frame')} described in {report.seconds:.1f} s); "
+            f"index {state}")
 
 
 # ------------------------------------------------------------------------------------ show

@@ -587,6 +587,45 @@ def _nodes_and_edges(clips: Sequence[ClipData], transitions: Sequence[Transition
     return nodes, edges
 
 
+class NoGraphError(InputError):
+    """:func:`build_graph` ran but no transition makes a cycle. ``stats``: what it found (the
+    keys of ``MotionGraph.stats`` but ``component``); the message says which stage ruled the
+    candidates out and names only the parameters whose change can still let one through."""
+
+    def __init__(self, message: str, path, stats: dict[str, Any]):
+        super().__init__(message, path)
+        self.stats = stats
+
+
+def _no_graph_message(params: GraphParams, k: dict[str, int], n_transitions: int, shorter_blend: bool) -> str:
+    """Why no cycle, from the candidate counters of :func:`find_transitions`, and what can move."""
+    S, D, gap = params.min_similarity, params.max_pose_distance, params.min_clip_gap
+    if n_transitions:
+        why = f"{n_transitions} transition{'s' if n_transitions != 1 else ''} found, none closing a cycle"
+    elif k["grid"] == 0:
+        why = "no clip pair has room for two blend windows"
+    elif k["bound"] == 0 or (k["pose"] and k["exact"] == 0):
+        why = "every candidate window pair is below --min-similarity"
+    elif k["minima"] == 0:
+        why = (f"of {k['grid']} window pairs, none is a local minimum of the pose distance "
+               f"(--min-similarity and --max-pose-distance cannot help)")
+    else:
+        why = f"every one of the {k['minima']} local minima of the pose distance is above --max-pose-distance"
+    moves = []
+    similarity_ruled_out = k["bound"] < k["grid"] or k["exact"] < k["pose"]
+    if S > 0 and similarity_ruled_out:
+        moves.append(f"lower --min-similarity (now {S:g})")
+    if k["pose"] < k["minima"]:
+        moves.append(f"raise --max-pose-distance (now {D:g})")
+    if k["minima"] == 0 or n_transitions:
+        if gap > 1:      # every clip is also paired with itself
+            moves.append(f"lower --min-clip-gap (now {gap})")
+        if shorter_blend:
+            moves.append(f"shorten --blend (now {params.window:g} s)")
+    hint = ("; try: " + ", ".join(moves)) if moves else ""
+    return f"no transition makes a cycle: {why}{hint}"
+
+
 def _clip_entry(rec: ClipRecord) -> dict[str, Any]:
     return {"name": rec.name, "file_a": rec.file_a, "file_b": rec.file_b, "sha256_a": rec.sha256_a,
             "sha256_b": rec.sha256_b, "frame_time": rec.frame_time, "n_frames": rec.n_frames}
@@ -602,7 +641,8 @@ def build_graph(index: Index, params: GraphParams | None = None,
     each stage: grid, bound, minima, pose, exact), ``transitions_by_clip_pair`` (list of
     {from, to, found, kept}), and ``component`` {nodes, edges, transitions, continuations,
     clips, frames, seconds, share_of_nodes, share_of_frames}.
-    Raises InputError when the kept component has no edge (no walk is possible).
+    Raises NoGraphError (with the statistics) when the kept component has no edge (no walk
+    is possible).
     """
     params = params or GraphParams()
     if index.n_clips == 0:
@@ -625,10 +665,6 @@ def build_graph(index: Index, params: GraphParams | None = None,
     kept = np.flatnonzero(label == best)
     new_id = {int(old): k for k, old in enumerate(kept)}
     kept_edges = [(new_id[a], new_id[b], t) for a, b, t in edges if a in new_id and b in new_id]
-    if not kept_edges:
-        raise InputError(f"no transition makes a cycle (largest component: one node, no edge): lower "
-                         f"--min-similarity (now {params.min_similarity:g}) or raise --max-pose-distance "
-                         f"(now {params.max_pose_distance:g})", index.path)
     recs = index.clips
     out_nodes = []
     for k, old in enumerate(kept):
@@ -654,9 +690,7 @@ def build_graph(index: Index, params: GraphParams | None = None,
     groups = defaultdict(list)
     for c in clips:
         groups[c.key].append(recs[c.clip_id].name)
-    comp_frames = int(sum(n["frames"] for n in out_nodes))
-    n_kept_tr = sum(1 for e in out_edges if e["kind"] == "transition")
-    stats = {
+    stats: dict[str, Any] = {
         "clips": index.n_clips,
         "frames": int(sum(r.n_frames for r in recs)),
         "indexed_frames": index.n_frames,
@@ -669,14 +703,19 @@ def build_graph(index: Index, params: GraphParams | None = None,
         "transitions_by_clip_pair": [
             {"from": recs[a].name, "to": recs[b].name, "found": v[0], "kept": v[1]}
             for (a, b), v in sorted(by_pair.items())],
-        "component": {
-            "nodes": len(out_nodes), "edges": len(out_edges), "transitions": n_kept_tr,
-            "continuations": len(out_edges) - n_kept_tr,
-            "clips": [recs[c].name for c in kept_clips], "frames": comp_frames,
-            "seconds": round(comp_frames * recs[kept_clips[0]].frame_time, 9),
-            "share_of_nodes": round(len(out_nodes) / len(nodes), 6),
-            "share_of_frames": round(comp_frames / max(1, sum(r.n_frames for r in recs)), 6),
-        },
+    }
+    if not kept_edges:
+        shorter = any(window_frames(params, c.record.frame_time) > 1 for c in clips)   # the window can shrink
+        raise NoGraphError(_no_graph_message(params, counters, len(transitions), shorter), index.path, stats)
+    comp_frames = int(sum(n["frames"] for n in out_nodes))
+    n_kept_tr = sum(1 for e in out_edges if e["kind"] == "transition")
+    stats["component"] = {
+        "nodes": len(out_nodes), "edges": len(out_edges), "transitions": n_kept_tr,
+        "continuations": len(out_edges) - n_kept_tr,
+        "clips": [recs[c].name for c in kept_clips], "frames": comp_frames,
+        "seconds": round(comp_frames * recs[kept_clips[0]].frame_time, 9),
+        "share_of_nodes": round(len(out_nodes) / len(nodes), 6),
+        "share_of_frames": round(comp_frames / max(1, sum(r.n_frames for r in recs)), 6),
     }
     return MotionGraph(out_nodes, out_edges, [_clip_entry(recs[c]) for c in kept_clips], params, stats,
                        {"path": str(Path(index.path).resolve()), "clips": index.n_clips,

@@ -399,8 +399,14 @@ def test_cli_graph_bad_options(sample_index, tmp_path, args):
 
 
 def test_cli_graph_without_a_cycle(sample_index, tmp_path):
-    line = one_line_error(run(["graph", sample_index, "-o", tmp_path / "g.json", "--max-pose-distance", "0"]))
-    assert "no transition makes a cycle" in line
+    # Ran and found nothing: exit 1, the statistics on stdout, one line saying why on stderr.
+    result = run(["graph", sample_index, "-o", tmp_path / "g.json", "--max-pose-distance", "0"])
+    assert result.exit_code == 1
+    assert result.stdout.startswith("motion graph    none written\n")
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no transition makes a cycle" in lines[0]
+    assert "raise --max-pose-distance (now 0)" in lines[0]
+    assert not (tmp_path / "g.json").exists()
 
 
 def test_cli_graph_bad_index_and_folder(tmp_path, sample_index):

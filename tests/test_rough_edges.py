@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -188,3 +189,73 @@ def test_build_params_and_build_index_report_through_notice(samples_dir, tmp_pat
     report = build_index(sources, index, stride=2, threshold=0.6, notice=said.append)
     assert said == [f"{index}: threshold 0.5 -> 0.6: the 2 clips of the existing index are indexed again"]
     assert report.indexed == 2 and report.warnings == []     # a notice is not a warning
+
+
+# --------------------------------------------------------------------------------------- graph
+
+CMU = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu"
+
+
+@pytest.fixture(scope="module")
+def cmu_index(tmp_path_factory) -> Path:
+    """The real CMU handshake (76 frames, never tangled) indexed in a temporary folder."""
+    if not (CMU / "18_02.bvh").is_file():
+        pytest.skip(f"the CMU capture is not at {CMU} (see /work/shared/README.md)")
+    path = tmp_path_factory.mktemp("cmu") / "cmu.h5"
+    result = run(["build", CMU, "-o", path, "--pair", "18_02.bvh", "19_02.bvh", "-q"])
+    assert result.exit_code == 0, result.stderr
+    return path
+
+
+def test_graph_on_the_cmu_capture_prints_its_statistics_and_only_useful_hints(cmu_index, tmp_path):
+    out = tmp_path / "g.json"
+    result = run(["graph", cmu_index, "-o", out, "--min-similarity", "0"])
+    assert result.exit_code == 1                 # ran, found nothing (not bad input)
+    assert not out.exists()
+    # 76 frames, one clip: every window pair passes the similarity (nothing is tangled), and the
+    # pose distance of the one-way handshake has no local minimum away from the diagonal.
+    assert result.stdout.splitlines()[1].startswith("library         1 clip, 76 frames (76 indexed), 1 skeleton group")
+    assert "-> local minima 0 -> pose distance 0" in result.stdout
+    counts = result.stdout.split("window pairs")[1].split()       # 2862 -> mass bound 2862 -> ...
+    grid, bound = int(counts[0]), int(counts[4])
+    assert grid == bound > 0
+    line = result.stderr.strip()
+    assert len(line.splitlines()) == 1 and line.startswith(f"tangleidx: {cmu_index}: no transition makes a cycle")
+    hint = line.split("try:")[1]
+    assert "--min-similarity" not in hint and "--max-pose-distance" not in hint   # at 0 / no minimum to admit
+    assert "shorten --blend (now 0.3 s)" in hint and "lower --min-clip-gap (now 15)" in hint
+    js = run(["graph", cmu_index, "-o", out, "--min-similarity", "0", "--format", "json"])
+    assert js.exit_code == 1
+    rec = json.loads(js.stdout)
+    assert rec["graph"] is None and rec["candidates"]["grid"] == grid and "component" not in rec
+
+
+def test_no_graph_hint_names_only_what_can_move():
+    from tangleidx.graph import GraphParams, _no_graph_message
+
+    base = dict(clip_pairs=1, clip_pairs_pruned=0, window_pairs=0, exact_pairs=0)
+    # similarity ruled some out, pose distance ruled the rest: both can move
+    msg = _no_graph_message(GraphParams(), dict(base, grid=100, bound=50, minima=4, pose=0, exact=0), 0, True)
+    assert msg.endswith("try: lower --min-similarity (now 0.8), raise --max-pose-distance (now 0.06)")
+    # at S = 0 similarity never rules anything out: no hint at it
+    msg = _no_graph_message(GraphParams(min_similarity=0), dict(base, grid=100, bound=100, minima=4, pose=0, exact=0),
+                            0, True)
+    assert "min-similarity" not in msg and msg.endswith("try: raise --max-pose-distance (now 0.06)")
+    # no local minimum, gap 1, a one-frame window: nothing left to move
+    msg = _no_graph_message(GraphParams(min_clip_gap=1), dict(base, grid=100, bound=100, minima=0, pose=0, exact=0),
+                            0, False)
+    assert "try:" not in msg
+
+
+# ------------------------------------------------------------------------------ numbers and words
+
+def test_one_clip_is_one_clip(samples_dir, tmp_path):
+    folder = tmp_path / "one"
+    folder.mkdir()
+    for name in ("hug_A.bvh", "hug_B.bvh"):
+        shutil.copyfile(samples_dir / name, folder / name)
+    result = run(["build", folder, "-o", tmp_path / "one.h5"])
+    assert result.exit_code == 0
+    assert result.stdout.startswith(f"{tmp_path / 'one.h5'}: 1 clip, 80 frames (1 indexed; 80 frames described in ")
+    again = run(["build", folder, "-o", tmp_path / "one.h5"])
+    assert "1 clip, 80 frames (0 indexed, 1 reused; 0 frames described" in again.stdout
