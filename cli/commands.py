@@ -189,7 +189,8 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
             continue
         if q.table.n_elements == 0:
             untangled.append(q.label)
-        records = [output.hit_record(q.label, rank, h) for rank, h in enumerate(hits, start=1)]
+        records = [output.hit_record(q.label, rank, h, index.clip(h.clip).frame_time)
+                   for rank, h in enumerate(hits, start=1)]
         if fmt == "json":
             for r in records:
                 click.echo(output.json_line(r))

@@ -10,7 +10,16 @@ import math
 from collections.abc import Iterable, Sequence
 
 HIT_FIELDS = ("query", "rank", "clip", "frame", "time", "similarity", "distance")
-TIME_DECIMALS = 9      # times are frame * frame_time; 1 ns hides the float noise (0.9999999989999999)
+TIME_DECIMALS = 9      # without a frame time: 1 ns hides the float noise (0.9999999989999999)
+
+
+def round_time(seconds: float, frame_time: float | None = None) -> float:
+    """A frame's time (frame * frame_time) rounded to the frame time's precision: a thousandth
+    of a frame (5 decimals at 30 fps, 6 at 120 fps), so the noise of a frame time written with
+    few digits (60 * 0.0333333333 = 1.999999998) does not show, and frames stay apart."""
+    if frame_time is None or not frame_time > 0:
+        return round(seconds, TIME_DECIMALS)
+    return round(seconds, max(0, math.ceil(-math.log10(frame_time))) + 3)
 
 
 def _json_number(x: float) -> float | None:
@@ -18,14 +27,15 @@ def _json_number(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def hit_record(label: str, rank: int, hit) -> dict:
-    """One search hit as a JSON-ready dict with the fields ``HIT_FIELDS`` (plus ``row``)."""
+def hit_record(label: str, rank: int, hit, frame_time: float | None = None) -> dict:
+    """One search hit as a JSON-ready dict with the fields ``HIT_FIELDS`` (plus ``row``);
+    ``frame_time``: its clip's, to round the time (:func:`round_time`)."""
     return {
         "query": label,
         "rank": rank,
         "clip": hit.clip,
         "frame": int(hit.frame),
-        "time": _json_number(round(hit.time, TIME_DECIMALS)),
+        "time": _json_number(round_time(hit.time, frame_time)),
         "similarity": _json_number(hit.similarity),
         "distance": _json_number(hit.distance),
         "row": int(hit.row),
@@ -134,7 +144,7 @@ def frame_record(q) -> dict:
         a, b = name.split("/")
         path_pairs.append({"path_pair": name, "path_a": a, "path_b": b,
                            "mass": float(mass[body.PATH_PAIR_NAMES.index(name)]), "elements": items})
-    return {"query": q.label, "clip": q.clip, "frame": q.frame, "time": round(q.time, TIME_DECIMALS), "row": q.row,
+    return {"query": q.label, "clip": q.clip, "frame": q.frame, "time": round_time(q.time, q.frame_time), "row": q.row,
             "tangled": bool(elements), "mass": float(mass.sum()), "path_pairs": path_pairs}
 
 

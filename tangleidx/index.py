@@ -121,7 +121,14 @@ class ClipRecord:
 
     @property
     def duration(self) -> float:
-        """Seconds from the first to the last frame of the common prefix."""
+        """Seconds the clip plays: n_frames * frame_time (each frame lasts one frame time; as
+        synth's ``--seconds`` and the motion graph's seconds). Its last frame is at
+        :attr:`last_frame_time`."""
+        return self.n_frames * self.frame_time
+
+    @property
+    def last_frame_time(self) -> float:
+        """The time of the last frame of the common prefix, (n_frames - 1) * frame_time."""
         return max(self.n_frames - 1, 0) * self.frame_time
 
 
@@ -759,8 +766,9 @@ class Index:
         c = self.clip(clip)
         seconds = float(seconds)
         half = 0.5 * c.frame_time
-        if not np.isfinite(seconds) or seconds < -half or seconds > c.duration + half:
-            raise ReferenceError_(f"{seconds:g} s is outside clip {clip!r} (0..{c.duration:.6g} s)", self.path)
+        if not np.isfinite(seconds) or seconds < -half or seconds > c.last_frame_time + half:
+            raise ReferenceError_(f"{seconds:g} s is outside clip {clip!r} (frames at 0..{c.last_frame_time:.6g} s)",
+                                  self.path)
         if c.n_indexed == 0:
             raise ReferenceError_(f"clip {clip!r} has no indexed frames", self.path)
         times = self.frame_number[c.first_row:c.first_row + c.n_indexed] * c.frame_time

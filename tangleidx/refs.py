@@ -55,7 +55,8 @@ class Query:
 
     ``table``: TangleTable of 1 frame; ``label``: the REF text; ``clip``: the indexed clip's
     name, or None for a pair of files; ``frame``: frame number in the files (0-based);
-    ``time``: seconds; ``row``: the index row, or None for a pair of files; ``own_clip``: the
+    ``time``: seconds (``frame * frame_time``); ``row``: the index row, or None for a pair of
+    files; ``frame_time``: seconds per frame of the clip or files; ``own_clip``: the
     clip the frame belongs to: ``clip``, or for a pair of files the indexed clip whose two files
     have the same contents (sha256, in either order), else None.
     """
@@ -67,6 +68,7 @@ class Query:
     time: float
     row: int | None
     own_clip: str | None = None
+    frame_time: float | None = None
 
 
 def _bad(text: str, what: str) -> RefError:
@@ -153,12 +155,12 @@ def _indexed_query(index, parsed: ParsedRef) -> Query:
     else:
         s = parsed.seconds
         half = 0.5 * c.frame_time
-        if s < -half or s > c.duration + half:
-            raise _bad(text, f"{s:g} s is out of range: clip {clip!r} lasts 0..{c.duration:.6g} s")
+        if s < -half or s > c.last_frame_time + half:
+            raise _bad(text, f"{s:g} s is out of range: clip {clip!r} has frames at 0..{c.last_frame_time:.6g} s")
         row = index.row_at_seconds(clip, s)
     return Query(table=index.table.take([row]), label=text, clip=c.name,
                  frame=int(index.frame_number[row]), time=float(index.frame_time(row)), row=row,
-                 own_clip=c.name)
+                 own_clip=c.name, frame_time=float(c.frame_time))
 
 
 def _files_query(index, parsed: ParsedRef, skeleton_map) -> Query:
@@ -177,13 +179,13 @@ def _files_query(index, parsed: ParsedRef, skeleton_map) -> Query:
             raise _bad(text, f"frame {f} is out of range: the pair has frames 0..{n - 1}")
     else:
         s = parsed.seconds
-        duration = (n - 1) * frame_time
-        if s < -0.5 * frame_time or s > duration + 0.5 * frame_time:
-            raise _bad(text, f"{s:g} s is out of range: the pair lasts 0..{duration:.6g} s")
+        last = (n - 1) * frame_time
+        if s < -0.5 * frame_time or s > last + 0.5 * frame_time:
+            raise _bad(text, f"{s:g} s is out of range: the pair has frames at 0..{last:.6g} s")
         f = int(min(max(math.floor(s / frame_time + 0.5 - 1e-9), 0), n - 1))
     table = describe(pair.pos_a[f:f + 1], pair.pos_b[f:f + 1], threshold=index.params.threshold)
     return Query(table=table, label=text, clip=None, frame=f, time=f * frame_time, row=None,
-                 own_clip=_clip_with_files(index, paths))
+                 own_clip=_clip_with_files(index, paths), frame_time=float(frame_time))
 
 
 def _clip_with_files(index, paths) -> str | None:

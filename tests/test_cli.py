@@ -184,7 +184,8 @@ def test_json_lines_have_the_fields(sample_index, most_tangled):
         assert 0.0 <= h["similarity"] <= 1.0 and h["distance"] >= 0.0
         with open_index(sample_index) as idx:
             dt = idx.clip(h["clip"]).frame_time
-        assert h["time"] == pytest.approx(h["frame"] * dt, abs=1e-9)  # frame * frame_time, printed to 1 ns
+        # frame * frame_time, rounded to a thousandth of a frame (5 decimals at 30 fps)
+        assert h["time"] == pytest.approx(h["frame"] * dt, abs=0.5e-5)
     assert hits[0]["distance"] == 0.0
 
 

@@ -573,7 +573,7 @@ def test_row_at_seconds_and_times(strided):
     assert idx.row_at_seconds("a", 0.045) == 1           # tie: the earlier
     assert idx.row_at_seconds("a", 0.094) == 3           # within half a frame past the end
     assert idx.row_at_seconds("b", 2.9) == 6
-    with pytest.raises(ReferenceError_, match="0.2 s is outside clip 'a' \\(0..0.09 s\\)"):
+    with pytest.raises(ReferenceError_, match="0.2 s is outside clip 'a' \\(frames at 0..0.09 s\\)"):
         idx.row_at_seconds("a", 0.2)
     with pytest.raises(ReferenceError_, match="outside"):
         idx.row_at_seconds("a", -0.01)

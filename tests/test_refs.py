@@ -119,7 +119,7 @@ def test_resolve_seconds(index, text, row):
     ("hug:-1", "frame -1 is out of range"),
     ("hug:5", "frame 5 of clip 'hug' is not indexed (stride 4); nearest indexed frames: 4, 8"),
     ("hug:9", "nearest indexed frames: 8"),
-    ("hug@1.0", "1 s is out of range: clip 'hug' lasts 0..0.9 s"),
+    ("hug@1.0", "1 s is out of range: clip 'hug' has frames at 0..0.9 s"),
     ("hug@-0.06", "out of range"),
     ("gone_A.bvh,gone_B.bvh:0", "file 'gone_A.bvh' not found"),
 ])

@@ -259,3 +259,31 @@ def test_one_clip_is_one_clip(samples_dir, tmp_path):
     assert result.stdout.startswith(f"{tmp_path / 'one.h5'}: 1 clip, 80 frames (1 indexed; 80 frames described in ")
     again = run(["build", folder, "-o", tmp_path / "one.h5"])
     assert "1 clip, 80 frames (0 indexed, 1 reused; 0 frames described" in again.stdout
+
+
+def test_json_and_tsv_times_are_rounded_to_the_frame_times_precision(sample_index):
+    # Frame Time 0.0333333333 in the files: frame 60 is at 1.999999998 s unrounded.
+    hits = _hits(run(["query", sample_index, "headlock:60", "-k", "40", "--format", "json"]))
+    assert hits[0]["frame"] == 60 and hits[0]["time"] == 2.0
+    for h in hits:      # a thousandth of a frame at 30 fps: 5 decimals, and the frames stay apart
+        assert h["time"] == round(h["frame"] * 0.0333333333, 5)
+    assert len({h["time"] for h in hits if h["clip"] == "headlock"}) == len([h for h in hits if h["clip"] == "headlock"])
+    tsv = run(["query", sample_index, "headlock:60", "-k", "1", "--format", "tsv"]).stdout.splitlines()
+    assert tsv[1].split("\t")[4] == "2.0"
+    shown = json.loads(run(["show", sample_index, "headlock:31", "--format", "json"]).stdout)
+    assert shown["time"] == 1.03333
+
+
+def test_info_duration_is_synths_definition(sample_index, sample_graph, tmp_path):
+    # One definition: a clip of N frames lasts N * frame_time (synth --seconds 2 makes 60 frames).
+    _, graph_path, _ = sample_graph
+    made = run(["synth", sample_index, graph_path, "--seconds", "2", "-o", tmp_path / "out"])
+    assert made.exit_code == 0 and "60 frames (2.00 s)" in made.stdout
+    run(["build", tmp_path / "out", "-o", tmp_path / "out.h5", "-q"])
+    info = json.loads(run(["info", tmp_path / "out.h5", "--format", "json"]).stdout)
+    (clip,) = info["clips"]
+    assert clip["frames"] == 60
+    assert clip["duration"] == pytest.approx(2.0, abs=1e-6)      # 60 * the file's 0.0333333 s (rounded in the file)
+    samples = json.loads(run(["info", sample_index, "--format", "json"]).stdout)
+    for c in samples["clips"]:
+        assert c["duration"] == pytest.approx(c["frames"] * c["frame_time"], rel=1e-12)
