@@ -63,7 +63,8 @@ AUTO_ELEVATIONS = (0.0, 15.0, 30.0, 45.0)   # steeper views make bodies hard to 
 AUTO_SAMPLES = 12            # points sampled along each tangled segment
 AUTO_RADIUS = 0.03           # overlap radius, as a share of the scene's bounding-box diagonal
 AUTO_TIE_WEIGHT = 0.01       # overlap share traded for one radian away from the front view
-MISSING_MESSAGE = "matplotlib is not installed; drawing needs it: pip install 'tangleidx[viz]'"
+MISSING_MESSAGE = ("matplotlib is not installed; drawing needs it: in a checkout pip install -e '.[viz]', "
+                   "else pip install 'tangleidx[viz]'")
 
 
 class VizUnavailable(TangleIdxError):

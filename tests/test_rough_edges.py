@@ -287,3 +287,27 @@ def test_info_duration_is_synths_definition(sample_index, sample_graph, tmp_path
     samples = json.loads(run(["info", sample_index, "--format", "json"]).stdout)
     for c in samples["clips"]:
         assert c["duration"] == pytest.approx(c["frames"] * c["frame_time"], rel=1e-12)
+
+
+def test_moved_source_files_get_one_wording_everywhere(samples_dir, tmp_path):
+    folder = tmp_path / "cap"
+    folder.mkdir()
+    for name in ("headlock_A.bvh", "headlock_B.bvh", "headlock_b_A.bvh", "headlock_b_B.bvh"):
+        shutil.copyfile(samples_dir / name, folder / name)
+    index, graph = tmp_path / "x.h5", tmp_path / "g.json"
+    assert run(["build", folder, "-o", index, "-q"]).exit_code == 0
+    assert run(["graph", index, "-o", graph]).exit_code == 0       # the two headlocks join (MOTION_GRAPH.md)
+    folder.rename(tmp_path / "elsewhere")
+    commands = [["graph", index, "-o", tmp_path / "g2.json"],
+                ["synth", index, graph, "--seconds", "1", "-o", tmp_path / "out"]]
+    try:
+        import matplotlib  # noqa: F401
+        commands.append(["render", index, "headlock:40", "-o", tmp_path / "r.png"])
+    except ImportError:
+        pass
+    reasons = set()
+    for args in commands:
+        line = one_line_error(run(args), str(folder / "headlock"), "clip 'headlock'")
+        reasons.add(line.split("clip 'headlock'", 1)[1])
+    assert reasons == {" is missing: file not found (moved or deleted since the index was built?); "
+                       "rebuild the index where the files are now"}
