@@ -311,3 +311,13 @@ def test_moved_source_files_get_one_wording_everywhere(samples_dir, tmp_path):
         reasons.add(line.split("clip 'headlock'", 1)[1])
     assert reasons == {" is missing: file not found (moved or deleted since the index was built?); "
                        "rebuild the index where the files are now"}
+
+
+def test_the_missing_viz_hint_gives_the_checkout_form_too(sample_index, tmp_path, monkeypatch):
+    import sys
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    assert "pip install -e '.[viz]'" in readme and "pip install 'tangleidx[viz]'" in readme
+    monkeypatch.setitem(sys.modules, "matplotlib", None)     # `import matplotlib` now fails
+    line = one_line_error(run(["render", sample_index, "hug:40", "-o", tmp_path / "x.png"]))
+    assert "in a checkout pip install -e '.[viz]'" in line and "pip install 'tangleidx[viz]'" in line
