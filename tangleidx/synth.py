@@ -5,32 +5,8 @@ from it, a duration, a seed and a blend time. Out: a :class:`Synthesis` (one BVH
 :class:`~tangleidx.bvh_io.Motion` per character in the source skeleton, the world positions
 of its joints, the walk, and the output frames of every blend window), written by
 :func:`write_synthesis` as ``<name>_A.bvh``, ``<name>_B.bvh`` and ``<name>.walk.json``.
-
-* The walk: ``numpy.random.default_rng(seed)`` draws the first node uniformly among the
-  graph's nodes, then at the end of each node one of its out-edges uniformly (out-edges in
-  (target, kind) order), until the nodes played cover the duration; the output is cut to
-  ``round(seconds / frame_time)`` frames. Same graph, index, seed and options: same bytes.
-* Runs: nodes joined by continuations play their clip's frames as they are; each transition
-  (p, i) -> (q, j) starts a new run at q's frame j. The run's pair is moved rigidly (a turn
-  about +Y and a horizontal shift, applied to the root of both characters) by the run before's
-  placement composed with the transition's alignment from the graph, so that q's window sits
-  on p's continuation: the pair continues where the previous segment ended.
-* Blend: over the L output frames from the start of each new run, the previous run's clip
-  goes on (p's frames i .. i+L-1, the graph guarantees they exist; placed like the previous
-  run) and fades out under q's frames j .. j+L-1 (placed like this run), with weight
-  w_m = smoothstep((m + 1) / (L + 1)) on q: every joint's local rotation by quaternion
-  slerp, local translations (the root position, and any other position channels) linearly.
-  The runs are blended in order, out = slerp(out, run, w), so when a run is shorter than L
-  the next window starts from the blend in progress: every window is a full L frames
-  (windows may overlap), and no blend is hurried. L = max(1, round(blend / frame_time));
-  the graph checked its transitions over its own window, so ``blend`` may not exceed it.
-* Output skeleton: every clip of the graph shares, per character, one hierarchy (the graph
-  only links clips of one hierarchy group); the files are written in the hierarchy and bone
-  lengths (OFFSETs) of the graph's first clip. Channels come from
-  :func:`tangleidx.kinematics.frames_from_local`, unwrapped over time (same rotations, no 360
-  degree jumps) and rounded to the 6 decimals that :func:`tangleidx.bvh_io.write_bvh` writes,
-  so the motion in memory is exactly the one in the files; ``positions_a`` / ``positions_b``
-  are the forward kinematics of those frames.
+Same graph, index, seed and options: same bytes. The walk, placement, blend and output:
+docs/MOTION_GRAPH.md ("Synthesis").
 """
 
 from __future__ import annotations
@@ -47,11 +23,11 @@ from .bvh_io import Motion, Skeleton, read_bvh, write_bvh
 from .errors import InputError, RefError
 from .graph import MotionGraph, hierarchy_key, window_frames
 from .index import Index
-from .kinematics import forward_kinematics, frames_from_local, local_rotations, local_translations
+from .kinematics import (forward_kinematics, frames_from_local, local_rotations, local_translations,
+                         matrices_from_quaternions, quaternions_from_matrices, slerp)
 from .sources import check_unchanged
 
-__all__ = ["Synthesis", "synthesize", "write_synthesis", "walk_graph", "slerp",
-           "quaternions_from_matrices", "matrices_from_quaternions", "blend_weights"]
+__all__ = ["Synthesis", "synthesize", "write_synthesis", "walk_graph", "blend_weights"]
 
 DECIMALS = 6       # what write_bvh keeps
 
@@ -85,77 +61,20 @@ class Synthesis:
         return self.motion_a.n_frames
 
 
-# ----------------------------------------------------------------------------------------
-# Quaternions
-# ----------------------------------------------------------------------------------------
-
-def quaternions_from_matrices(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions (w, x, y, z) of rotation matrices (..., 3, 3) -> (..., 4).
-
-    Shepperd's method: the largest of 1 + trace, 1 + 2 R_kk - trace picks a well-conditioned
-    formula per matrix.
-    """
-    R = np.asarray(R, dtype=np.float64)
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    tr = m00 + m11 + m22
-    cand = np.stack([1 + tr, 1 + 2 * m00 - tr, 1 + 2 * m11 - tr, 1 + 2 * m22 - tr], axis=-1)
-    k = np.argmax(cand, axis=-1)
-    s = np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], axis=-1)[..., 0], 1e-300))
-    zy, yz = R[..., 2, 1], R[..., 1, 2]
-    xz, zx = R[..., 0, 2], R[..., 2, 0]
-    yx, xy = R[..., 1, 0], R[..., 0, 1]
-    q = np.empty(R.shape[:-2] + (4,))
-    options = [
-        np.stack([s * s, zy - yz, xz - zx, yx - xy], axis=-1),
-        np.stack([zy - yz, s * s, xy + yx, xz + zx], axis=-1),
-        np.stack([xz - zx, xy + yx, s * s, yz + zy], axis=-1),
-        np.stack([yx - xy, xz + zx, yz + zy, s * s], axis=-1),
-    ]
-    for c in range(4):
-        sel = k == c
-        q[sel] = options[c][sel] / (2 * s[sel][..., None])
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
-def matrices_from_quaternions(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of quaternions (w, x, y, z) (..., 4) (normalised first)."""
-    q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty(q.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    out[..., 0, 1] = 2 * (x * y - w * z)
-    out[..., 0, 2] = 2 * (x * z + w * y)
-    out[..., 1, 0] = 2 * (x * y + w * z)
-    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    out[..., 1, 2] = 2 * (y * z - w * x)
-    out[..., 2, 0] = 2 * (x * z - w * y)
-    out[..., 2, 1] = 2 * (y * z + w * x)
-    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return out
-
-
-def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Spherical interpolation of unit quaternions (..., 4) with weight w (...) on q1, along
-    the shorter arc; normalised linear interpolation where the two (nearly) coincide."""
-    q0 = np.asarray(q0, dtype=np.float64)
-    q1 = np.asarray(q1, dtype=np.float64)
-    w = np.asarray(w, dtype=np.float64)[..., None]
-    d = np.sum(q0 * q1, axis=-1, keepdims=True)
-    q1 = np.where(d < 0, -q1, q1)
-    d = np.clip(np.abs(d), 0.0, 1.0)
-    theta = np.arccos(d)
-    s = np.sin(theta)
-    small = s < 1e-9
-    safe = np.where(small, 1.0, s)
-    a = np.where(small, 1.0 - w, np.sin((1.0 - w) * theta) / safe)
-    b = np.where(small, w, np.sin(w * theta) / safe)
-    q = a * q0 + b * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
 def blend_weights(n: int) -> np.ndarray:
-    """Weights on the new segment over an n-frame window: smoothstep((m + 1) / (n + 1))."""
+    """Weights on the new segment over an n-frame window.
+
+    Parameters
+    ----------
+    n : int
+        Frames in the window.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (n,): smoothstep((m + 1) / (n + 1)) for m = 0 .. n - 1, rising strictly
+        inside (0, 1).
+    """
     x = (np.arange(n) + 1.0) / (n + 1.0)
     return x * x * (3.0 - 2.0 * x)
 
@@ -165,7 +84,25 @@ def blend_weights(n: int) -> np.ndarray:
 # ----------------------------------------------------------------------------------------
 
 def walk_graph(graph: MotionGraph, n_frames: int, seed: int) -> tuple[list[int], list[dict[str, Any]]]:
-    """Node ids and the edges taken by the seeded walk covering at least n_frames frames."""
+    """The seeded random walk of a motion graph.
+
+    Parameters
+    ----------
+    graph : MotionGraph
+        The graph walked.
+    n_frames : int
+        The walk goes on until its nodes cover at least this many frames.
+    seed : int
+        Seed of ``numpy.random.default_rng``: the first node uniformly among all, then at the
+        end of each node one of its out-edges uniformly.
+
+    Returns
+    -------
+    walk : list of int
+        Node ids in walk order.
+    taken : list of dict
+        The edges taken, one fewer than the nodes.
+    """
     rng = np.random.default_rng(seed)
     out = graph.out_edges()
     v = int(rng.integers(len(graph.nodes)))
@@ -186,25 +123,36 @@ def _compose(outer: tuple[complex, complex], inner: tuple[complex, complex]) -> 
     return outer[0] * inner[0], outer[0] * inner[1] + outer[1]
 
 
-def _runs(graph: MotionGraph, walk: list[int], taken: list[dict[str, Any]]) -> list[dict[str, Any]]:
+@dataclass
+class _Run:
+    """Nodes of one clip played back to back: its frames ``start..end`` (inclusive), moved by
+    ``place`` (rot, shift: w -> rot w + shift, w = z + i x), entered by the transition edge
+    ``via`` (None for the first run)."""
+
+    clip: str
+    start: int
+    end: int
+    place: tuple[complex, complex]
+    via: dict[str, Any] | None
+
+
+def _runs(graph: MotionGraph, walk: list[int], taken: list[dict[str, Any]]) -> list[_Run]:
     nodes = graph.nodes
     first = nodes[walk[0]]
-    runs = [{"clip": first["clip"], "start": first["start"], "end": first["end"], "place": (1 + 0j, 0j),
-             "via": None}]
+    runs = [_Run(first["clip"], first["start"], first["end"], (1 + 0j, 0j), None)]
     for e, v in zip(taken, walk[1:]):
         n = nodes[v]
         cur = runs[-1]
         if e["kind"] == "continuation":
-            if n["clip"] != cur["clip"] or n["start"] != cur["end"] + 1:
+            if n["clip"] != cur.clip or n["start"] != cur.end + 1:
                 raise InputError(f"graph edge {e['source']} -> {e['target']} is marked continuation but "
                                  f"does not continue the clip")
-            cur["end"] = n["end"]
+            cur.end = n["end"]
             continue
-        if int(e["src_frame"]) != cur["end"] + 1 or int(e["dst_frame"]) != n["start"]:
+        if int(e["src_frame"]) != cur.end + 1 or int(e["dst_frame"]) != n["start"]:
             raise InputError(f"graph transition {e['source']} -> {e['target']} does not match its nodes' frames")
         align = (complex(np.cos(e["rotation"]), np.sin(e["rotation"])), complex(e["tz"], e["tx"]))
-        runs.append({"clip": n["clip"], "start": n["start"], "end": n["end"],
-                     "place": _compose(cur["place"], align), "via": e})
+        runs.append(_Run(n["clip"], n["start"], n["end"], _compose(cur.place, align), e))
     return runs
 
 
@@ -237,16 +185,16 @@ def _place(rot: np.ndarray, trans: np.ndarray, place: tuple[complex, complex]) -
     return rot, trans
 
 
-def _out_starts(runs: list[dict[str, Any]]) -> list[int]:
+def _out_starts(runs: list[_Run]) -> list[int]:
     """Output frame where each run starts (runs play back to back)."""
     starts, out = [], 0
     for run in runs:
         starts.append(out)
-        out += run["end"] - run["start"] + 1
+        out += run.end - run.start + 1
     return starts
 
 
-def _render(runs: list[dict[str, Any]], sources: dict[str, "_Source"], n_out: int, L: int,
+def _render(runs: list[_Run], sources: dict[str, "_Source"], n_out: int, L: int,
             skeleton: Skeleton) -> np.ndarray:
     """Channel frames (n_out, C) of one character along the runs.
 
@@ -266,9 +214,9 @@ def _render(runs: list[dict[str, Any]], sources: dict[str, "_Source"], n_out: in
         if o >= n_out:
             break
         stop = n_out if r + 1 == len(runs) else min(n_out, starts[r + 1] + L)
-        src = sources[run["clip"]]
-        frames = np.minimum(run["start"] + np.arange(stop - o), src.motion.n_frames - 1)
-        rot, trans = _place(src.rot[frames], src.trans[frames], run["place"])
+        src = sources[run.clip]
+        frames = np.minimum(run.start + np.arange(stop - o), src.motion.n_frames - 1)
+        rot, trans = _place(src.rot[frames], src.trans[frames], run.place)
         q = quaternions_from_matrices(rot)
         m = 0 if r == 0 else min(L, stop - o)
         if m:
@@ -320,7 +268,7 @@ def synthesize(index: Index, graph: MotionGraph, seconds: float, seed: int = 0,
     walk, taken = walk_graph(graph, n_out, int(seed))
     runs = _runs(graph, walk, taken)
 
-    used = sorted({r["clip"] for r in runs}, key=[c["name"] for c in graph.clips].index)
+    used = sorted({r.clip for r in runs}, key=[c["name"] for c in graph.clips].index)
     motions, positions = [], []
     for role in ("a", "b"):
         sources = {}
@@ -343,14 +291,14 @@ def synthesize(index: Index, graph: MotionGraph, seconds: float, seed: int = 0,
     for k, (run, o) in enumerate(zip(runs, _out_starts(runs))):
         if o >= n_out:
             break
-        r, t = run["place"]
-        last = min(run["end"], run["start"] + n_out - o - 1)
-        out_runs.append({"clip": run["clip"], "start": run["start"], "end": last,
+        r, t = run.place
+        last = min(run.end, run.start + n_out - o - 1)
+        out_runs.append({"clip": run.clip, "start": run.start, "end": last,
                          "out_start": o, "rotation": float(np.angle(r)), "tx": float(t.imag), "tz": float(t.real)})
         if k:
-            e = run["via"]
-            windows.append({"start": o, "end": min(o + L, n_out) - 1, "src_clip": runs[k - 1]["clip"],
-                            "src_frame": int(e["src_frame"]), "dst_clip": run["clip"],
+            e = run.via
+            windows.append({"start": o, "end": min(o + L, n_out) - 1, "src_clip": runs[k - 1].clip,
+                            "src_frame": int(e["src_frame"]), "dst_clip": run.clip,
                             "dst_frame": int(e["dst_frame"])})
     return Synthesis(motions[0], motions[1], positions[0], positions[1], walk, out_runs, windows, ft,
                      int(seed), blend, {"seconds": float(seconds), "blend_frames": L})
