@@ -117,10 +117,12 @@ def parse_ref(text: str, clip_names=()) -> ParsedRef:
 def _unknown_clip(text: str, clip: str, index) -> RefError:
     if clip.lower().endswith(".bvh"):      # one file where a pair is needed
         from .pairing import partner_name
-        partner = partner_name(Path(clip))
-        a, b = (clip, str(Path(clip).with_name(partner))) if partner else (clip, "B.bvh")
-        if partner and partner_name(Path(b)) and Path(clip).stem.endswith(("_B", "_b", "_2")):
-            a, b = b, a
+        partner = partner_name(Path(clip))       # shake_A.bvh -> shake_B.bvh, by the suffix convention
+        if partner is None:
+            a, b = clip, "B.bvh"
+        else:
+            partner = str(Path(clip).with_name(partner))
+            a, b = (partner, clip) if Path(clip).stem[-1] in "Bb2" else (clip, partner)
         sep = text[max(text.rfind(":"), text.rfind("@")):]       # ':3' or '@1.5', as given
         return _bad(text, f"a file is not a REF on its own: give both characters' files, "
                           f"A.bvh,B.bvh:FRAME (here {a},{b}{sep})")
