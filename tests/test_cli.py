@@ -184,7 +184,8 @@ def test_json_lines_have_the_fields(sample_index, most_tangled):
         assert 0.0 <= h["similarity"] <= 1.0 and h["distance"] >= 0.0
         with open_index(sample_index) as idx:
             dt = idx.clip(h["clip"]).frame_time
-        assert h["time"] == pytest.approx(h["frame"] * dt, abs=1e-9)  # frame * frame_time, printed to 1 ns
+        # frame * frame_time, rounded to a thousandth of a frame (5 decimals at 30 fps)
+        assert h["time"] == pytest.approx(h["frame"] * dt, abs=0.5e-5)
     assert hits[0]["distance"] == 0.0
 
 
@@ -247,16 +248,17 @@ def test_stdin_empty(sample_index):
 
 
 def test_nothing_found_exits_1(sample_index, most_tangled):
+    # Similarity 1 outside the query's own clip: no other clip holds these tangles exactly.
     f, h = most_tangled["headlock"], most_tangled["hug"]
     for fmt in ("json", "table", "tsv"):
-        result = run(["query", sample_index, f"headlock:{f}", "--min-similarity", "1.01", "--format", fmt])
+        result = run(["query", sample_index, f"headlock:{f}", "--min-similarity", "1", "--exclude-clip", "--format", fmt])
         assert result.exit_code == 1
         assert result.stdout in ("", "query\trank\tclip\tframe\ttime\tsimilarity\tdistance\n")
-        assert result.stderr.strip() == f"tangleidx: headlock:{f}: no result with similarity >= 1.01"
-    batch = run(["query", sample_index, "-", "--min-similarity", "1.01"], input=f"headlock:{f}\nhug:{h}\n")
+        assert result.stderr.strip() == f"tangleidx: headlock:{f}: no result with similarity >= 1"
+    batch = run(["query", sample_index, "-", "--min-similarity", "1", "--exclude-clip"], input=f"headlock:{f}\nhug:{h}\n")
     assert batch.exit_code == 1
-    assert batch.stderr.splitlines() == [f"tangleidx: headlock:{f}: no result with similarity >= 1.01",
-                                         f"tangleidx: hug:{h}: no result with similarity >= 1.01"]
+    assert batch.stderr.splitlines() == [f"tangleidx: headlock:{f}: no result with similarity >= 1",
+                                         f"tangleidx: hug:{h}: no result with similarity >= 1"]
 
 
 def test_untangled_query_says_so(sample_index, most_tangled):
@@ -319,7 +321,7 @@ def test_help_texts_teach_and_document_exit_codes():
         result = run([*cmd, "--help"])
         assert result.exit_code == 0
         assert "Examples:" in result.stdout and "Exit status:" in result.stdout
-        for code in ("0 ", "1 ", "2 "):
+        for code in ("0 ", "2 "):       # 1 only where it means something (test_rough_edges.py)
             assert f"  {code}" in result.stdout
 
 
