@@ -15,7 +15,7 @@ import click
 from . import output
 from .common import (CLIError, epilog, index_argument, note_line, progress_bar,
                      skeleton_map_option, warn_line)
-from .exit_codes import EXIT_BAD, EXIT_NOTHING, EXIT_OK
+from .exit_codes import EXIT_BAD, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_NOTHING, EXIT_OK
 from .archive_options import index_option, open_archive, scheduler_option, use_scheduler
 
 # ----------------------------------------------------------------------------------------- build
@@ -34,6 +34,13 @@ from .archive_options import index_option, open_archive, scheduler_option, use_s
     "     directory); the clip is named after the common stem (hug_A/hug_B -> hug)",
     "  3. <name>_A.bvh + <name>_B.bvh (also _a/_b, _1/_2), in subfolders too:",
     "     sub/<name>; any other .bvh file is named in a warning and skipped",
+    exits={EXIT_OK: "success: the index is written, or already up to date (a bad file is a "
+                    "warning and skipped)",
+           EXIT_BAD: "bad usage or bad input: no pair found, bad pairs.csv or skeleton map, a file "
+                     "refused with --strict, an existing INDEX that is not an index",
+           EXIT_INTERRUPTED: "interrupted (Ctrl-C; 143 for SIGTERM): INDEX is as it was; running "
+                             "the build again finishes the work",
+           EXIT_BROKEN_PIPE: None},
 ))
 @click.argument("capture_dir", type=click.Path(path_type=Path))
 @click.option("-o", "--output", "index_path", required=True, metavar="INDEX",
@@ -92,7 +99,8 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
         raise CLIError(f"{index_path}: cannot write the index: {index_path.parent} is not a folder")
     sources = find_pairs(capture_dir, explicit_pairs=pairs, warn=pairing_warn)
     index_path.parent.mkdir(parents=True, exist_ok=True)   # like `mkdir -p`, once there is work to do
-    stride, threshold = build_params(index_path, stride, threshold)
+    notice = None if quiet else note_line
+    stride, threshold = build_params(index_path, stride, threshold, notice=notice)
     if upload and scheduler is None:
         raise click.UsageError("--upload goes with --scheduler")
     run_build = build_index
@@ -105,6 +113,7 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
         report = run_build(
             sources, index_path, jobs=jobs or usable_cpus(), stride=stride, skeleton_map=skeleton_map,
             strict=strict, prune=prune, threshold=threshold, progress=progress, warn=warn_line,
+            notice=notice,
         )
     if not quiet:
         click.echo(output.build_summary(report))
@@ -145,6 +154,12 @@ def _stdin_refs():
     "  tangleidx query --index archive/ day1/hug:40   # every archive/*.h5",
     "  tangleidx query --index indexes.txt - < refs.txt  # one index path per line",
     "  tangleidx query --index archive/ hug:40 --scheduler tcp://head:8786",
+    exits={EXIT_OK: None,
+           EXIT_NOTHING: "ran but some REF had no result at or above --min-similarity (the "
+                         "others are still printed)",
+           EXIT_BAD: "bad usage or bad input: bad REF, unreadable BVH files, not an index (in a "
+                     "stdin batch: some line; the others are still answered)",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @click.argument("operands", nargs=-1, metavar="[INDEX] REF")
 @index_option
@@ -156,16 +171,21 @@ def _stdin_refs():
               help="table: aligned columns for people; json: one object per line; tsv: header + rows.")
 @click.option("--swap", is_flag=True, help="Also match the frame with characters A and B exchanged.")
 @click.option("--mirror", is_flag=True, help="Also match the left/right mirror image of the frame.")
-@click.option("--min-similarity", type=float, default=0.0, show_default=True, metavar="S",
+@click.option("--min-similarity", type=click.FloatRange(0, 1), default=0.0, show_default=True, metavar="S",
               help="Leave out results with similarity below S.")
-@click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
+@click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip (for A.bvh,B.bvh: "
+                   "the indexed clip with the same two files, by content).")
 @skeleton_map_option()
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
                    "DIR/query-<ref>.png and one DIR/query-<ref>-<rank>.png per result ('<ref>' with "
                    "characters other than letters, digits and . _ @ - turned into _).")
+@click.option("--animate", is_flag=True,
+              help="With --render: also DIR/query-<ref>-<rank>.gif, each result's clip from 0.5 s "
+                   "before the match to 0.5 s after.")
 @click.pass_context
-def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir):
+def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map,
+          render_dir, animate):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -174,6 +194,8 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarit
     """
     from tangleidx.errors import TangleIdxError
 
+    if animate and render_dir is None:
+        raise click.UsageError("--animate needs --render DIR (the folder for the GIFs)")
     archive, (ref,) = open_archive(operands, indexes, rest=1)
     use_scheduler(ctx, archive, scheduler)
     if render_dir is not None:
@@ -187,6 +209,7 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarit
     status = EXIT_OK
     seen = 0
     tables = 0
+    untangled: list[str] = []      # REFs whose frame has no tangles: one note at the end
     for line_no, q, hits in _answers(archive, refs, skeleton_map, dict(
             k=k, swap=swap, mirror=mirror, min_similarity=min_similarity, exclude_own_clip=exclude_clip)):
         seen += 1
@@ -197,9 +220,8 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarit
             status = EXIT_BAD
             continue
         if q.table.n_elements == 0:
-            note_line(f"{q.label}: the frame has no tangles, so every untangled frame matches it at "
-                      "similarity 1 (in index order)")
-        records = [output.hit_record(q.label, rank, h) for rank, h in enumerate(hits, start=1)]
+            untangled.append(q.label)
+        records = [output.hit_record(q.label, rank, h, h.frame_time) for rank, h in enumerate(hits, start=1)]
         if len(archive) > 1:     # which file each hit's row is in
             records = [{**r, "index": h.index} for r, h in zip(records, hits)]
         if fmt == "json":
@@ -222,17 +244,22 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarit
         if render_dir is not None:
             from tangleidx.render import render_query_results
             try:
-                pictures = render_query_results(archive.index(0), q, hits, render_dir, skeleton_map=skeleton_map)
+                pictures = render_query_results(archive.index(0), q, hits, render_dir, skeleton_map=skeleton_map,
+                                                animate=animate)
             except TangleIdxError as exc:
                 if not batch:
                     raise
                 click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
                 status = EXIT_BAD
                 continue
-            note_line(f"wrote {pictures[0]} and {len(pictures) - 1} result picture"
-                      f"{'s' if len(pictures) != 2 else ''}")
+            gifs = sum(p.suffix == ".gif" for p in pictures)
+            still = len(pictures) - 1 - gifs
+            note_line(f"wrote {pictures[0]} and {still} result picture{'s' if still != 1 else ''}"
+                      + (f" and {gifs} animation{'s' if gifs != 1 else ''}" if gifs else ""))
     if batch and seen == 0:
         raise CLIError("no REF on stdin (expected one REF per line)")
+    if untangled:
+        note_line(output.untangled_note(untangled))
     ctx.exit(status)
 
 
@@ -261,6 +288,8 @@ def _answers(archive, refs, skeleton_map, search_args):
     "Each TangleList element is (type, GLI, twist): type AB/BA/AA/BB says which ends",
     "were twisted, twist H/V alternates, N marks a non-rational remainder.",
     "With several indexes (--index, as for query) CLIP may be INDEXSTEM/CLIP.",
+    exits={EXIT_OK: None, EXIT_BAD: "bad usage or bad input: bad REF, unreadable BVH files, not an index",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @click.argument("operands", nargs=-1, metavar="[INDEX] REF")
 @index_option
@@ -284,6 +313,8 @@ def show(operands, indexes, fmt, skeleton_map):
     "  tangleidx info samples.h5",
     "  tangleidx info samples.h5 --format json | jq '.clips[].name'",
     "  tangleidx info day1.h5 day2.h5       # or --index archive/: each, then the total",
+    exits={EXIT_OK: None, EXIT_BAD: "bad usage, or INDEX is missing or not a usable index",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @click.argument("operands", nargs=-1, metavar="INDEX...")
 @index_option
@@ -317,6 +348,10 @@ def info(operands, indexes, fmt):
 
 @click.command(epilog=epilog(
     "  tangleidx verify samples.h5 && echo ok",
+    exits={EXIT_OK: "the index is sound ('INDEX: ok')",
+           EXIT_BAD: "a fault was found (each on a line of stdout), or INDEX is missing or not an "
+                     "index, or bad usage",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 def verify(index_path):

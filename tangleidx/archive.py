@@ -148,12 +148,14 @@ class Member:
 @dataclass(frozen=True)
 class ArchiveQuery:
     """A resolved REF: the :class:`~tangleidx.refs.Query` (``clip`` as the archive names it,
-    ``row`` in its member), the member it comes from (None for a pair of files) and the clip's
-    name inside that member."""
+    ``row`` in its member), the member it comes from (None for a pair of files), the clip's
+    name inside that member, and ``own``: (member, clip) of the clip the frame belongs to (for
+    a pair of files, the indexed clip whose two files have the same contents, else None)."""
 
     query: Query
     member: int | None
     clip_in_member: str | None
+    own: tuple[int, str] | None = None      # (member, clip) the frame belongs to (a pair: same files)
 
 
 @dataclass(frozen=True)
@@ -169,6 +171,7 @@ class ArchiveHit:
     distance: float
     index: str
     member: int
+    frame_time: float | None = None
 
 
 def _in_name_order(clips: Sequence[ClipRecord]) -> bool:
@@ -226,6 +229,7 @@ class Archive:
             for c in m.clips:
                 self._by_display[self.clip_name(i, c.name)] = (i, c.name)
         self._name_ties = all(m.name_ordered for m in members)
+        self._records = [{c.name: c for c in m.clips} for m in members]
 
     # -- naming ----------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -329,8 +333,28 @@ class Archive:
                 raise
             raise RefError(str(exc).replace(repr(own_text), repr(text), 1)) from None
         if member is None:
-            return ArchiveQuery(dataclasses.replace(q, label=text), None, None)
-        return ArchiveQuery(dataclasses.replace(q, label=text, clip=self.clip_name(member, q.clip)), member, q.clip)
+            own = self._clip_with_files(text)
+            own_name = None if own is None else self.clip_name(*own)
+            return ArchiveQuery(dataclasses.replace(q, label=text, own_clip=own_name), None, None, own)
+        return ArchiveQuery(dataclasses.replace(q, label=text, clip=self.clip_name(member, q.clip),
+                                                own_clip=self.clip_name(member, q.clip)),
+                            member, q.clip, (member, q.clip))
+
+    def _clip_with_files(self, text: str) -> tuple[int, str] | None:
+        """(member, clip) whose two files have the contents of the pair REF ``text`` (in
+        either order; the first such), or None."""
+        from .sources import file_sha256
+
+        parsed = parse_ref(text, clip_names=self.clip_names() + list(self._owners))
+        try:
+            shas = {file_sha256(Path(p).expanduser()) for p in parsed.target}
+        except OSError:
+            return None
+        for m, member in enumerate(self.members):
+            for c in member.clips:
+                if {c.sha256_a, c.sha256_b} == shas:
+                    return m, c.name
+        return None
 
     def resolve(self, text: str, skeleton_map=None) -> ArchiveQuery:
         """The query of REF ``text`` (as :func:`tangleidx.refs.resolve_ref`; CLIP may be any
@@ -449,9 +473,10 @@ class Archive:
 
     def archive_hit(self, member: int, hit) -> ArchiveHit:
         """The :class:`ArchiveHit` of a :class:`~tangleidx.search.Hit` of member ``member``."""
+        record = self._records[member].get(hit.clip)
         return ArchiveHit(row=hit.row, clip=self.clip_name(member, hit.clip), frame=hit.frame, time=hit.time,
                           similarity=hit.similarity, distance=hit.distance, index=str(self.members[member].path),
-                          member=member)
+                          member=member, frame_time=None if record is None else record.frame_time)
 
     def merge(self, a: Sequence[ArchiveHit], b: Sequence[ArchiveHit], k: int) -> list[ArchiveHit]:
         """The first k of two members' hit lists in the archive's order."""
@@ -488,8 +513,9 @@ class _Rounds:
 
     def _exclude(self, qi: int, member: int) -> str | None:
         q = self.queries[qi]
-        own = self.exclude_own_clip and isinstance(q, ArchiveQuery) and q.member == member
-        return q.clip_in_member if own else None
+        if self.exclude_own_clip and isinstance(q, ArchiveQuery) and q.own is not None and q.own[0] == member:
+            return q.own[1]
+        return None
 
     def _floor(self, qi: int, member: int) -> float | None:
         found, floor = self.found[qi], self.min_similarity

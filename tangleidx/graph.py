@@ -26,6 +26,7 @@ from .distance import similarities
 from .errors import InputError
 from .fsutil import replaced_atomically
 from .index import ClipRecord, Index
+from .placement import ALIGN_INDEX, ALIGN_JOINTS, best_turn, horizontal  # noqa: F401 (ALIGN_JOINTS)
 
 __all__ = ["GraphParams", "ClipData", "Transition", "MotionGraph", "GRAPH_FORMAT",
            "DEFAULT_MIN_SIMILARITY", "DEFAULT_MAX_POSE_DISTANCE", "DEFAULT_MIN_CLIP_GAP",
@@ -39,7 +40,6 @@ DEFAULT_MIN_SIMILARITY = 0.8
 DEFAULT_MAX_POSE_DISTANCE = 0.06
 DEFAULT_MIN_CLIP_GAP = 15            # frames (0.5 s at 30 fps)
 DEFAULT_WINDOW = 0.3                 # seconds
-ALIGN_JOINTS = ("pelvis", "l_hip", "r_hip")
 UP_COSINE = 0.8                      # the rest pose's pelvis -> head must point this much along +Y
 BOUND_SLACK_ABS = 1e-4               # the masses are float32 sums: slack on the lower bound of D
 BOUND_SLACK_REL = 3e-5
@@ -251,13 +251,8 @@ def mass_bound_grid(mass_p: np.ndarray, total_p: np.ndarray, mass_q: np.ndarray,
     return out
 
 
-def _horizontal(p: np.ndarray) -> np.ndarray:
-    """w = z + i x of positions (..., 3): a turn by a about +Y is w -> e^(i a) w."""
-    return p[..., 2] + 1j * p[..., 0]
-
-
-_ALIGN = np.array([body.JOINT_INDEX[j] for j in ALIGN_JOINTS] +
-                  [body.N_JOINTS + body.JOINT_INDEX[j] for j in ALIGN_JOINTS], dtype=np.intp)
+_horizontal = horizontal                 # w = z + i x (tangleidx.placement)
+_ALIGN = ALIGN_INDEX
 
 
 def pose_distance_grid(joints_p: np.ndarray, joints_q: np.ndarray, n_i: int, n_j: int, w: int,
@@ -280,9 +275,7 @@ def pose_distance_grid(joints_p: np.ndarray, joints_q: np.ndarray, n_i: int, n_j
     for m in range(w):
         cross += X[m:m + n_i] @ np.conj(Y[m:m + n_j]).T
     cross -= n_pts * xbar[:, None] * np.conj(ybar)[None, :]
-    mag = np.abs(cross)
-    rot = np.where(mag > 1e-12, cross / np.where(mag > 1e-12, mag, 1.0), 1.0 + 0j)
-    shift = xbar[:, None] - rot * ybar[None, :]
+    rot, shift = best_turn(cross, xbar[:, None], ybar[None, :])
 
     Pw, Py = _horizontal(joints_p), joints_p[..., 1]
     Qw, Qy = _horizontal(joints_q), joints_q[..., 1]
@@ -553,6 +546,45 @@ def _nodes_and_edges(clips: Sequence[ClipData], transitions: Sequence[Transition
     return nodes, edges
 
 
+class NoGraphError(InputError):
+    """:func:`build_graph` ran but no transition makes a cycle. ``stats``: what it found (the
+    keys of ``MotionGraph.stats`` but ``component``); the message says which stage ruled the
+    candidates out and names only the parameters whose change can still let one through."""
+
+    def __init__(self, message: str, path, stats: dict[str, Any]):
+        super().__init__(message, path)
+        self.stats = stats
+
+
+def _no_graph_message(params: GraphParams, k: dict[str, int], n_transitions: int, shorter_blend: bool) -> str:
+    """Why no cycle, from the candidate counters of :func:`find_transitions`, and what can move."""
+    S, D, gap = params.min_similarity, params.max_pose_distance, params.min_clip_gap
+    if n_transitions:
+        why = f"{n_transitions} transition{'s' if n_transitions != 1 else ''} found, none closing a cycle"
+    elif k["grid"] == 0:
+        why = "no clip pair has room for two blend windows"
+    elif k["bound"] == 0 or (k["pose"] and k["exact"] == 0):
+        why = "every candidate window pair is below --min-similarity"
+    elif k["minima"] == 0:
+        why = (f"of {k['grid']} window pairs, none is a local minimum of the pose distance "
+               f"(--min-similarity and --max-pose-distance cannot help)")
+    else:
+        why = f"every one of the {k['minima']} local minima of the pose distance is above --max-pose-distance"
+    moves = []
+    similarity_ruled_out = k["bound"] < k["grid"] or k["exact"] < k["pose"]
+    if S > 0 and similarity_ruled_out:
+        moves.append(f"lower --min-similarity (now {S:g})")
+    if k["pose"] < k["minima"]:
+        moves.append(f"raise --max-pose-distance (now {D:g})")
+    if k["minima"] == 0 or n_transitions:
+        if gap > 1:      # every clip is also paired with itself
+            moves.append(f"lower --min-clip-gap (now {gap})")
+        if shorter_blend:
+            moves.append(f"shorten --blend (now {params.window:g} s)")
+    hint = ("; try: " + ", ".join(moves)) if moves else ""
+    return f"no transition makes a cycle: {why}{hint}"
+
+
 def _clip_entry(rec: ClipRecord) -> dict[str, Any]:
     return {"name": rec.name, "file_a": rec.file_a, "file_b": rec.file_b, "sha256_a": rec.sha256_a,
             "sha256_b": rec.sha256_b, "frame_time": rec.frame_time, "n_frames": rec.n_frames}
@@ -568,7 +600,8 @@ def build_graph(index: Index, params: GraphParams | None = None,
     each stage: grid, bound, minima, pose, exact), ``transitions_by_clip_pair`` (list of
     {from, to, found, kept}), and ``component`` {nodes, edges, transitions, continuations,
     clips, frames, seconds, share_of_nodes, share_of_frames}.
-    Raises InputError when the kept component has no edge (no walk is possible).
+    Raises NoGraphError (with the statistics) when the kept component has no edge (no walk
+    is possible).
     """
     params = params or GraphParams()
     if index.n_clips == 0:
@@ -591,10 +624,6 @@ def build_graph(index: Index, params: GraphParams | None = None,
     kept = np.flatnonzero(label == best)
     new_id = {int(old): k for k, old in enumerate(kept)}
     kept_edges = [(new_id[a], new_id[b], t) for a, b, t in edges if a in new_id and b in new_id]
-    if not kept_edges:
-        raise InputError(f"no transition makes a cycle (largest component: one node, no edge): lower "
-                         f"--min-similarity (now {params.min_similarity:g}) or raise --max-pose-distance "
-                         f"(now {params.max_pose_distance:g})", index.path)
     recs = index.clips
     out_nodes = []
     for k, old in enumerate(kept):
@@ -620,9 +649,7 @@ def build_graph(index: Index, params: GraphParams | None = None,
     groups = defaultdict(list)
     for c in clips:
         groups[c.key].append(recs[c.clip_id].name)
-    comp_frames = int(sum(n["frames"] for n in out_nodes))
-    n_kept_tr = sum(1 for e in out_edges if e["kind"] == "transition")
-    stats = {
+    stats: dict[str, Any] = {
         "clips": index.n_clips,
         "frames": int(sum(r.n_frames for r in recs)),
         "indexed_frames": index.n_frames,
@@ -635,14 +662,19 @@ def build_graph(index: Index, params: GraphParams | None = None,
         "transitions_by_clip_pair": [
             {"from": recs[a].name, "to": recs[b].name, "found": v[0], "kept": v[1]}
             for (a, b), v in sorted(by_pair.items())],
-        "component": {
-            "nodes": len(out_nodes), "edges": len(out_edges), "transitions": n_kept_tr,
-            "continuations": len(out_edges) - n_kept_tr,
-            "clips": [recs[c].name for c in kept_clips], "frames": comp_frames,
-            "seconds": round(comp_frames * recs[kept_clips[0]].frame_time, 9),
-            "share_of_nodes": round(len(out_nodes) / len(nodes), 6),
-            "share_of_frames": round(comp_frames / max(1, sum(r.n_frames for r in recs)), 6),
-        },
+    }
+    if not kept_edges:
+        shorter = any(window_frames(params, c.record.frame_time) > 1 for c in clips)   # the window can shrink
+        raise NoGraphError(_no_graph_message(params, counters, len(transitions), shorter), index.path, stats)
+    comp_frames = int(sum(n["frames"] for n in out_nodes))
+    n_kept_tr = sum(1 for e in out_edges if e["kind"] == "transition")
+    stats["component"] = {
+        "nodes": len(out_nodes), "edges": len(out_edges), "transitions": n_kept_tr,
+        "continuations": len(out_edges) - n_kept_tr,
+        "clips": [recs[c].name for c in kept_clips], "frames": comp_frames,
+        "seconds": round(comp_frames * recs[kept_clips[0]].frame_time, 9),
+        "share_of_nodes": round(len(out_nodes) / len(nodes), 6),
+        "share_of_frames": round(comp_frames / max(1, sum(r.n_frames for r in recs)), 6),
     }
     return MotionGraph(out_nodes, out_edges, [_clip_entry(recs[c]) for c in kept_clips], params, stats,
                        {"path": str(Path(index.path).resolve()), "clips": index.n_clips,

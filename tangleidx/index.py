@@ -106,7 +106,14 @@ class ClipRecord:
 
     @property
     def duration(self) -> float:
-        """Seconds from the first to the last frame of the common prefix."""
+        """Seconds the clip plays: n_frames * frame_time (each frame lasts one frame time; as
+        synth's ``--seconds`` and the motion graph's seconds). Its last frame is at
+        :attr:`last_frame_time`."""
+        return self.n_frames * self.frame_time
+
+    @property
+    def last_frame_time(self) -> float:
+        """The time of the last frame of the common prefix, (n_frames - 1) * frame_time."""
         return max(self.n_frames - 1, 0) * self.frame_time
 
 
@@ -453,6 +460,18 @@ def offsets_fault(offsets: np.ndarray, n_elements: int) -> str | None:
     return None
 
 
+def clip_choices(name: str, clips) -> str:
+    """What to say after an unknown clip ``name``: the nearest clip names (difflib) and the first
+    few of ``clips`` (ClipRecords), e.g. ``did you mean hug? clips: apart, hug, ... (9 clips)``."""
+    import difflib
+
+    names = [c.name for c in clips]
+    close = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+    hint = f"did you mean {', '.join(close)}? " if close else ""
+    shown = ", ".join(names[:6]) + (f", ... ({len(names)} clips)" if len(names) > 6 else "")
+    return f"{hint}clips: {shown or 'none'}"
+
+
 class Index:
     """An opened index file (use :func:`open_index`).
 
@@ -581,9 +600,7 @@ class Index:
         try:
             return self._by_name[name]
         except KeyError:
-            names = [c.name for c in self.clips]
-            shown = ", ".join(names[:8]) + (f", ... ({len(names)} clips)" if len(names) > 8 else "")
-            raise ReferenceError_(f"no clip named {name!r} in the index (clips: {shown or 'none'})",
+            raise ReferenceError_(f"no clip named {name!r} in the index ({clip_choices(name, self.clips)})",
                                   self.path) from None
 
     def clip(self, name: str) -> ClipRecord:
@@ -629,8 +646,9 @@ class Index:
         c = self.clip(clip)
         seconds = float(seconds)
         half = 0.5 * c.frame_time
-        if not np.isfinite(seconds) or seconds < -half or seconds > c.duration + half:
-            raise ReferenceError_(f"{seconds:g} s is outside clip {clip!r} (0..{c.duration:.6g} s)", self.path)
+        if not np.isfinite(seconds) or seconds < -half or seconds > c.last_frame_time + half:
+            raise ReferenceError_(f"{seconds:g} s is outside clip {clip!r} (frames at 0..{c.last_frame_time:.6g} s)",
+                                  self.path)
         if c.n_indexed == 0:
             raise ReferenceError_(f"clip {clip!r} has no indexed frames", self.path)
         times = self.frame_number[c.first_row:c.first_row + c.n_indexed] * c.frame_time

@@ -90,7 +90,7 @@ def test_query_equals_resolve_and_search(split, samples_dir, monkeypatch):
     import tangleidx.archive as archive_module
 
     whole_path, parts = split
-    pair = f"{samples_dir / 'hug_A.bvh'},{samples_dir / 'hug_B.bvh'}:10"
+    pair = f"{samples_dir / 'headlock_A.bvh'},{samples_dir / 'headlock_B.bvh'}:40"   # the files of clip headlock
     refs = ["headlock:40", "nope:1", "apart:3", pair, "walk_assist:8", "headlock:41"]
     archive = Archive(parts)
     opened: list[Path] = []
@@ -105,7 +105,9 @@ def test_query_equals_resolve_and_search(split, samples_dir, monkeypatch):
             if ref == "nope:1":
                 continue
             assert q.query.label == ref
-            want = search(whole, q.query.table, k=12, swap=True, exclude_clip=q.query.clip)
+            own = q.own[1] if q.own else None        # a pair of files: the clip with the same files
+            assert own == (q.query.clip if ref != pair else "headlock")
+            want = search(whole, q.query.table, k=12, swap=True, exclude_clip=own)
             assert as_tuples(hits) == as_tuples(want)
     assert len(archive._open) <= 1
 
