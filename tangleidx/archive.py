@@ -308,6 +308,9 @@ class Archive:
         try:
             member, clip = self.locate_clip(parsed.target)
         except RefError as exc:
+            if len(self.members) == 1 or parsed.target.lower().endswith(".bvh"):
+                # refs' own message (its hints: nearest names, the pair form for one file)
+                resolve_ref(self.index(next(iter(self._open), 0)), parsed.text)
             raise RefError(f"REF {parsed.text!r}: {str(exc)}") from None
         cut = max(parsed.text.rfind(":"), parsed.text.rfind("@"))
         return member, clip + parsed.text[cut:]
