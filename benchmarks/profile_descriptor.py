@@ -40,6 +40,7 @@ def _staged_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sig
     kinds = np.zeros(MAX_ELEMENTS, np.uint8)
     twists = np.zeros(MAX_ELEMENTS, np.uint8)
     glis = np.zeros(MAX_ELEMENTS)
+    strengths = np.zeros(MAX_ELEMENTS)
     total = 0
     current = -1
     for k in range(frame.shape[0]):
@@ -53,7 +54,7 @@ def _staged_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sig
             total += int(matrix[0, 0] > 10.0)     # keep the gather from being optimised away
             continue
         c = untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, workspace,
-                         kinds, twists, glis, 0, stage)
+                         kinds, twists, glis, strengths, 0, stage)
         if c < 0:
             return -2
         if stage == 1:

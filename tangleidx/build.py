@@ -85,7 +85,7 @@ from .index import replaced_atomically
 
 CHUNK = 2048                  # frames per describe call (fixed: results do not depend on jobs)
 SMALL_CLIP_CHUNKS = 2         # clips of at most this many chunks are described by the worker that loads them
-STAGE_FORMAT = 1              # bump when the staged .npz layout changes
+STAGE_FORMAT = 2              # bump when the staged .npz layout changes (2: weight, pose)
 FRAME_TIME_RTOL = 1e-4        # frame times closer than this (relative) are the same clock
 _HASH_BLOCK = 1 << 20
 _FRAMES_LINE = re.compile(rb"Frames:[ \t]*(\d+)\s")
@@ -377,7 +377,7 @@ def _write_stage(folder: Path, key: str, table, meta: dict[str, Any]) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     with _ctrl_c_held(), replaced_atomically(folder / f"{key}.npz") as tmp, open(tmp, "wb") as fh:
         np.savez(fh, offsets=table.offsets, path_pair=table.path_pair, kind=table.kind,
-                 twist=table.twist, gli=table.gli,
+                 twist=table.twist, gli=table.gli, weight=table.weight, pose=table.pose,
                  meta=np.array(json.dumps(meta, sort_keys=True)))
 
 
@@ -392,7 +392,8 @@ def _read_stage(folder: Path, key: str):
         with np.load(path, allow_pickle=False) as z:
             table = TangleTable(offsets=z["offsets"].astype(np.int64), path_pair=z["path_pair"].astype(np.uint8),
                                 kind=z["kind"].astype(np.uint8), twist=z["twist"].astype(np.uint8),
-                                gli=z["gli"].astype(np.float64))
+                                gli=z["gli"].astype(np.float64), weight=z["weight"].astype(np.float64),
+                                pose=z["pose"].astype(np.uint8))
             meta = json.loads(str(z["meta"]))
         if table.offsets[-1] != len(table.gli):
             return None
@@ -606,9 +607,10 @@ def _join_clips(entries: dict, names: list[str]):
     n_elements = sum(entries[n][1].n_elements for n in names)
     offsets = np.empty(n_frames + 1, dtype=np.int64)
     offsets[0] = 0
-    columns = {"path_pair": np.uint8, "kind": np.uint8, "twist": np.uint8, "gli": np.float64}
+    columns = {"path_pair": np.uint8, "kind": np.uint8, "twist": np.uint8, "gli": np.float64, "weight": np.float64}
     out = {name: np.empty(n_elements, dtype=dtype) for name, dtype in columns.items()}
     frame_number = np.empty(n_frames, dtype=np.int64)
+    pose = np.empty((n_frames,) + entries[names[0]][1].pose.shape[1:] if names else (0, 0), dtype=np.uint8)
     f = e = 0
     for name in names:
         _, clip, numbers = entries.pop(name)
@@ -617,9 +619,11 @@ def _join_clips(entries: dict, names: list[str]):
         for column, array in out.items():
             array[e:e + ne] = getattr(clip, column)
         frame_number[f:f + nf] = numbers
+        pose[f:f + nf] = clip.pose
         f, e = f + nf, e + ne
         del clip, numbers
-    return TangleTable(offsets, out["path_pair"], out["kind"], out["twist"], out["gli"]), frame_number
+    return (TangleTable(offsets, out["path_pair"], out["kind"], out["twist"], out["gli"], weight=out["weight"],
+                        pose=pose if names else None), frame_number)
 
 
 def _record_meta(job: _Job) -> dict[str, Any]:

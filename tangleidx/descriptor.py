@@ -30,8 +30,37 @@ from numba import njit
 from . import body
 from .gli import segment_matrix, validate_positions
 from .subtangles import DEFAULT_THRESHOLD, minimal_subtangles_into, new_workspace
-from .tanglelist import (KIND_NAMES, MAX_ELEMENTS, MAX_SUBTANGLES, TWIST_NAMES, TangleTable,
-                         merge_into_regions, new_untangle_workspace, untangle_into)
+from .tanglelist import (KIND_NAMES, MAX_ELEMENTS, MAX_SUBTANGLES, POSE_STEPS, TWIST_NAMES, TangleTable,
+                         element_weights, merge_into_regions, new_untangle_workspace, untangle_into)
+
+# The points of the relative pose: each character's pelvis and end effectors, in this order
+# (tanglelist.POSE_MIRROR exchanges 2 <-> 3 and 4 <-> 5).
+POSE_JOINTS = np.array([body.JOINT_INDEX[j] for j in
+                        ("pelvis", "head_end", "l_hand_end", "r_hand_end", "l_foot_end", "r_foot_end")])
+# A body height: head end to pelvis to ankle along the segments (the mean of the two legs').
+_HEIGHT_SEGMENTS = [body.SEGMENT_NAMES.index(n) for n in ("head", "neck", "lower_neck", "thorax", "lumbar")]
+_LEG_SEGMENTS = [[body.SEGMENT_NAMES.index(f"{s}_{n}") for n in ("pelvis", "thigh", "shin")] for s in "lr"]
+
+
+def _body_height(pos: np.ndarray) -> np.ndarray:
+    seg = np.linalg.norm(pos[:, body.SEGMENT_END] - pos[:, body.SEGMENT_START], axis=2)
+    return seg[:, _HEIGHT_SEGMENTS].sum(axis=1) + 0.5 * (seg[:, _LEG_SEGMENTS[0]].sum(axis=1)
+                                                         + seg[:, _LEG_SEGMENTS[1]].sum(axis=1))
+
+
+def relative_pose(pos_a: np.ndarray, pos_b: np.ndarray) -> np.ndarray:
+    """uint8 (F, 36): the distance from each of A's six pose points (pelvis, head, hands, feet)
+    to each of B's, row-major (A's point, B's point), in body heights (the mean of the two
+    characters' in that frame) times POSE_STEPS, rounded, capped at 255.
+
+    Invariant to rigid motion and scale; exchanging the characters transposes the 6 x 6
+    matrix and mirroring permutes both axes by POSE_MIRROR (docs/ALGORITHM.md §7).
+    """
+    a, b = pos_a[:, POSE_JOINTS], pos_b[:, POSE_JOINTS]
+    d = np.linalg.norm(a[:, :, None, :] - b[:, None, :, :], axis=3)
+    height = 0.5 * (_body_height(pos_a) + _body_height(pos_b))
+    scaled = d / np.where(height > 0, height, 1.0)[:, None, None] * POSE_STEPS
+    return np.minimum(np.round(scaled), 255).astype(np.uint8).reshape(len(d), -1)
 
 
 @njit(cache=True, nogil=True)
@@ -112,11 +141,11 @@ def new_batch_workspace(n_paths, size):
 
 @njit(cache=True, nogil=True, inline="always")
 def untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, workspace,
-                 kinds, twists, glis, offset, stage):
+                 kinds, twists, glis, strengths, offset, stage):
     """Minimal subtangles, twist regions and TangleList of path pair (pa, pb) of frame f
     whose matrix is already in ``workspace[0]`` (strand lengths of frame f in workspace[4:]).
 
-    Writes the elements into kinds/twists/glis from ``offset`` and returns how many (-2 if
+    Writes the elements into kinds/twists/glis/strengths from ``offset`` and returns how many (-2 if
     there are more than MAX_SUBTANGLES minimal subtangles). ``stage`` < 3 stops early (for the profiler): after the search (1) or the
     merge (2), returning the count of subtangles / regions.
     """
@@ -130,7 +159,7 @@ def untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, wo
     if stage == 2:
         return c
     strands = (cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, path_joint, path_joint)
-    return untangle_into(subs, c, prefix, matrix, strands, kinds, twists, glis, offset, untangle_ws)
+    return untangle_into(subs, c, prefix, matrix, strands, kinds, twists, glis, strengths, offset, untangle_ws)
 
 
 # Cached on disk like every kernel. numba's cache of a caller does not notice edits to callees
@@ -138,11 +167,11 @@ def untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, wo
 # test target does it) — an installed release is safe, its files change together.
 @njit(cache=True, nogil=True)
 def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_sign, path_joint,
-                    path_length, threshold, counts, kinds, twists, glis):
+                    path_length, threshold, counts, kinds, twists, glis, strengths):
     """Gather each candidate path pair's matrix, find and untangle its subtangles.
 
     Candidates come sorted by frame (np.nonzero order); each frame's strand lengths are
-    computed once. Elements go one after another into the flat kinds/twists/glis buffers,
+    computed once. Elements go one after another into the flat kinds/twists/glis/strengths buffers,
     ``counts[k]`` per candidate. Returns the number written, or -1 if the buffers might
     overflow (the caller retries with bigger ones) and -2 if one tangle has more
     subtangles than MAX_SUBTANGLES.
@@ -161,7 +190,7 @@ def _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, path_segment, path_s
             current = f
         gather_matrix(g, f, pa, pb, path_segment, path_sign, path_length, matrix)
         e = untangle_one(pos_a, pos_b, f, pa, pb, path_joint, path_length, threshold, workspace,
-                         kinds, twists, glis, used, 3)
+                         kinds, twists, glis, strengths, used, 3)
         if e < 0:
             return e          # -1: the buffers are full (the caller grows them), -2: see above
         counts[k] = e
@@ -184,8 +213,10 @@ def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float, cloc
         kinds = np.empty(capacity, dtype=np.uint8)
         twists = np.empty(capacity, dtype=np.uint8)
         glis = np.empty(capacity)
+        strengths = np.empty(capacity)
         used = _untangle_batch(g, pos_a, pos_b, frame, path_a, path_b, body.PATH_SEGMENT, body.PATH_SIGN,
-                               body.PATH_JOINT, body.PATH_LENGTH, float(threshold), counts, kinds, twists, glis)
+                               body.PATH_JOINT, body.PATH_LENGTH, float(threshold), counts, kinds, twists, glis,
+                               strengths)
         if used != -1:
             break
         capacity *= 4
@@ -193,7 +224,7 @@ def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float, cloc
         raise RuntimeError(f"a tangle has more than {MAX_SUBTANGLES} minimal subtangles")
     clock["untangle"] += time.perf_counter() - t1
     return (np.repeat(frame, counts), np.repeat(path_a * body.N_PATHS + path_b, counts),
-            kinds[:used], twists[:used], glis[:used])
+            kinds[:used], twists[:used], glis[:used], strengths[:used])
 
 
 def describe(positions_a: np.ndarray, positions_b: np.ndarray, threshold: float = DEFAULT_THRESHOLD,
@@ -232,7 +263,10 @@ def describe(positions_a: np.ndarray, positions_b: np.ndarray, threshold: float 
         parts.append((f + start, *rest))
     t0 = time.perf_counter()
     if parts:
-        table = TangleTable.from_elements(len(pos_a), *[np.concatenate(c) for c in zip(*parts)])
+        frame, path_pair, kind, twist, gli, strength = (np.concatenate(c) for c in zip(*parts))
+        table = TangleTable.from_elements(len(pos_a), frame, path_pair, kind, twist, gli,
+                                          weight=element_weights(np.abs(strength), threshold),
+                                          pose=relative_pose(pos_a, pos_b))
     else:
         table = TangleTable.empty(0)
     clock["untangle"] += time.perf_counter() - t0

@@ -28,9 +28,11 @@ is D normalised by the two frames' masses, which can break the triangle inequali
 from __future__ import annotations
 
 import numpy as np
+from numba import vectorize
 
 from . import body
-from .tanglelist import AA, AB, BA, BB, TangleTable
+from .errors import InputError
+from .tanglelist import AA, AB, BA, BB, N_POSE, POSE_MIRROR, POSE_POINTS, POSE_STEPS, TangleTable
 
 _SWAP_PAIR = (np.arange(body.N_PATH_PAIRS) % body.N_PATHS) * body.N_PATHS + np.arange(body.N_PATH_PAIRS) // body.N_PATHS
 _SWAP_KIND = np.array([AB, BA, BB, AA], dtype=np.uint8)
@@ -40,16 +42,23 @@ _MIRROR_FLIPS_DIRECTION = body.MIRROR_REVERSED[_PA] ^ body.MIRROR_REVERSED[_PB]
 _FLIP_KIND = np.array([BA, AB, AA, BB], dtype=np.uint8)
 
 
-def _relabel(table: TangleTable, new_pair: np.ndarray, new_kind: np.ndarray, new_gli: np.ndarray) -> TangleTable:
+_POSE_GRID = np.arange(N_POSE).reshape(POSE_POINTS, POSE_POINTS)
+_SWAP_POSE = _POSE_GRID.T.reshape(-1)                                   # (A's i, B's j) -> (B's j, A's i)
+_MIRROR_POSE = _POSE_GRID[np.ix_(POSE_MIRROR, POSE_MIRROR)].reshape(-1)
+
+
+def _relabel(table: TangleTable, new_pair: np.ndarray, new_kind: np.ndarray, new_gli: np.ndarray,
+             pose_order: np.ndarray) -> TangleTable:
     frame = table.element_frame()
     order = np.lexsort((np.arange(len(frame)), new_pair, frame))  # stable within a path pair
     return TangleTable.from_elements(table.n_frames, frame[order], new_pair[order], new_kind[order],
-                                     table.twist[order], new_gli[order])
+                                     table.twist[order], new_gli[order], weight=table.weight[order],
+                                     pose=table.pose[:, pose_order])
 
 
 def swapped(table: TangleTable) -> TangleTable:
     """The same frames with characters A and B exchanged."""
-    return _relabel(table, _SWAP_PAIR[table.path_pair], _SWAP_KIND[table.kind], table.gli.copy())
+    return _relabel(table, _SWAP_PAIR[table.path_pair], _SWAP_KIND[table.kind], table.gli.copy(), _SWAP_POSE)
 
 
 def mirrored(table: TangleTable) -> TangleTable:
@@ -58,7 +67,7 @@ def mirrored(table: TangleTable) -> TangleTable:
     kind = np.where(_MIRROR_FLIPS_DIRECTION[pp], _FLIP_KIND[table.kind], table.kind).astype(np.uint8)
     # A reflection negates every linking number; walking one path backwards negates it again.
     sign = np.where(_MIRROR_FLIPS_DIRECTION[pp], 1.0, -1.0)
-    return _relabel(table, _MIRROR_PAIR[pp], kind, sign * table.gli)
+    return _relabel(table, _MIRROR_PAIR[pp], kind, sign * table.gli, _MIRROR_POSE)
 
 
 def query_variants(query: TangleTable, swap: bool = False, mirror: bool = False) -> list[TangleTable]:
@@ -165,26 +174,121 @@ def distances(query: TangleTable, table: TangleTable, rows=None) -> np.ndarray:
     return _plain_distances(query, table, _rows(table, rows))[0]
 
 
-def similarity_from_distance(distance: np.ndarray, mass_query: float, mass_candidates: np.ndarray) -> np.ndarray:
-    """s = 1 - D / (M_q + M_c), and 1 where both masses are 0."""
-    total = mass_query + mass_candidates
+SIMILARITIES: tuple[str, ...] = ("graded", "paper")
+# The graded similarity (docs/ALGORITHM.md §6-7): s = (1 - POSE_WEIGHT) s_topo + POSE_WEIGHT s_pose,
+# s_topo = 1 - D_w / (M_q + M_c + MASS_OFFSET) on the weighted elements, s_pose = 1 / (1 + p / POSE_SCALE)
+# with p the mean absolute difference of the 36 relative-pose distances, in body heights.
+MASS_OFFSET = 0.1
+POSE_WEIGHT = 0.1
+POSE_SCALE = 0.05
+
+
+# The slack of every bound on s from a lower bound on D (float32 masses summed in other
+# orders than the exact distance's float64): the bound is raised by as much as D's lower
+# bound could be too high, BOUND_SLACK_ABS + BOUND_SLACK_REL (M_q + M_c).
+BOUND_SLACK_ABS = 1e-6
+BOUND_SLACK_REL = 3e-5
+
+
+@vectorize(["float64(float64, float64, float64, float64)"], cache=True)
+def similarity_bound(lower_distance, total_mass, offset, pose_weight):
+    """Upper bound on the similarity of two frames whose distance D is at least
+    ``lower_distance`` and whose masses add up to ``total_mass`` = M_q + M_c: with
+    ``offset`` 0 and ``pose_weight`` 0 the paper's ``1 - LB / (M_q + M_c)``, 1 where both
+    masses are 0; with MASS_OFFSET and POSE_WEIGHT the graded one's (the pose term bounded
+    by 1). A ufunc: numpy arrays in the motion graph, scalars in the search's kernels; the
+    one place the slack is applied."""
+    lb = lower_distance - BOUND_SLACK_ABS - BOUND_SLACK_REL * total_mass
+    if lb < 0.0:
+        lb = 0.0
+    denom = total_mass + offset
+    x = 1.0
+    if denom > 0.0:
+        x = 1.0 - lb / denom
+        if x > 1.0:
+            x = 1.0
+    return (1.0 - pose_weight) * x + pose_weight
+
+
+def measure_constants(similarity: str) -> tuple[float, float]:
+    """(offset, pose weight) of :func:`similarity_bound` for ``similarity``."""
+    return (0.0, 0.0) if check_similarity(similarity) == "paper" else (MASS_OFFSET, POSE_WEIGHT)
+
+
+def check_similarity(similarity: str) -> str:
+    """``similarity`` if it names a measure (SIMILARITIES), else InputError."""
+    if similarity not in SIMILARITIES:
+        raise InputError(f"unknown similarity {similarity!r} (graded or paper)")
+    return similarity
+
+
+def graded_table(table: TangleTable) -> TangleTable:
+    """The table of the graded measure: each element's GLI times its weight, elements of
+    weight 0 left out (they cost nothing to insert or delete), weights 1, poses kept."""
+    keep = table.weight > 0
+    frame = table.element_frame()[keep]
+    return TangleTable.from_elements(table.n_frames, frame, table.path_pair[keep], table.kind[keep],
+                                     table.twist[keep], table.gli[keep] * table.weight[keep], pose=table.pose)
+
+
+def pose_distances(query_pose: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """int64 (N,): sum over the N_POSE entries of |query - pose| (in 1/POSE_STEPS body heights)."""
+    return np.abs(poses.astype(np.int16) - np.asarray(query_pose, dtype=np.int16)).sum(axis=1, dtype=np.int64)
+
+
+def pose_similarity(pose_distance) -> np.ndarray:
+    """s_pose in (0, 1] from :func:`pose_distances`' integer sums; decreasing."""
+    p = np.asarray(pose_distance, dtype=np.float64) / (N_POSE * POSE_STEPS)
+    return 1.0 / (1.0 + p / POSE_SCALE)
+
+
+def similarity_from_distance(distance: np.ndarray, mass_query: float, mass_candidates: np.ndarray,
+                             offset: float = 0.0) -> np.ndarray:
+    """s = 1 - D / (M_q + M_c + offset), and 1 where that denominator is 0 (``offset`` 0: the
+    paper's normalisation; MASS_OFFSET: the graded one's)."""
+    total = mass_query + mass_candidates + offset
     return np.where(total > 0, 1.0 - distance / np.where(total > 0, total, 1.0), 1.0)
 
 
+def graded_similarity(distance: np.ndarray, mass_query: float, mass_candidates: np.ndarray,
+                      pose_distance: np.ndarray) -> np.ndarray:
+    """The graded similarity from the weighted distance D_w, the weighted masses and the pose
+    distance (:func:`pose_distances`)."""
+    topo = similarity_from_distance(distance, mass_query, mass_candidates, MASS_OFFSET)
+    return (1.0 - POSE_WEIGHT) * topo + POSE_WEIGHT * pose_similarity(pose_distance)
+
+
+def variant_similarities(variant: TangleTable, table: TangleTable, rows: np.ndarray,
+                         similarity: str) -> tuple[np.ndarray, np.ndarray]:
+    """(similarity, distance) of one query variant against ``table`` rows ``rows``, where for
+    ``"graded"`` both are already :func:`graded_table`'s."""
+    d, m_c = _plain_distances(variant, table, rows)
+    m_q = float(np.abs(variant.gli).sum())
+    if similarity == "paper":
+        return similarity_from_distance(d, m_q, m_c), d
+    return graded_similarity(d, m_q, m_c, pose_distances(variant.pose[0], table.pose[rows])), d
+
+
 def similarities(query: TangleTable, table: TangleTable, rows=None, swap: bool = False,
-                 mirror: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Normalised similarity (best over the allowed symmetries) and the distance that gave it.
+                 mirror: bool = False, similarity: str = "graded") -> tuple[np.ndarray, np.ndarray]:
+    """Similarity (best over the allowed symmetries) and the distance that gave it.
+
+    ``similarity="paper"``: the paper's s = 1 - D / (M1 + M2) on the elements as found;
+    ``"graded"`` (default): the graded measure of docs/ALGORITHM.md §6-7, D the distance of
+    the weighted elements.
 
     Returns
     -------
     (similarity, distance) : two (N,) float64 arrays, similarity in [0, 1].
     """
+    check_similarity(similarity)
     rows = _rows(table, rows)
+    if similarity == "graded":
+        query, table = graded_table(query), graded_table(table)
     best_s = np.full(len(rows), -np.inf)
     best_d = np.zeros(len(rows))
     for variant in query_variants(query, swap, mirror):
-        d, m_c = _plain_distances(variant, table, rows)
-        s = similarity_from_distance(d, float(np.abs(variant.gli).sum()), m_c)
+        s, d = variant_similarities(variant, table, rows, similarity)
         better = s > best_s
         best_s[better], best_d[better] = s[better], d[better]
     return best_s, best_d

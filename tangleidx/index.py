@@ -37,9 +37,10 @@ from numba import njit
 from . import body
 from .errors import IndexError_, InputError, ReferenceError_
 from .parallel import threads
-from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable, mass_from_elements, total_from_elements
+from .tanglelist import (KIND_NAMES, N_POSE, TWIST_NAMES, WEIGHT_LEVELS, TangleTable, mass_from_elements,
+                         total_from_elements)
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2          # 2: /elements/weight and /frames/pose (the graded similarity)
 FORMAT_ATTR = "tangleidx_format"
 VERSION_ATTR = "tangleidx_version"
 
@@ -60,8 +61,9 @@ CLIP_INT_FIELDS = ("n_frames_a", "n_frames_b", "n_frames", "n_indexed", "first_r
 CLIP_FLOAT_FIELDS = ("frame_time",)
 REQUIRED_DATASETS = (
     tuple(f"clips/{n}" for n in CLIP_STRING_FIELDS + CLIP_HASH_FIELDS + CLIP_INT_FIELDS + CLIP_FLOAT_FIELDS)
-    + ("frames/clip", "frames/frame", "frames/mass",
-       "elements/offsets", "elements/path_pair", "elements/kind", "elements/twist", "elements/gli")
+    + ("frames/clip", "frames/frame", "frames/mass", "frames/pose",
+       "elements/offsets", "elements/path_pair", "elements/kind", "elements/twist", "elements/gli",
+       "elements/weight")
 )
 PARAM_ATTRS = ("threshold", "stride", "tangleidx_version", "skeleton_map")
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
@@ -290,6 +292,7 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
     path_pair = np.asarray(table.path_pair, dtype=np.uint8)
     gli32 = np.asarray(table.gli, dtype=GLI_DTYPE)
     _mass_summary_dataset(fr, offsets, path_pair, gli32)
+    _dataset(fr, "pose", np.asarray(table.pose, dtype=np.uint8).reshape(n, N_POSE), FRAME_CHUNK)
 
     el = f.create_group("elements")
     _dataset(el, "offsets", offsets, FRAME_CHUNK)
@@ -297,6 +300,8 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
     _dataset(el, "kind", np.asarray(table.kind, dtype=np.uint8), ELEMENT_CHUNK)
     _dataset(el, "twist", np.asarray(table.twist, dtype=np.uint8), ELEMENT_CHUNK)
     _dataset(el, "gli", gli32, ELEMENT_CHUNK)
+    _dataset(el, "weight", np.round(np.asarray(table.weight, dtype=np.float64) * WEIGHT_LEVELS).astype(np.uint8),
+             ELEMENT_CHUNK)
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -418,6 +423,9 @@ def _check_structure(f, path: Path) -> None:
         version = int(f.attrs[FORMAT_ATTR])
     except (TypeError, ValueError):
         raise IndexError_(f"bad {FORMAT_ATTR} attribute {f.attrs[FORMAT_ATTR]!r}", path) from None
+    if version < FORMAT_VERSION:
+        raise IndexError_(f"index format {version} is older than this tangleidx ({FORMAT_VERSION}): "
+                          f"rebuild it with tangleidx build", path)
     if version != FORMAT_VERSION:
         writer = f.attrs.get(VERSION_ATTR, "unknown")
         raise IndexError_(
@@ -444,8 +452,9 @@ def _check_structure(f, path: Path) -> None:
             raise IndexError_(f"damaged index: /{name} has shape {f[name].shape}, expected ({n_clips},)", path)
     n = f["frames/clip"].shape[0]
     e = f["elements/gli"].shape[0]
-    expect = {"frames/frame": (n,), "frames/mass": (n, body.N_PATH_PAIRS), "elements/offsets": (n + 1,),
-              "elements/path_pair": (e,), "elements/kind": (e,), "elements/twist": (e,)}
+    expect = {"frames/frame": (n,), "frames/mass": (n, body.N_PATH_PAIRS), "frames/pose": (n, N_POSE),
+              "elements/offsets": (n + 1,), "elements/path_pair": (e,), "elements/kind": (e,),
+              "elements/twist": (e,), "elements/weight": (e,)}
     for name, shape in expect.items():
         if f[name].shape != shape:
             raise IndexError_(f"damaged index: /{name} has shape {f[name].shape}, expected {shape}", path)
@@ -654,7 +663,11 @@ class Index:
         if fault:
             raise IndexError_(f"damaged index: {fault}", self.path)
         self._total_mass = total_from_elements(offsets, gli)
-        self._table = TangleTable(offsets=offsets, path_pair=path_pair, kind=kind, twist=twist, gli=gli)
+        f = self._need_file()
+        weight = _read_whole(f, "elements/weight", self.path, np.uint8) / float(WEIGHT_LEVELS)
+        pose = _read_whole(f, "frames/pose", self.path, np.uint8)
+        self._table = TangleTable(offsets=offsets, path_pair=path_pair, kind=kind, twist=twist, gli=gli,
+                                  weight=weight, pose=pose)
 
     @property
     def table(self) -> TangleTable:

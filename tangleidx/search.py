@@ -57,20 +57,20 @@ below it); ``exclude_clip`` drops every frame of one clip (e.g. the query's own)
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from . import body
-from .distance import query_variants, similarities
+from .distance import (check_similarity, graded_table, measure_constants, query_variants, similarity_bound,
+                       variant_similarities)
 from .errors import InputError
 from .index import Index
 from .parallel import over_ranges
-from .tanglelist import TangleTable, frame_masses
+from .tanglelist import TangleTable, frame_masses, total_from_elements
 
-SLACK_ABS = 1e-6
-SLACK_REL = 3e-5
 OVER_MC = 1e-5       # relative excess of a float32 sum of column masses over the float64 M allowed for
 MASS_BLOCK = 32      # rows per block of the block bound (and per tile of the quantised masses)
 _BLOCKS_PER_THREAD = 1 << 11    # (the summary's kernels run on all cores past 2 x 65536 rows)
@@ -203,7 +203,7 @@ def _add_variant_minima(inter, masses, count, e0, e1, uvar, uval):
 
 @njit(cache=True, nogil=True)
 def _mass_bound_rows(tiles, tile_pp, tile_start, total, n, blocks, upos, ustart, uvar, uval, qtotal, unit,
-                     slack_abs, slack_rel, floor, full, s_k, r_k, ex0, ex1):
+                     offset, pose_weight, floor, full, s_k, r_k, ex0, ex1):
     """(rows, bounds): the mass bound, max over the variants, of the rows of ``blocks`` that
     are outside [ex0, ex1), have a bound >= floor and, when ``full``, can beat (s_k, r_k).
 
@@ -235,10 +235,7 @@ def _mass_bound_rows(tiles, tile_pp, tile_start, total, n, blocks, upos, ustart,
             mc = total[r]
             best = 0.0
             for v in range(n_var):
-                denom = qtotal[v] + mc
-                x = 1.0
-                if denom > 0.0:
-                    x = min(1.0, (2.0 * unit * inter[v, i] + slack_abs) / denom + slack_rel)
+                x = similarity_bound(qtotal[v] + mc - 2.0 * unit * inter[v, i], qtotal[v] + mc, offset, pose_weight)
                 best = max(best, x)
             if best < floor or (full and not (best > s_k or (best == s_k and r < r_k))):
                 continue
@@ -249,17 +246,17 @@ def _mass_bound_rows(tiles, tile_pp, tile_start, total, n, blocks, upos, ustart,
 
 
 @njit(cache=True, nogil=True)
-def _block_bound_kernel(block_max, mass_lo, mass_hi, ucols, ustart, uvar, uval, qtotal, ncols, unit, slack_abs,
-                        slack_rel, over, out):
+def _block_bound_kernel(block_max, mass_lo, mass_hi, ucols, ustart, uvar, uval, qtotal, ncols, unit, offset,
+                        pose_weight, over, out):
     """out[b] = max over variants of the block bound of block b (see the module docstring).
 
     With Ib = unit * (the variant's sum of min(q, block_max)) and, for every row of the
     block, I <= min(Ib, Mc (1 + over) + ncols unit) (each of the variant's ncols quantised
     masses exceeds the float32 one by less than unit), the bound of a row of mass c is
-    g(c) = min(1, (2 min(Ib, c (1 + over) + ncols unit) + slack_abs) / (Mq + c) + slack_rel)
-    (1 where Mq + c = 0); over c in [mass_lo[b], mass_hi[b]], g is monotone on each side of
-    the kink where both terms of the min agree, so its largest value is at mass_lo or at the
-    kink clamped to the interval."""
+    g(c) = similarity_bound(Mq + c - 2 min(Ib, c (1 + over) + ncols unit), Mq + c); over c in
+    [mass_lo[b], mass_hi[b]], g is monotone on each side of the kink where both terms of the
+    min agree (a ratio of two linear functions of c, clamped), so its largest value is at
+    mass_lo, at the kink clamped to the interval, or at mass_hi."""
     nb = block_max.shape[1]
     n_var = qtotal.shape[0]
     inter = np.zeros((n_var, _CHUNK), dtype=np.int32)
@@ -278,18 +275,16 @@ def _block_bound_kernel(block_max, mass_lo, mass_hi, ucols, ustart, uvar, uval, 
                 mq = qtotal[v]
                 kink = (ib - extra) / (1.0 + over)
                 kink = lo if kink < lo else (hi if kink > hi else kink)
-                for c in (lo, kink):
-                    denom = mq + c
-                    x = 1.0
-                    if denom > 0.0:
-                        x = min(1.0, (2.0 * min(ib, c * (1.0 + over) + extra) + slack_abs) / denom + slack_rel)
+                for c in (lo, kink, hi):
+                    x = similarity_bound(mq + c - 2.0 * min(ib, c * (1.0 + over) + extra), mq + c, offset,
+                                         pose_weight)
                     best = max(best, x)
             out[b0 + i] = best
 
 
 @njit(cache=True, nogil=True)
 def _class_bound_kernel(rows, offsets, element_class, gli, total, lut, qmass, qtotal,
-                        slack_abs, slack_rel, out):
+                        offset, pose_weight, out):
     """out[j, v] = the class bound of row rows[j] for variant v.
 
     element_class (E,) is ``24 * path_pair + 6 * kind + 2 * twist + (gli < 0)``; lut (V, 2401)
@@ -314,13 +309,7 @@ def _class_bound_kernel(rows, offsets, element_class, gli, total, lut, qmass, qt
                 b = qmass[v, t]
                 inter += a if a < b else b
                 acc[t] = 0.0
-            denom = qtotal[v] + mc
-            x = 1.0
-            if denom > 0.0:
-                x = (2.0 * inter + slack_abs) / denom + slack_rel
-                if x > 1.0:
-                    x = 1.0
-            out[j, v] = x
+            out[j, v] = similarity_bound(qtotal[v] + mc - 2.0 * inter, qtotal[v] + mc, offset, pose_weight)
 
 
 # ---------------------------------------------------------------------------------------
@@ -341,10 +330,9 @@ class _MassSummary:
     mass of each block and path pair, ``mass_lo`` / ``mass_hi`` float64 (nb,) the smallest
     and largest M of each block."""
 
-    def __init__(self, index: Index, block: int):
-        t, total = index.table, index.total_mass
+    def __init__(self, t: TangleTable, total: np.ndarray, block: int):
         elements = (t.offsets, t.path_pair, t.gli)
-        n = index.n_frames
+        n = t.n_frames
         nb = -(-n // block)
         top_bits = np.empty((body.N_PATH_PAIRS, nb), dtype=np.uint32)
         self.mass_lo, self.mass_hi = np.empty(nb), np.empty(nb)
@@ -370,20 +358,12 @@ class _MassSummary:
         self.total = total
 
 
-def _mass_summary(index: Index, block: int) -> _MassSummary:
-    cached = getattr(index, "_search_mass_summary", None)
-    if cached is None or cached.block != block:
-        cached = _MassSummary(index, block)
-        index._search_mass_summary = cached
-    return cached
-
-
 class _MassQuery:
     """The query variants' path-pair masses as the mass kernels take them: the union of the
     variants' non-zero path pairs, and per path pair the variants with their mass rounded up
     to the summary's unit (capped at MASS_LEVELS, beyond every stored mass)."""
 
-    def __init__(self, variants: list[TangleTable], summary: _MassSummary):
+    def __init__(self, variants: list[TangleTable], summary: _MassSummary, constants: tuple[float, float]):
         cols, var, vals, totals = [], [], [], []
         for i, v in enumerate(variants):
             e = int(v.offsets[1])
@@ -407,6 +387,7 @@ class _MassQuery:
         self.qtotal = np.array(totals, dtype=np.float64)
         self.ncols = np.bincount(var, minlength=len(variants)).astype(np.float64)
         self.summary = summary
+        self.constants = constants          # (offset, pose weight) of similarity_bound
 
     def args(self):
         return self.ucols, self.ustart, self.uvar, self.uval, self.qtotal
@@ -415,7 +396,7 @@ class _MassQuery:
 def _block_bounds(mq: _MassQuery) -> np.ndarray:
     sm = mq.summary
     out = np.empty(len(sm.mass_lo))
-    _block_bound_kernel(sm.block_max, sm.mass_lo, sm.mass_hi, *mq.args(), mq.ncols, sm.unit, SLACK_ABS, SLACK_REL,
+    _block_bound_kernel(sm.block_max, sm.mass_lo, sm.mass_hi, *mq.args(), mq.ncols, sm.unit, *mq.constants,
                         OVER_MC, out)
     return out
 
@@ -426,19 +407,14 @@ def _mass_bounds(mq: _MassQuery, blocks: np.ndarray, floor=-np.inf, state=(False
     ex0, ex1 = (0, 0) if excluded is None else (excluded.start, excluded.stop)
     return _mass_bound_rows(sm.tiles, sm.tile_pp, sm.tile_start, sm.total, sm.n,
                             np.ascontiguousarray(blocks, dtype=np.int64), mq.upos, mq.ustart, mq.uvar, mq.uval,
-                            mq.qtotal, sm.unit, SLACK_ABS, SLACK_REL, floor, *state, ex0, ex1)
+                            mq.qtotal, sm.unit, *mq.constants, floor, *state, ex0, ex1)
 
 
-def _element_classes(index: Index) -> np.ndarray:
-    """uint16 (E,) class key of every element of the index, computed once and kept."""
-    cached = getattr(index, "_search_element_class", None)
-    if cached is None:
-        t = index.table
-        cached = np.empty(len(t.gli), dtype=np.uint16)
-        over_ranges(_element_class_kernel, len(cached), t.path_pair, t.kind, t.twist, t.gli, cached,
-                    min_items=1 << 20)
-        index._search_element_class = cached
-    return cached
+def _element_classes(t: TangleTable) -> np.ndarray:
+    """uint16 (E,) class key of every element of ``t``."""
+    out = np.empty(len(t.gli), dtype=np.uint16)
+    over_ranges(_element_class_kernel, len(out), t.path_pair, t.kind, t.twist, t.gli, out, min_items=1 << 20)
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -475,18 +451,8 @@ def _class_tables(variants: list[TangleTable]):
     return lut, qmass, qtotal
 
 
-def _class_bounds(index: Index, tables, rows: np.ndarray) -> np.ndarray:
-    """(len(rows), V) class bounds, one column per query variant."""
-    lut, qmass, qtotal = tables
-    out = np.empty((len(rows), len(qtotal)))
-    t = index.table
-    _class_bound_kernel(np.ascontiguousarray(rows, dtype=np.int64), t.offsets, _element_classes(index),
-                        t.gli, index.total_mass, lut, qmass, qtotal, SLACK_ABS, SLACK_REL, out)
-    return out
-
-
 def similarity_bounds(index: Index, query: TangleTable, swap: bool = False, mirror: bool = False,
-                      rows=None, kind: str = "mass") -> np.ndarray:
+                      rows=None, kind: str = "mass", similarity: str = "graded") -> np.ndarray:
     """Upper bounds on the similarity of frames ``rows`` (default all) to ``query``, float64.
 
     ``kind="block"``: the bound of each row's block (MASS_BLOCK rows); ``kind="mass"``: the
@@ -495,9 +461,10 @@ def similarity_bounds(index: Index, query: TangleTable, swap: bool = False, mirr
     and each is at least the next (but for float64 rounding of the formulas, ~1e-16).
     """
     _check_query(query, 1)
-    variants = query_variants(query, swap, mirror)
+    searcher = searcher_for(index, similarity)
+    variants = searcher.variants(query, swap, mirror)
     if kind in ("mass", "block"):
-        mq = _MassQuery(variants, _mass_summary(index, int(MASS_BLOCK)))
+        mq = _MassQuery(variants, searcher.mass_summary(int(MASS_BLOCK)), searcher.constants)
         if kind == "mass":
             _, out = _mass_bounds(mq, np.arange(len(mq.summary.mass_lo)))
         else:
@@ -505,7 +472,7 @@ def similarity_bounds(index: Index, query: TangleTable, swap: bool = False, mirr
         return out if rows is None else out[np.asarray(rows, dtype=np.int64)]
     if kind == "class":
         rows = np.arange(index.n_frames) if rows is None else np.asarray(rows, dtype=np.int64)
-        return _class_bounds(index, _class_tables(variants), rows).max(axis=1, initial=0.0)
+        return searcher.class_bounds(_class_tables(variants), rows).max(axis=1, initial=0.0)
     raise InputError(f"unknown bound kind {kind!r} (block, mass or class)")
 
 
@@ -641,98 +608,203 @@ class _Pool:
         return out
 
 
-def _evaluate(variants, table: TangleTable, top: _TopK, rows: np.ndarray, per_variant: np.ndarray) -> None:
+def _evaluate(searcher: "Searcher", variants, top: _TopK, rows: np.ndarray, per_variant: np.ndarray) -> None:
     """Exact similarities of ``rows`` into ``top``: variant v only where its class bound
     ``per_variant[:, v]`` can beat the k-th best (see the module docstring, step 4). The best
     over the variants is taken in variant order, first one on ties, as
     :func:`tangleidx.distance.similarities` does."""
-    if len(variants) == 1:
-        s, d = similarities(variants[0], table, rows=rows)
-        top.add(rows, s, d)
-        return
     best_s = np.full(len(rows), -np.inf)
     best_d = np.zeros(len(rows))
     for v, variant in enumerate(variants):
-        pos = np.flatnonzero(top.could_beat(per_variant[:, v], rows))
+        pos = np.arange(len(rows)) if len(variants) == 1 else np.flatnonzero(top.could_beat(per_variant[:, v], rows))
         if not len(pos):
             continue
-        s, d = similarities(variant, table, rows=rows[pos])
+        s, d = searcher.exact(variant, rows[pos])
         better = s > best_s[pos]
         best_s[pos[better]], best_d[pos[better]] = s[better], d[better]
     done = best_s > -np.inf
     top.add(rows[done], best_s[done], best_d[done])
 
 
+class Searcher:
+    """Exact top-k search over one opened index with one similarity measure.
+
+    Holds what every query reads, prepared once (on first use) and kept with the searcher:
+    the table the measure compares (the index's elements for ``"paper"``, their weighted
+    copy for ``"graded"``, :func:`tangleidx.distance.graded_table`), its frame masses, the
+    quantised mass summary of the block and mass bounds, and the element classes of the
+    class bound. :func:`search` keeps one per (index, measure); make your own to control
+    when the memory is freed.
+    """
+
+    def __init__(self, index: Index, similarity: str = "graded"):
+        self.index = index
+        self.similarity = check_similarity(similarity)
+        self.constants = measure_constants(similarity)
+        self._table: TangleTable | None = None
+        self._total: np.ndarray | None = None
+        self._summary: _MassSummary | None = None
+        self._classes: np.ndarray | None = None
+
+    @property
+    def table(self) -> TangleTable:
+        if self._table is None:
+            if self.similarity == "paper":
+                self._table, self._total = self.index.table, self.index.total_mass
+            else:
+                self._table = graded_table(self.index.table)
+                self._total = total_from_elements(self._table.offsets, self._table.gli)
+        return self._table
+
+    @property
+    def total(self) -> np.ndarray:
+        _ = self.table
+        return self._total
+
+    def mass_summary(self, block: int) -> _MassSummary:
+        if self._summary is None or self._summary.block != block:
+            self._summary = _MassSummary(self.table, self.total, block)
+        return self._summary
+
+    def element_classes(self) -> np.ndarray:
+        if self._classes is None:
+            self._classes = _element_classes(self.table)
+        return self._classes
+
+    def variants(self, query: TangleTable, swap: bool, mirror: bool) -> list[TangleTable]:
+        """The query's variants as this measure compares them."""
+        if self.similarity == "graded":
+            query = graded_table(query)
+        return query_variants(query, swap, mirror)
+
+    def exact(self, variant: TangleTable, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return variant_similarities(variant, self.table, rows, self.similarity)
+
+    def class_bounds(self, tables, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), V) class bounds, one column per query variant."""
+        lut, qmass, qtotal = tables
+        out = np.empty((len(rows), len(qtotal)))
+        t = self.table
+        _class_bound_kernel(np.ascontiguousarray(rows, dtype=np.int64), t.offsets, self.element_classes(),
+                            t.gli, self.total, lut, qmass, qtotal, *self.constants, out)
+        return out
+
+    def search(self, query: TangleTable, k: int = 10, swap: bool = False, mirror: bool = False,
+               min_similarity: float | None = None, exclude_clip: str | int | None = None) -> list[Hit]:
+        """See :func:`search`."""
+        index = self.index
+        _check_query(query, k)
+        k = int(k)
+        if index.n_frames == 0:
+            return []
+        floor = -np.inf if min_similarity is None else float(min_similarity)
+        if np.isnan(floor):
+            raise InputError("min_similarity is NaN")
+        block = int(MASS_BLOCK)
+        variants = self.variants(query, swap, mirror)
+        tables = _class_tables(variants)
+        mq = _MassQuery(variants, self.mass_summary(block), self.constants)
+        excluded = _excluded_rows(index, exclude_clip)
+        top = _TopK(k, floor)
+
+        # Blocks still in the race: those with a row outside the excluded clip.
+        blk_bound = _block_bounds(mq)
+        blk_ids = np.arange(len(blk_bound))
+        if excluded is not None and excluded.stop > excluded.start:
+            inside = (blk_ids * block >= excluded.start) & (np.minimum((blk_ids + 1) * block, index.n_frames)
+                                                             <= excluded.stop)
+            blk_ids, blk_bound = blk_ids[~inside], blk_bound[~inside]
+        mass_pool = _Pool()                    # mass-bounded, not yet class-bounded
+        class_pool = _Pool(len(variants))      # class-bounded (max; per variant in extra), not yet evaluated
+        m = max(FIRST_LEVEL, 8 * k)
+        first_eval = max(FIRST_BLOCK, 2 * k)
+        while True:
+            keep = top.could_beat(blk_bound, blk_ids * block)
+            blk_ids, blk_bound = blk_ids[keep], blk_bound[keep]
+            want = max(1, m // block)
+            if len(blk_ids) <= want:
+                taken, blk_ids, blk_bound = blk_ids, blk_ids[:0], blk_bound[:0]
+                rest_blk = -np.inf              # no block left
+            else:
+                pos = np.argpartition(-blk_bound, want - 1)
+                taken = blk_ids[pos[:want]]
+                blk_ids, blk_bound = blk_ids[pos[want:]], blk_bound[pos[want:]]
+                rest_blk = float(blk_bound.max())
+            if len(taken):
+                rows, b = _mass_bounds(mq, np.sort(taken), floor, top.state(), excluded)
+                mass_pool.add(rows, b)
+            while True:
+                rest_mass = max(rest_blk, mass_pool.best())
+                if len(class_pool) and class_pool.best() >= rest_mass:
+                    # Evaluate the best class-bounded rows: none outside the pool can be better.
+                    n_eval = first_eval if not top.full else BLOCK
+                    rows, _, per_variant = class_pool.pop_best(n_eval)
+                    _evaluate(self, variants, top, rows, per_variant)
+                    class_pool.prune(top)
+                    mass_pool.prune(top)
+                elif len(mass_pool) and mass_pool.best() >= rest_blk:
+                    rows = np.sort(mass_pool.pop_best(CLASS_BATCH)[0])     # row order: elements read in order
+                    per_variant = self.class_bounds(tables, rows)
+                    b = per_variant.max(axis=1)
+                    keep = top.could_beat(b, rows)
+                    class_pool.add(rows[keep], b[keep], per_variant[keep])
+                else:
+                    break
+            if not len(taken) and not len(mass_pool) and not len(class_pool):
+                break
+            m *= 2
+        return _hits(index, top.r, top.s, top.d)
+
+    def brute_force(self, query: TangleTable, k: int = 10, swap: bool = False, mirror: bool = False,
+                    min_similarity: float | None = None, exclude_clip: str | int | None = None,
+                    block: int = 65536) -> list[Hit]:
+        """See :func:`brute_force`."""
+        index = self.index
+        _check_query(query, k)
+        n = index.n_frames
+        variants = self.variants(query, swap, mirror)
+        sims = np.full(n, -np.inf)
+        dists = np.zeros(n)
+        for r0 in range(0, n, block):
+            r = np.arange(r0, min(n, r0 + block))
+            for variant in variants:
+                s, d = self.exact(variant, r)
+                better = s > sims[r]
+                sims[r[better]], dists[r[better]] = s[better], d[better]
+        ok = np.ones(n, dtype=bool)
+        excl = _excluded_rows(index, exclude_clip)
+        if excl is not None:
+            ok[excl] = False
+        if min_similarity is not None:
+            ok &= sims >= float(min_similarity)
+        rows = np.flatnonzero(ok)
+        order = rows[np.lexsort((rows, -sims[rows]))][: int(k)]
+        return _hits(index, order, sims[order], dists[order])
+
+
+_SEARCHERS: "weakref.WeakKeyDictionary[Index, dict[str, Searcher]]" = weakref.WeakKeyDictionary()
+
+
+def searcher_for(index: Index, similarity: str = "graded") -> Searcher:
+    """The :class:`Searcher` :func:`search` uses for ``index`` and ``similarity`` (made on
+    first use, kept while the index is)."""
+    per = _SEARCHERS.setdefault(index, {})
+    if check_similarity(similarity) not in per:
+        per[similarity] = Searcher(index, similarity)
+    return per[similarity]
+
+
 def search(index: Index, query: TangleTable, k: int = 10, swap: bool = False, mirror: bool = False,
-           min_similarity: float | None = None, exclude_clip: str | int | None = None) -> list[Hit]:
+           min_similarity: float | None = None, exclude_clip: str | int | None = None,
+           similarity: str = "graded") -> list[Hit]:
     """The k frames of ``index`` most similar to the single frame of ``query``, best first.
 
     Exact: the same frames, order and values as :func:`brute_force` (similarity descending,
     ties by row ascending). Fewer than k hits come back when the index (minus ``exclude_clip``)
-    is smaller or ``min_similarity`` (inclusive) leaves fewer.
+    is smaller or ``min_similarity`` (inclusive) leaves fewer. ``similarity``: ``"graded"``
+    (default) or ``"paper"`` (:func:`tangleidx.distance.similarities`).
     """
-    _check_query(query, k)
-    k = int(k)
-    if index.n_frames == 0:
-        return []
-    floor = -np.inf if min_similarity is None else float(min_similarity)
-    if np.isnan(floor):
-        raise InputError("min_similarity is NaN")
-    table = index.table
-    block = int(MASS_BLOCK)
-    variants = query_variants(query, swap, mirror)
-    tables = _class_tables(variants)
-    mq = _MassQuery(variants, _mass_summary(index, block))
-    excluded = _excluded_rows(index, exclude_clip)
-    top = _TopK(k, floor)
-
-    # Blocks still in the race: those with a row outside the excluded clip.
-    blk_bound = _block_bounds(mq)
-    blk_ids = np.arange(len(blk_bound))
-    if excluded is not None and excluded.stop > excluded.start:
-        inside = (blk_ids * block >= excluded.start) & (np.minimum((blk_ids + 1) * block, index.n_frames)
-                                                         <= excluded.stop)
-        blk_ids, blk_bound = blk_ids[~inside], blk_bound[~inside]
-    mass_pool = _Pool()                    # mass-bounded, not yet class-bounded
-    class_pool = _Pool(len(variants))      # class-bounded (max; per variant in extra), not yet evaluated
-    m = max(FIRST_LEVEL, 8 * k)
-    first_eval = max(FIRST_BLOCK, 2 * k)
-    while True:
-        keep = top.could_beat(blk_bound, blk_ids * block)
-        blk_ids, blk_bound = blk_ids[keep], blk_bound[keep]
-        want = max(1, m // block)
-        if len(blk_ids) <= want:
-            taken, blk_ids, blk_bound = blk_ids, blk_ids[:0], blk_bound[:0]
-            rest_blk = -np.inf              # no block left
-        else:
-            pos = np.argpartition(-blk_bound, want - 1)
-            taken = blk_ids[pos[:want]]
-            blk_ids, blk_bound = blk_ids[pos[want:]], blk_bound[pos[want:]]
-            rest_blk = float(blk_bound.max())
-        if len(taken):
-            rows, b = _mass_bounds(mq, np.sort(taken), floor, top.state(), excluded)
-            mass_pool.add(rows, b)
-        while True:
-            rest_mass = max(rest_blk, mass_pool.best())
-            if len(class_pool) and class_pool.best() >= rest_mass:
-                # Evaluate the best class-bounded rows: none outside the pool can be better.
-                n_eval = first_eval if not top.full else BLOCK
-                rows, _, per_variant = class_pool.pop_best(n_eval)
-                _evaluate(variants, table, top, rows, per_variant)
-                class_pool.prune(top)
-                mass_pool.prune(top)
-            elif len(mass_pool) and mass_pool.best() >= rest_blk:
-                rows = np.sort(mass_pool.pop_best(CLASS_BATCH)[0])     # row order: elements read in order
-                per_variant = _class_bounds(index, tables, rows)
-                b = per_variant.max(axis=1)
-                keep = top.could_beat(b, rows)
-                class_pool.add(rows[keep], b[keep], per_variant[keep])
-            else:
-                break
-        if not len(taken) and not len(mass_pool) and not len(class_pool):
-            break
-        m *= 2
-    return _hits(index, top.r, top.s, top.d)
+    return searcher_for(index, similarity).search(query, k, swap, mirror, min_similarity, exclude_clip)
 
 
 def _hits(index: Index, rows, sims, dists) -> list[Hit]:
@@ -744,25 +816,9 @@ def _hits(index: Index, rows, sims, dists) -> list[Hit]:
 
 def brute_force(index: Index, query: TangleTable, k: int = 10, swap: bool = False, mirror: bool = False,
                 min_similarity: float | None = None, exclude_clip: str | int | None = None,
-                block: int = 65536) -> list[Hit]:
+                block: int = 65536, similarity: str = "graded") -> list[Hit]:
     """The reference scan: exact similarity of every frame, then the top k (the baseline)."""
-    _check_query(query, k)
-    n = index.n_frames
-    table = index.table
-    sims = np.empty(n)
-    dists = np.empty(n)
-    for r0 in range(0, n, block):
-        r = np.arange(r0, min(n, r0 + block))
-        sims[r], dists[r] = similarities(query, table, rows=r, swap=swap, mirror=mirror)
-    ok = np.ones(n, dtype=bool)
-    excl = _excluded_rows(index, exclude_clip)
-    if excl is not None:
-        ok[excl] = False
-    if min_similarity is not None:
-        ok &= sims >= float(min_similarity)
-    rows = np.flatnonzero(ok)
-    order = rows[np.lexsort((rows, -sims[rows]))][: int(k)]
-    return _hits(index, order, sims[order], dists[order])
+    return Searcher(index, similarity).brute_force(query, k, swap, mirror, min_similarity, exclude_clip, block)
 
 
 def query_from_row(index: Index, row: int) -> TangleTable:

@@ -64,6 +64,25 @@ MAX_SUBTANGLES = 1024
 MAX_ELEMENTS = 64
 # A region's GLI 'begins' where this share of its |GLI| mass along a strand is reached.
 EXTENT_SHARE = 0.1
+# The graded similarity (docs/ALGORITHM.md §6): an element's weight rises from 0 to 1 while
+# its twist region's |GLI| goes from the threshold to the threshold + WEIGHT_RAMP, and is
+# kept in steps of 1/WEIGHT_LEVELS (one byte in the index).
+WEIGHT_RAMP = 0.25
+WEIGHT_LEVELS = 255
+# The relative pose (docs/ALGORITHM.md §7): POSE_POINTS x POSE_POINTS distances, one byte each.
+POSE_POINTS = 6
+N_POSE = POSE_POINTS * POSE_POINTS
+POSE_STEPS = 64            # steps per body height (a byte reaches ~4 body heights)
+# Mirroring exchanges the left and right points (the descriptor's order: pelvis, head,
+# l_hand, r_hand, l_foot, r_foot).
+POSE_MIRROR = np.array([0, 1, 3, 2, 5, 4])
+
+
+def element_weights(strength: np.ndarray, threshold: float, ramp: float = WEIGHT_RAMP) -> np.ndarray:
+    """Weights in [0, 1], multiples of 1/WEIGHT_LEVELS, of elements whose twist regions have
+    |GLI| ``strength``: 0 at the threshold, 1 from threshold + ramp, smooth (C^1) between."""
+    x = np.clip((np.asarray(strength, dtype=np.float64) - threshold) / ramp, 0.0, 1.0)
+    return np.round(x * x * (3.0 - 2.0 * x) * WEIGHT_LEVELS) / WEIGHT_LEVELS
 
 
 @njit(cache=True, nogil=True)
@@ -246,13 +265,13 @@ def new_untangle_workspace(max_regions, size):
 
 
 @njit(cache=True, nogil=True)
-def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b, kinds, twists, glis):
+def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b, kinds, twists, glis, strengths):
     """Untangle one tangle; see the module docstring.
 
     ``subs[:count]`` are the twist regions (i0, i1, j0, j1, gli) from
     :func:`merge_into_regions` of the m x n ``matrix``; ``cum_a`` (m+1,) and ``cum_b`` (n+1,)
     the cumulative segment lengths along the strands; ``joints_a`` (m+1, 3) and ``joints_b``
-    (n+1, 3) the joints along them. Writes the elements into kinds, twists, glis and returns
+    (n+1, 3) the joints along them. Writes the elements into kinds, twists, glis, strengths and returns
     how many (-1 if they do not fit).
     """
     prefix = np.zeros((m + 1, n + 1))
@@ -260,12 +279,12 @@ def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b,
     strands = (cum_a.reshape(1, m + 1), 0, m, cum_b.reshape(1, n + 1), 0, n,
                joints_a.reshape(1, m + 1, 3), joints_b.reshape(1, n + 1, 3), 0,
                np.arange(m + 1).reshape(1, m + 1), np.arange(n + 1).reshape(1, n + 1))
-    return untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, 0,
+    return untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, strengths, 0,
                          new_untangle_workspace(max(count, 1), max(m, n)))
 
 
 @njit(cache=True, nogil=True, inline="always")
-def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, offset, workspace):
+def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, strengths, offset, workspace):
     """:func:`untangle_kernel` without allocation or slicing.
 
     ``prefix`` holds the matrix's 2-D prefix sums. ``strands`` = (cum_a, pa, m, cum_b, pb, n,
@@ -353,6 +372,7 @@ def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, off
             kinds[offset + n_out] = PAIR_KIND[best_pair]
             twists[offset + n_out] = letter
             glis[offset + n_out] = before - _window_sum(prefix, r0, r1, c0, c1)   # the GLI the twist releases
+            strengths[offset + n_out] = subs[s, 4]
             n_out += 1
             for t in range(count):
                 if alive[t] and (t == s or subs[t, 0] < r0 or subs[t, 1] > r1 or subs[t, 2] < c0 or subs[t, 3] > c1):
@@ -372,6 +392,7 @@ def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, off
             kinds[offset + n_out] = PAIR_KIND[best_pair]
             twists[offset + n_out] = N
             glis[offset + n_out] = subs[s, 4]
+            strengths[offset + n_out] = subs[s, 4]
             n_out += 1
             alive[s] = False
             n_alive -= 1
@@ -398,8 +419,9 @@ def untangle(matrix: np.ndarray, threshold: float = 0.5, lengths_a=None, lengths
     found = minimal_subtangles_into(matrix, m, n, threshold, subs, workspace)
     count = merge_into_regions(subs, found, workspace[0])
     kinds = np.zeros(MAX_ELEMENTS, np.uint8); twists = np.zeros(MAX_ELEMENTS, np.uint8); glis = np.zeros(MAX_ELEMENTS)
+    strengths = np.zeros(MAX_ELEMENTS)
     k = untangle_kernel(subs, count, matrix, m, n, np.r_[0.0, np.cumsum(la)], np.r_[0.0, np.cumsum(lb)],
-                        np.ascontiguousarray(ja), np.ascontiguousarray(jb), kinds, twists, glis)
+                        np.ascontiguousarray(ja), np.ascontiguousarray(jb), kinds, twists, glis, strengths)
     return [(KIND_NAMES[kinds[e]], float(glis[e]), TWIST_NAMES[twists[e]]) for e in range(k)]
 
 
@@ -494,6 +516,14 @@ class TangleTable:
         0 H, 1 V, 2 N = non-rational remainder (``TWIST_NAMES``).
     gli : float64 (E,)
         GLI of the untwisted subtangle (dimensionless).
+    weight : float64 (E,)
+        How much the element counts in the graded similarity, in [0, 1]: a multiple of
+        1/255 rising smoothly with the strength of the element's twist region past the
+        threshold (:func:`element_weights`; docs/ALGORITHM.md §6). 1 when not given.
+    pose : uint8 (F, N_POSE)
+        The pair's relative pose: distances between A's and B's pelvis and end effectors in
+        body heights, in steps of 1/POSE_STEPS (:func:`tangleidx.descriptor.relative_pose`;
+        docs/ALGORITHM.md §7). 0 when not given.
     mass : float32 (F, 100)
         Sum of |gli| over each path pair's elements (:func:`mass_from_elements`; the
         transpose of its (100, F) columns, so not C-contiguous). Computed from the elements
@@ -506,12 +536,18 @@ class TangleTable:
     kind: np.ndarray
     twist: np.ndarray
     gli: np.ndarray
+    weight: np.ndarray
+    pose: np.ndarray
     _mass: np.ndarray | None = field(default=None, repr=False)
 
     def __init__(self, offsets: np.ndarray, path_pair: np.ndarray, kind: np.ndarray, twist: np.ndarray,
-                 gli: np.ndarray, mass: np.ndarray | None = None):
+                 gli: np.ndarray, mass: np.ndarray | None = None, weight: np.ndarray | None = None,
+                 pose: np.ndarray | None = None):
+        weight = np.ones(len(gli)) if weight is None else np.asarray(weight, dtype=np.float64)
+        n = len(offsets) - 1
+        pose = np.zeros((max(n, 0), N_POSE), np.uint8) if pose is None else np.asarray(pose, dtype=np.uint8)
         for name, value in (("offsets", offsets), ("path_pair", path_pair), ("kind", kind), ("twist", twist),
-                            ("gli", gli), ("_mass", mass)):
+                            ("gli", gli), ("weight", weight), ("pose", pose), ("_mass", mass)):
             object.__setattr__(self, name, value)
 
     @property
@@ -530,13 +566,15 @@ class TangleTable:
         return len(self.gli)
 
     @staticmethod
-    def from_elements(n_frames: int, frame: np.ndarray, path_pair, kind, twist, gli) -> "TangleTable":
+    def from_elements(n_frames: int, frame: np.ndarray, path_pair, kind, twist, gli, weight=None,
+                      pose=None) -> "TangleTable":
         """Build a table from flat element arrays already sorted by (frame, path pair, order)."""
         frame = np.asarray(frame, dtype=np.int64)
         offsets = np.zeros(n_frames + 1, dtype=np.int64)
         np.cumsum(np.bincount(frame, minlength=n_frames), out=offsets[1:])
         return TangleTable(offsets, np.asarray(path_pair, dtype=np.uint8), np.asarray(kind, dtype=np.uint8),
-                           np.asarray(twist, dtype=np.uint8), np.asarray(gli, dtype=np.float64))
+                           np.asarray(twist, dtype=np.uint8), np.asarray(gli, dtype=np.float64),
+                           weight=weight, pose=pose)
 
     @staticmethod
     def empty(n_frames: int) -> "TangleTable":
@@ -558,7 +596,8 @@ class TangleTable:
         offsets = np.zeros(len(indices) + 1, dtype=np.int64)
         np.cumsum(counts, out=offsets[1:])
         return TangleTable(offsets, self.path_pair[elem], self.kind[elem], self.twist[elem],
-                           self.gli[elem], None if self._mass is None else self._mass[indices])
+                           self.gli[elem], None if self._mass is None else self._mass[indices],
+                           weight=self.weight[elem], pose=self.pose[indices])
 
     @staticmethod
     def concatenate(tables) -> "TangleTable":
@@ -574,6 +613,8 @@ class TangleTable:
             np.concatenate([t.twist for t in tables]),
             np.concatenate([t.gli for t in tables]),
             np.concatenate([t._mass for t in tables]) if all(t._mass is not None for t in tables) else None,
+            weight=np.concatenate([t.weight for t in tables]),
+            pose=np.concatenate([t.pose for t in tables]),
         )
 
     def frame_elements(self, f: int) -> list[tuple[str, str, float, str]]:
@@ -588,4 +629,6 @@ class TangleTable:
                 and np.array_equal(self.path_pair, other.path_pair)
                 and np.array_equal(self.kind, other.kind)
                 and np.array_equal(self.twist, other.twist)
-                and np.allclose(self.gli, other.gli, rtol=0, atol=atol))
+                and np.allclose(self.gli, other.gli, rtol=0, atol=atol)
+                and np.array_equal(self.weight, other.weight)
+                and np.array_equal(self.pose, other.pose))
