@@ -217,6 +217,9 @@ def _stdin_refs():
 @click.option("--min-similarity", type=float, default=0.0, show_default=True, metavar="S",
               help="Leave out results with similarity below S.")
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
+@click.option("--similarity", type=click.Choice(["graded", "paper"]), default="graded", show_default=True,
+              help="graded: weighted elements and the pair's relative pose (docs/ALGORITHM.md §6-7); "
+                   "paper: Ho & Komura's s = 1 - D / (M1 + M2).")
 @click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
               help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
@@ -224,7 +227,8 @@ def _stdin_refs():
                    "DIR/query-<ref>.png and one DIR/query-<ref>-<rank>.png per result ('<ref>' with "
                    "characters other than letters, digits and . _ @ - turned into _).")
 @click.pass_context
-def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir):
+def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, similarity, skeleton_map,
+          render_dir):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -249,14 +253,14 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
         try:
             q = resolve_ref(index, text, skeleton_map=skeleton_map)
             hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
-                          exclude_clip=q.clip if exclude_clip else None)
+                          exclude_clip=q.clip if exclude_clip else None, similarity=similarity)
         except TangleIdxError as exc:
             if not batch:
                 raise
             click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
             status = EXIT_BAD
             continue
-        if q.table.n_elements == 0:
+        if q.table.n_elements == 0 and similarity == "paper":
             note_line(f"{q.label}: the frame has no tangles, so every untangled frame matches it at "
                       "similarity 1 (in index order)")
         records = [output.hit_record(q.label, rank, h) for rank, h in enumerate(hits, start=1)]

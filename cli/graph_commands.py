@@ -83,9 +83,12 @@ def stats_text(stats: dict, params: dict, json_path: Path, graphml_path: Path) -
 @click.option("--blend", type=click.FloatRange(min=0, min_open=True), default=GRAPH_DEFAULTS["blend"],
               show_default=True, metavar="SECONDS",
               help="The blend window the transitions are checked over (synth may blend less, not more).")
+@click.option("--similarity", type=click.Choice(["graded", "paper"]), default="graded", show_default=True,
+              help="The TangleList similarity of the transition test (see tangleidx query --similarity).")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
               help="How to print the statistics.")
-def graph(index_path, graph_path, graphml_path, min_similarity, max_pose_distance, min_clip_gap, blend, fmt):
+def graph(index_path, graph_path, graphml_path, min_similarity, max_pose_distance, min_clip_gap, blend, similarity,
+          fmt):
     """Build the motion graph of INDEX and write it to GRAPH (JSON) and GraphML.
 
     The clips' BVH files are read again from where the index found them (they must be unchanged).
@@ -98,7 +101,7 @@ def graph(index_path, graph_path, graphml_path, min_similarity, max_pose_distanc
     if graphml_path.resolve() == graph_path.resolve():
         raise CLIError(f"{graph_path}: the GraphML would overwrite the JSON graph; give GRAPH a .json name")
     params = G.GraphParams(min_similarity=min_similarity, max_pose_distance=max_pose_distance,
-                           min_clip_gap=min_clip_gap, window=blend)
+                           min_clip_gap=min_clip_gap, window=blend, similarity=similarity)
     index = _open(index_path)
     bar = _progress("clip pairs")
     try:

@@ -58,9 +58,10 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from . import body
-from .distance import similarities
+from .distance import check_similarity, graded_table, measure_constants, similarities, similarity_bound
 from .errors import InputError
 from .index import ClipRecord, Index, replaced_atomically
+from .tanglelist import total_from_elements
 
 __all__ = ["GraphParams", "ClipData", "Transition", "MotionGraph", "GRAPH_FORMAT",
            "DEFAULT_MIN_SIMILARITY", "DEFAULT_MAX_POSE_DISTANCE", "DEFAULT_MIN_CLIP_GAP",
@@ -77,8 +78,6 @@ DEFAULT_MIN_CLIP_GAP = 15            # frames (0.5 s at 30 fps)
 DEFAULT_WINDOW = 0.3                 # seconds
 ALIGN_JOINTS = ("pelvis", "l_hip", "r_hip")
 UP_COSINE = 0.8                      # the rest pose's pelvis -> head must point this much along +Y
-BOUND_SLACK_ABS = 1e-4               # the masses are float32 sums: slack on the lower bound of D
-BOUND_SLACK_REL = 3e-5
 BLOCK_ELEMENTS = 1 << 21             # temporaries of the blocked grids stay near this size
 
 
@@ -91,14 +90,17 @@ class GraphParams:
     max_pose_distance : the largest pose distance of a transition, in body heights.
     min_clip_gap : frames a transition within one clip must jump (|i - j| >= it), >= 1.
     window : seconds blended at a transition (L = max(1, round(window / frame_time)) frames).
+    similarity : the TangleList similarity, ``"graded"`` or ``"paper"`` (:func:`tangleidx.distance.similarities`).
     """
 
     min_similarity: float = DEFAULT_MIN_SIMILARITY
     max_pose_distance: float = DEFAULT_MAX_POSE_DISTANCE
     min_clip_gap: int = DEFAULT_MIN_CLIP_GAP
     window: float = DEFAULT_WINDOW
+    similarity: str = "graded"
 
     def __post_init__(self) -> None:
+        check_similarity(self.similarity)
         if not (np.isfinite(self.min_similarity) and 0.0 <= self.min_similarity <= 1.0):
             raise InputError(f"min_similarity must lie in [0, 1], got {self.min_similarity}")
         if not (np.isfinite(self.max_pose_distance) and self.max_pose_distance >= 0):
@@ -286,12 +288,13 @@ def _block(n_cols: int, per_pair: int) -> int:
 
 
 def mass_bound_grid(mass_p: np.ndarray, total_p: np.ndarray, mass_q: np.ndarray, total_q: np.ndarray,
-                    n_i: int, n_j: int, w: int) -> np.ndarray:
+                    n_i: int, n_j: int, w: int, offset: float = 0.0, pose_weight: float = 0.0) -> np.ndarray:
     """Upper bound on the least TangleList similarity over each window.
 
     mass_* (rows, 100) float32 per-path-pair masses, total_* (rows,) their sums. Returns
-    (n_i, n_j): for window starts (i, j), min over m < w of 1 - LB / (M_p + M_q) at rows
-    (i + m, j + m), LB = sum |m_p - m_q| less a float32 slack (1 where both masses are 0).
+    (n_i, n_j): for window starts (i, j), min over m < w of the bound
+    :func:`tangleidx.distance.similarity_bound` at rows (i + m, j + m) from LB = sum |m_p - m_q|
+    (``offset`` and ``pose_weight`` those of the measure, :func:`~tangleidx.distance.measure_constants`).
     """
     out = np.empty((n_i, n_j))
     rows_q = n_j + w - 1
@@ -303,8 +306,7 @@ def mass_bound_grid(mass_p: np.ndarray, total_p: np.ndarray, mass_q: np.ndarray,
         mp = mass_p[i0:i1 + w - 1].astype(np.float32)
         lb = np.abs(mp[:, None, :] - mq[None, :, :]).sum(axis=2, dtype=np.float64)
         tot = total_p[i0:i1 + w - 1][:, None] + tq[None, :]
-        lb = np.maximum(lb - BOUND_SLACK_ABS - BOUND_SLACK_REL * tot, 0.0)
-        s = np.where(tot > 0, 1.0 - lb / np.where(tot > 0, tot, 1.0), 1.0)
+        s = similarity_bound(lb, tot, offset, pose_weight)
         best = s[0:i1 - i0, 0:n_j].copy()
         for m in range(1, w):
             np.minimum(best, s[m:m + i1 - i0, m:m + n_j], out=best)
@@ -389,7 +391,7 @@ def local_minima(D: np.ndarray) -> np.ndarray:
 # Transitions
 # ----------------------------------------------------------------------------------------
 
-def _similarity_by_source(table, src_rows: np.ndarray, dst_rows: np.ndarray) -> np.ndarray:
+def _similarity_by_source(table, src_rows: np.ndarray, dst_rows: np.ndarray, similarity: str = "paper") -> np.ndarray:
     """TangleList similarity of each row pair (no swap, no mirror), one vectorised comparison
     per distinct source row."""
     out = np.empty(len(src_rows))
@@ -398,25 +400,25 @@ def _similarity_by_source(table, src_rows: np.ndarray, dst_rows: np.ndarray) -> 
     bounds = np.append(starts, len(order))
     for k, r in enumerate(uniq):
         sel = order[bounds[k]:bounds[k + 1]]
-        out[sel] = similarities(table.take([int(r)]), table, rows=dst_rows[sel])[0]
+        out[sel] = similarities(table.take([int(r)]), table, rows=dst_rows[sel], similarity=similarity)[0]
     return out
 
 
-def pair_bound(mass: np.ndarray, total: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Upper bound on the TangleList similarity of rows a[k], b[k] from their mass vectors."""
+def pair_bound(mass: np.ndarray, total: np.ndarray, a: np.ndarray, b: np.ndarray, offset: float = 0.0,
+               pose_weight: float = 0.0) -> np.ndarray:
+    """Upper bound on the TangleList similarity of rows a[k], b[k] from their mass vectors
+    (:func:`tangleidx.distance.similarity_bound`)."""
     out = np.empty(len(a))
     step = _block(1, body.N_PATH_PAIRS)
     for k0 in range(0, len(a), step):
         ra, rb = a[k0:k0 + step], b[k0:k0 + step]
         lb = np.abs(mass[ra].astype(np.float32) - mass[rb].astype(np.float32)).sum(axis=1, dtype=np.float64)
-        tot = total[ra] + total[rb]
-        lb = np.maximum(lb - BOUND_SLACK_ABS - BOUND_SLACK_REL * tot, 0.0)
-        out[k0:k0 + step] = np.where(tot > 0, 1.0 - lb / np.where(tot > 0, tot, 1.0), 1.0)
+        out[k0:k0 + step] = similarity_bound(lb, total[ra] + total[rb], offset, pose_weight)
     return out
 
 
 def _stable_window_similarity(table, mass, total, rows: np.ndarray, S: float,
-                              counters: dict[str, int]) -> list[tuple[float, float]]:
+                              counters: dict[str, int], similarity: str = "paper") -> list[tuple[float, float]]:
     """For candidates with window rows (C, 2w) (source rows, then destination rows): (the
     similarity of the first pair, the least similarity over all pairs of the 2w frames), the
     latter -inf where the mass bound already rules a pair below S (no exact comparison then).
@@ -431,13 +433,13 @@ def _stable_window_similarity(table, mass, total, rows: np.ndarray, S: float,
     uniq, inv = np.unique(lo * n + hi, return_inverse=True)
     ua, ub = np.divmod(uniq, n)
     inv = inv.reshape(C, -1)
-    ok = (pair_bound(mass, total, ua, ub)[inv] >= S).all(axis=1)
+    ok = (pair_bound(mass, total, ua, ub, *measure_constants(similarity))[inv] >= S).all(axis=1)
     exact = np.full(len(uniq), -np.inf)
     need = np.unique(inv[ok])
     counters["window_pairs"] += len(uniq)
     counters["exact_pairs"] += len(need)
     if len(need):
-        exact[need] = _similarity_by_source(table, ua[need], ub[need])
+        exact[need] = _similarity_by_source(table, ua[need], ub[need], similarity)
     first = int(np.flatnonzero((ia == 0) & (ib == w))[0])      # pair (source row i, destination row j)
     s = exact[inv]
     out = []
@@ -465,9 +467,13 @@ def find_transitions(index: Index, clips: Sequence[ClipData], params: GraphParam
     for k in ("clip_pairs", "clip_pairs_pruned", "grid", "bound", "minima", "pose", "window_pairs",
               "exact_pairs", "exact"):
         counters.setdefault(k, 0)
-    table = index.table
-    mass = index.table.mass
-    total = index.total_mass
+    offset, pose_weight = measure_constants(params.similarity)
+    if params.similarity == "paper":
+        table, total = index.table, index.total_mass
+    else:
+        table = graded_table(index.table)
+        total = total_from_elements(table.offsets, table.gli)
+    mass = table.mass
     stride = int(index.params.stride)
     S, Dmax, gap = params.min_similarity, params.max_pose_distance, int(params.min_clip_gap)
     groups: dict[tuple, list[ClipData]] = defaultdict(list)
@@ -497,7 +503,8 @@ def find_transitions(index: Index, clips: Sequence[ClipData], params: GraphParam
         if same:
             allowed = np.abs(fi[:, None] - fj[None, :]) >= gap
         counters["grid"] += int(allowed.sum()) * (1 if same else 2)
-        ub = mass_bound_grid(mass[p.rows], total[p.rows], mass[q.rows], total[q.rows], n_i, n_j, w)
+        ub = mass_bound_grid(mass[p.rows], total[p.rows], mass[q.rows], total[q.rows], n_i, n_j, w, offset,
+                             pose_weight)
         passes = allowed & (ub >= S)
         counters["bound"] += int(passes.sum()) * (1 if same else 2)
         if not passes.any():
@@ -524,7 +531,8 @@ def find_transitions(index: Index, clips: Sequence[ClipData], params: GraphParam
     if progress is not None:
         progress(len(pairs), len(pairs))
     for w, metas in cand_meta.items():
-        sims = _stable_window_similarity(table, mass, total, np.concatenate(cand_rows[w]), S, counters)
+        sims = _stable_window_similarity(table, mass, total, np.concatenate(cand_rows[w]), S, counters,
+                                         params.similarity)
         for (src, si, dst, di, d, r, t), (s_pair, s_min) in zip(metas, sims):
             if s_min >= S:
                 found.append(Transition(src.clip_id, int(src.frames[si]), dst.clip_id, int(dst.frames[di]), d,
