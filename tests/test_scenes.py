@@ -58,7 +58,7 @@ def test_two_bodies_apart_have_no_elements_and_similarity_one_against_untangled_
                       S.arm_in_front_of_neck(), S.twisted_strands(0), S.arm_around_neck())
     counts = np.diff(others.offsets)
     assert list(counts[:4]) == [0, 0, 0, 0] and counts[4] == 16
-    s, d = tangleidx.similarities(apart, others)
+    s, d = tangleidx.similarities(apart, others, similarity="paper")
     # Untangled against untangled: s is defined as exactly 1 and D is an empty sum.
     assert list(s[:4]) == [1.0, 1.0, 1.0, 1.0] and list(d[:4]) == [0.0, 0.0, 0.0, 0.0]
     # Against the tangled frame every element is inserted: D = M, so s = 0 (float rounding only).
@@ -237,7 +237,10 @@ def test_wrap_is_nearer_to_its_jittered_copy_than_to_a_closer_arm_in_front(seed)
     # Joint distance says Y is the nearer one (about 1.0 m against 1.7-1.9 m).
     assert S.summed_joint_distance(x, y) < S.summed_joint_distance(x, x_jit) - 0.5
     query = describe(x)
-    s, _ = tangleidx.similarities(query, describe(x_jit, y))
+    s, _ = tangleidx.similarities(query, describe(x_jit, y), similarity="paper")
+    graded, _ = tangleidx.similarities(query, describe(x_jit, y))
+    # Graded (issue 18): the arm in front stays at 0.3 or below, the jittered wrap above it.
+    assert graded[1] <= 0.3 and graded[0] > graded[1]
     # Y has no tangle at all (the arm sweeps ~130 degrees of the neck), so s(X, Y) = 0; the
     # jitter keeps the 16 wraps and moves their GLIs by a few hundredths (0.86-0.99 measured).
     assert describe(y).n_elements == 0

@@ -46,9 +46,10 @@ def make_index(folder: Path, frames: list[list[tuple[int, int, int, float]]], n_
     return open_index(path).load()
 
 
-def reference(idx, query, k, swap=False, mirror=False, min_similarity=None, exclude_clip=None):
+def reference(idx, query, k, swap=False, mirror=False, min_similarity=None, exclude_clip=None,
+              similarity="graded"):
     """Written independently of tangleidx.search: every frame, then Python's sort."""
-    s, d = similarities(query, idx.table, swap=swap, mirror=mirror)
+    s, d = similarities(query, idx.table, swap=swap, mirror=mirror, similarity=similarity)
     rows = range(idx.n_frames)
     if exclude_clip is not None:
         c = idx.clip(exclude_clip)
@@ -78,15 +79,15 @@ def scenario(draw):
        exclude=st.sampled_from([None, "clip0", "clip2"]),
        first_level=st.sampled_from([1, 3, 2048]), block=st.sampled_from([1, 2, 256]),
        first_block=st.sampled_from([1, 64]), class_batch=st.sampled_from([1, 5, 1024]),
-       mass_block=st.sampled_from([1, 3, 32]))
+       mass_block=st.sampled_from([1, 3, 32]), measure=st.sampled_from(["graded", "paper"]))
 def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_level, block, first_block,
-                                   class_batch, mass_block):
+                                   class_batch, mass_block, measure):
     frames, q_elems = sc
     with tempfile.TemporaryDirectory() as tmp:
         idx = make_index(Path(tmp), frames)
         query = table_of([q_elems])
         if floor == "exact":   # a similarity that occurs: the inclusive bound matters
-            s, _ = similarities(query, idx.table, swap=swap, mirror=mirror)
+            s, _ = similarities(query, idx.table, swap=swap, mirror=mirror, similarity=measure)
             floor = float(np.sort(s)[len(s) // 2])
         knobs = ("FIRST_LEVEL", "BLOCK", "FIRST_BLOCK", "CLASS_BATCH", "MASS_BLOCK")
         old = [getattr(S, name) for name in knobs]
@@ -95,14 +96,15 @@ def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_le
         for name, value in zip(knobs, (first_level, block, first_block, class_batch, mass_block)):
             setattr(S, name, value)
         try:
-            hits = search(idx, query, k=k, swap=swap, mirror=mirror, min_similarity=floor, exclude_clip=exclude)
+            hits = search(idx, query, k=k, swap=swap, mirror=mirror, min_similarity=floor, exclude_clip=exclude,
+                          similarity=measure)
         finally:
             for name, value in zip(knobs, old):
                 setattr(S, name, value)
-        want = reference(idx, query, k, swap, mirror, floor, exclude)
+        want = reference(idx, query, k, swap, mirror, floor, exclude, similarity=measure)
         assert [(h.row, h.similarity, h.distance) for h in hits] == want
         assert hits == brute_force(idx, query, k=k, swap=swap, mirror=mirror, min_similarity=floor,
-                                   exclude_clip=exclude)
+                                   exclude_clip=exclude, similarity=measure)
         idx.close()
 
 
@@ -197,15 +199,19 @@ def test_k_larger_than_index(tmp_path):
     idx = make_index(tmp_path, [[(1, 0, 0, 0.6)], [], [(1, 0, 0, -1.0)], [(23, 2, 1, 1.5), (45, 1, 0, 0.6)]],
                      n_clips=2)
     q = idx.table.take([0])
-    hits = search(idx, q, k=100)
+    hits = search(idx, q, k=100, similarity="paper")
     assert len(hits) == 4
-    assert [h.row for h in hits] == [r for r, _, _ in reference(idx, q, 100)]
+    assert [h.row for h in hits] == [r for r, _, _ in reference(idx, q, 100, similarity="paper")]
     # Frame 0 against itself, then the untangled one and the rest at 0 (nothing in common).
     assert hits[0] == Hit(row=0, clip="clip0", frame=0, time=0.0, similarity=1.0, distance=0.0)
     assert [h.similarity for h in hits[1:]] == [0.0, 0.0, 0.0]
     assert [h.row for h in hits[1:]] == [1, 2, 3]
-    assert search(idx, q, k=100, min_similarity=0.5) == hits[:1]
+    assert search(idx, q, k=100, min_similarity=0.5, similarity="paper") == hits[:1]
     assert search(idx, q, k=3, min_similarity=1.01) == []
+    graded = search(idx, q, k=100)
+    assert [(h.row, h.similarity, h.distance) for h in graded] == reference(idx, q, 100)
+    # Graded: the untangled frame (mass 0) scores 0.9 c / (0.6 + c) + 0.1 (equal poses).
+    assert graded[1].row == 1 and graded[1].similarity == pytest.approx(0.9 * 0.1 / 0.7 + 0.1, rel=1e-6)
 
 
 def test_hit_frame_and_time_follow_the_stride(tmp_path):
@@ -223,7 +229,7 @@ def test_similarity_values(tmp_path):
     # untangled -> D = 1, s = 0; the same -> s = 1.
     idx = make_index(tmp_path, [[(23, 0, 0, 0.75)], [(23, 0, 1, 1.0)], [], [(23, 0, 0, 1.0)]], n_clips=1)
     q = table_of([[(23, 0, 0, 1.0)]])
-    hits = search(idx, q, k=4)
+    hits = search(idx, q, k=4, similarity="paper")
     assert [(h.row, h.similarity, h.distance) for h in hits] == [
         (3, 1.0, 0.0), (0, pytest.approx(6 / 7, rel=1e-15), 0.25), (1, 0.0, 2.0), (2, 0.0, 1.0)]
 
@@ -287,24 +293,25 @@ def test_one_pass_mass_bound_equals_per_variant_maximum(tmp_path, mass_block):
     no tolerance), at least the float32 path-pair bound and at most what rounding the masses
     up to the summary's unit can add."""
     idx = index_of(tmp_path, wide_table(np.random.default_rng(5), 700))
-    summary = S._mass_summary(idx, mass_block)
+    summary = S.Searcher(idx, "paper").mass_summary(mass_block)
     blocks = np.arange(len(summary.mass_lo))
+    paper = (0.0, 0.0)              # (offset, pose weight) of the paper's measure
     mass, total = idx.mass_columns.astype(np.float64), idx.total_mass
     for row in (3, 250, 699):
         variants = S.query_variants(idx.table.take([row]), True, True)
-        _, joint = S._mass_bounds(S._MassQuery(variants, summary), blocks)
-        _, joint_blocks = S._mass_bounds(S._MassQuery(variants, summary), blocks[::-1].copy())
-        each = [S._mass_bounds(S._MassQuery([v], summary), blocks)[1] for v in variants]
+        _, joint = S._mass_bounds(S._MassQuery(variants, summary, paper), blocks)
+        _, joint_blocks = S._mass_bounds(S._MassQuery(variants, summary, paper), blocks[::-1].copy())
+        each = [S._mass_bounds(S._MassQuery([v], summary, paper), blocks)[1] for v in variants]
         assert np.array_equal(joint, np.max(each, axis=0))
         assert np.array_equal(np.sort(joint), np.sort(joint_blocks))     # block order does not matter
-        block_bound = np.repeat(S._block_bounds(S._MassQuery(variants, summary)), mass_block)[: idx.n_frames]
+        block_bound = np.repeat(S._block_bounds(S._MassQuery(variants, summary, paper)), mass_block)[: idx.n_frames]
         # 1e-12: float64 rounding of formulas that compare exactly in real arithmetic.
         assert np.all(joint <= block_bound + 1e-12)
         for v, got in zip(variants, each):
             q = np.bincount(v.path_pair.astype(np.int64), weights=np.abs(v.gli), minlength=100)
             mq = q.sum()
             inter = np.minimum(q[:, None], mass).sum(axis=0)        # float64, from the float32 masses
-            plain = np.minimum(1.0, (2 * inter + S.SLACK_ABS) / (mq + total) + S.SLACK_REL)
+            plain = S.similarity_bound(mq + total - 2 * inter, mq + total, 0.0, 0.0)
             assert np.all(got >= plain)
             # Each of the variant's path pairs rounds up by less than one unit (float64
             # rounding of the sums aside: 1e-12).
@@ -317,7 +324,7 @@ def test_search_exact_whatever_the_mass_scale(tmp_path, scale):
     """The quantisation unit follows the largest column mass (down to 2^-shift with shift < 0
     for very large masses): the search stays exact."""
     idx = index_of(tmp_path, wide_table(np.random.default_rng(8), 900, scale=scale))
-    assert (S._mass_summary(idx, S.MASS_BLOCK).shift < 0) == (scale > 1e4)
+    assert (S.Searcher(idx, "paper").mass_summary(S.MASS_BLOCK).shift < 0) == (scale > 1e4)
     for row, sym in ((11, False), (400, True), (888, True)):
         q = idx.table.take([row])
         hits = search(idx, q, k=7, swap=sym, mirror=sym)
@@ -329,17 +336,17 @@ def test_variants_are_evaluated_only_where_they_can_win(medium, monkeypatch):
     class bound for that variant can still beat the k-th best; the hits stay those of the
     full comparison (variant order and the first variant on ties included)."""
     log = []
-    real_similarities, real_evaluate = S.similarities, S._evaluate
+    real_similarities, real_evaluate = S.variant_similarities, S._evaluate
 
-    def similarities_(query, table, rows=None, **kw):
+    def similarities_(variant, table, rows, similarity):
         log[-1].append(len(rows))
-        return real_similarities(query, table, rows=rows, **kw)
+        return real_similarities(variant, table, rows, similarity)
 
-    def evaluate_(variants, table, top, rows, per_variant):
+    def evaluate_(searcher, variants, top, rows, per_variant):
         log.append([len(rows)])
-        return real_evaluate(variants, table, top, rows, per_variant)
+        return real_evaluate(searcher, variants, top, rows, per_variant)
 
-    monkeypatch.setattr(S, "similarities", similarities_)
+    monkeypatch.setattr(S, "variant_similarities", similarities_)
     monkeypatch.setattr(S, "_evaluate", evaluate_)
     monkeypatch.setattr(S, "FIRST_BLOCK", 4)
     monkeypatch.setattr(S, "BLOCK", 16)
@@ -362,7 +369,7 @@ def test_element_class_keys_and_the_key_of_a_damaged_element():
                             kind=np.array([0, 0, 3, 1, 0, 4, 1], dtype=np.uint8),
                             twist=np.array([0, 0, 2, 1, 0, 0, 3], dtype=np.uint8),
                             gli=np.array([0.7, -0.7, -2.0, 0.0, 1.0, 1.0, 1.0]))
-    keys = S._element_classes(SimpleNamespace(table=table))
+    keys = S._element_classes(table)
     assert keys.dtype == np.uint16
     assert keys.tolist() == [0, 1, 99 * 24 + 18 + 4 + 1, 5 * 24 + 6 + 2, 2400, 2400, 2400]
 
@@ -416,7 +423,7 @@ def test_summary_from_elements_equals_the_one_from_dense_columns(damaged):
         pp[rng.choice(len(pp), 3, replace=False)] = [100, 200, 255]
     table = TangleTable(table.offsets, pp, table.kind, table.twist, gli)
     cols, total = mass_from_elements(table.offsets, pp, gli)
-    got = S._MassSummary(SimpleNamespace(table=table, total_mass=total, n_frames=table.n_frames), S.MASS_BLOCK)
+    got = S._MassSummary(table, total, S.MASS_BLOCK)
     want = summary_from_columns(cols, total, S.MASS_BLOCK)
     assert got.shift == int(want["shift"]) and got.tiles.shape[0] > 100
     for name in ("block_max", "tile_pp", "tile_start", "tiles", "mass_lo", "mass_hi"):
@@ -438,8 +445,7 @@ def test_summary_and_class_keys_on_ranges_in_threads(monkeypatch):
 
     def summary_and_classes(cpus):
         monkeypatch.setattr(parallel, "usable_cpus", lambda: cpus)
-        index = SimpleNamespace(total_mass=total, n_frames=table.n_frames, table=table)
-        return S._MassSummary(index, S.MASS_BLOCK), S._element_classes(index)
+        return S._MassSummary(table, total, S.MASS_BLOCK), S._element_classes(table)
 
     (one, one_keys), (three, three_keys) = summary_and_classes(1), summary_and_classes(3)
     assert table.n_elements > 2 * (1 << 20) and one.tiles.shape[0] > 0
