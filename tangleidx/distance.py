@@ -178,7 +178,7 @@ SIMILARITIES: tuple[str, ...] = ("graded", "paper")
 # The graded similarity (docs/ALGORITHM.md §6-7): s = (1 - POSE_WEIGHT) s_topo + POSE_WEIGHT s_pose,
 # s_topo = 1 - D_w / (M_q + M_c + MASS_OFFSET) on the weighted elements, s_pose = 1 / (1 + p / POSE_SCALE)
 # with p the mean absolute difference of the 36 relative-pose distances, in body heights.
-MASS_OFFSET = 0.1
+MASS_OFFSET = 0.5
 POSE_WEIGHT = 0.1
 POSE_SCALE = 0.05
 

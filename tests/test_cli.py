@@ -59,7 +59,7 @@ def test_build_writes_all_clips(sample_index, samples_dir):
     assert result.exit_code == 0
     info = json.loads(result.stdout)
     assert {c["name"] for c in info["clips"]} == SAMPLE_CLIPS
-    assert info["format_version"] == 1
+    assert info["format_version"] == 2
     assert info["params"]["stride"] == 1
     assert info["params"]["threshold"] == 0.5
     assert info["indexed_frames"] == sum(c["frames"] for c in info["clips"])
@@ -262,12 +262,19 @@ def test_nothing_found_exits_1(sample_index, most_tangled):
 def test_untangled_query_says_so(sample_index, most_tangled):
     # The hug clip's first frame is before the embrace: no path pair is tangled, so its
     # distance to every untangled frame is 0 and the top-k is simply the first untangled rows.
-    result = run(["query", sample_index, "hug:0", "-k", "3", "--format", "json"])
+    result = run(["query", sample_index, "hug:0", "-k", "3", "--format", "json", "--similarity", "paper"])
     assert result.exit_code == 0
     hits = json_hits(result)
     assert [h["similarity"] for h in hits] == [1.0, 1.0, 1.0]
     assert result.stderr.strip() == ("tangleidx: hug:0: the frame has no tangles, so every untangled frame "
                                      "matches it at similarity 1 (in index order)")
+    # Graded (the default): the untangled frames are ordered by the pair's relative pose, the
+    # frame itself first, then its neighbours in time; no note.
+    graded = run(["query", sample_index, "hug:0", "-k", "3", "--format", "json"])
+    assert graded.exit_code == 0 and graded.stderr == ""
+    hits = json_hits(graded)
+    assert hits[0]["clip"] == "hug" and hits[0]["frame"] == 0 and hits[0]["similarity"] == 1.0
+    assert [h["clip"] for h in hits] == ["hug"] * 3 and {h["frame"] for h in hits[1:]} <= {1, 2, 3}
     tangled = run(["query", sample_index, f"hug:{most_tangled['hug']}", "-k", "3"])
     assert tangled.exit_code == 0 and tangled.stderr == ""
 

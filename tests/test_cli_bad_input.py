@@ -308,7 +308,7 @@ def test_bad_ref_files(good_index, good, tmp_path):
 
 
 def test_bad_ref_in_stdin_batch_names_the_line(good_index):
-    result = run(["query", good_index, "-", "--format", "json"], input="hug:1\n\nhug:zz\n")
+    result = run(["query", good_index, "-", "--format", "json", "--similarity", "paper"], input="hug:1\n\nhug:zz\n")
     assert result.exit_code == 2
     assert [json.loads(line)["query"] for line in result.stdout.splitlines()] == ["hug:1"] * 10
     # hug:1 (the first frames are before the embrace) is answered with the untangled-frame note

@@ -18,7 +18,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tangleidx import graph as G
-from tangleidx.distance import similarities
+from tangleidx.distance import graded_table, measure_constants, similarities
+from tangleidx.tanglelist import total_from_elements
 from tangleidx.errors import InputError
 from tangleidx_cli.graph_commands import GRAPH_DEFAULTS
 
@@ -185,12 +186,16 @@ def test_mass_bound_is_an_upper_bound(sample_graph, found):
     for a, b in [("headlock", "headlock_b"), ("headlock", "walk_assist"), ("piggyback", "piggyback")]:
         p, q = by_name[a], by_name[b]
         n_i, n_j = len(p.rows) - w + 1, len(q.rows) - w + 1
-        ub = G.mass_bound_grid(index.table.mass[p.rows], index.total_mass[p.rows], index.table.mass[q.rows],
-                               index.total_mass[q.rows], n_i, n_j, w)
-        exact = np.stack([similarities(index.table.take([int(r)]), index.table, rows=q.rows)[0] for r in p.rows])
-        windowed = np.min([exact[m:m + n_i, m:m + n_j] for m in range(w)], axis=0)
-        assert (ub >= windowed - 1e-12).all()      # a bound, up to the rounding of the exact s
-        assert (ub <= 1.0).all()
+        for measure in ("paper", "graded"):
+            table = index.table if measure == "paper" else graded_table(index.table)
+            total = total_from_elements(table.offsets, table.gli)
+            ub = G.mass_bound_grid(table.mass[p.rows], total[p.rows], table.mass[q.rows], total[q.rows],
+                                   n_i, n_j, w, *measure_constants(measure))
+            exact = np.stack([similarities(index.table.take([int(r)]), index.table, rows=q.rows,
+                                           similarity=measure)[0] for r in p.rows])
+            windowed = np.min([exact[m:m + n_i, m:m + n_j] for m in range(w)], axis=0)
+            assert (ub >= windowed - 1e-12).all()      # a bound, up to the rounding of the exact s
+            assert (ub <= 1.0).all()
 
 
 # ------------------------------------------------------------------------------ the samples' graph

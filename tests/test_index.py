@@ -182,7 +182,7 @@ def test_mass_from_elements_on_frame_ranges_in_threads(monkeypatch):
 def test_plain_h5py_layout(small):
     path, clips, table = small
     with h5py.File(path, "r") as f:
-        assert int(f.attrs["tangleidx_format"]) == ix.FORMAT_VERSION == 1
+        assert int(f.attrs["tangleidx_format"]) == ix.FORMAT_VERSION == 2
         assert json.loads(f.attrs["path_pair_names"]) == list(body.PATH_PAIR_NAMES)
         assert list(f["clips/name"].asstr()[()]) == ["walk", "hug"]
         assert f["clips/sha256_a"][0] == b"a" * 64
@@ -379,7 +379,7 @@ def test_other_format_version(small):
     with pytest.raises(IndexError_) as e:
         open_index(path)
     assert one_line(e) == (f"{path}: index format version 7 (written by tangleidx 3.0); this tangleidx "
-                           f"reads format version 1: rebuild the index")
+                           f"reads format version 2: rebuild the index")
 
 
 def test_missing_datasets_are_named(small):

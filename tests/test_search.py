@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tangleidx import parallel, search as S
-from tangleidx.distance import similarities
+from tangleidx.distance import MASS_OFFSET, similarities
 from tangleidx.errors import InputError, ReferenceError_
 from tangleidx.index import ClipRecord, IndexParams, open_index, write_index
 from tangleidx.search import Hit, brute_force, search, similarity_bounds
@@ -210,8 +210,10 @@ def test_k_larger_than_index(tmp_path):
     assert search(idx, q, k=3, min_similarity=1.01) == []
     graded = search(idx, q, k=100)
     assert [(h.row, h.similarity, h.distance) for h in graded] == reference(idx, q, 100)
-    # Graded: the untangled frame (mass 0) scores 0.9 c / (0.6 + c) + 0.1 (equal poses).
-    assert graded[1].row == 1 and graded[1].similarity == pytest.approx(0.9 * 0.1 / 0.7 + 0.1, rel=1e-6)
+    # Graded: the untangled frame (mass 0) scores 0.9 c / (0.6 + c) + 0.1 (equal poses);
+    # rel 1e-6: the stored GLI is float32.
+    c = MASS_OFFSET
+    assert graded[1].row == 1 and graded[1].similarity == pytest.approx(0.9 * c / (0.6 + c) + 0.1, rel=1e-6)
 
 
 def test_hit_frame_and_time_follow_the_stride(tmp_path):
