@@ -139,8 +139,15 @@ def test_salsa_turn_stays_tangled_and_its_frames_find_one_another():
     t = _capture("cmu-salsa", "60_02.bvh", "61_02.bvh")
     turn = np.arange(201, 215)
     assert np.all(np.diff(t.offsets)[turn] > 0)
-    # The turn's first frame (201, its tangle still weak) finds frame 200 beside it; every
-    # other frame of the turn finds another frame of the turn first.
-    for f in turn:
+    weighted = np.abs(t.gli) * t.weight
+    mass = np.array([weighted[t.offsets[f]:t.offsets[f + 1]].sum() for f in turn])
+    # The turn's two edge frames hold only weak elements (weighted mass 0.04 and 0.008
+    # measured, against 0.4-15 inside): the graded measure counts them as nearly untangled,
+    # and their best matches are the frames beside them. Every other frame of the turn finds
+    # another frame of the turn first.
+    for f, m in zip(turn, mass):
         best = int(_best_other(t, f)[0])
-        assert best in turn or (f == 201 and best == 200), (f, best)
+        if m < 0.1:
+            assert f in (201, 214) and abs(best - f) == 1, (f, best, m)
+        else:
+            assert best in turn, (f, best)

@@ -224,14 +224,17 @@ def test_no_jumps(synth_runs, sample_graph):
 @pytest.fixture(scope="module")
 def piggyback_graph(samples_dir, tmp_path_factory):
     """A graph of the piggyback clip alone: its transitions jump a metre or more back along the walk."""
-    from tangleidx.graph import build_graph
+    from tangleidx.graph import GraphParams, build_graph
 
     cap = tmp_path_factory.mktemp("piggyback")
     for r in "AB":
         (cap / f"piggyback_{r}.bvh").write_bytes((samples_dir / f"piggyback_{r}.bvh").read_bytes())
     assert run(["build", cap, "-o", cap / "p.h5", "-q"]).exit_code == 0
     index = open_index(cap / "p.h5").load()
-    return build_graph(index), index
+    # The paper's measure: under the graded one (weights of the many near-threshold elements
+    # of a piggyback, and the pose term) a lone piggyback clip's windows 15+ frames apart
+    # reach 0.8 less often (75 % of frame pairs against 85 %) and no transition closes a cycle.
+    return build_graph(index, GraphParams(similarity="paper")), index
 
 
 def test_piggyback_windows_keep_the_topology(piggyback_graph, tmp_path):
@@ -244,7 +247,8 @@ def test_piggyback_windows_keep_the_topology(piggyback_graph, tmp_path):
     for w in walk["windows"]:
         rows = np.arange(w["start"], w["end"] + 1)
         for end in (w["start"], w["end"]):
-            assert similarities(out.table.take([end]), out.table, rows=rows)[0].min() >= g.params.min_similarity
+            s = similarities(out.table.take([end]), out.table, rows=rows, similarity=g.params.similarity)[0]
+            assert s.min() >= g.params.min_similarity
 
 
 def test_placement_continues_the_previous_segment(piggyback_graph):
