@@ -67,8 +67,9 @@ def storage(path: Path) -> dict[str, int]:
 
 def _storage_cells(path: Path, n: int) -> list[float]:
     st = storage(path)
-    gli, mass = st.get("elements/gli", 0), st.get("frames/mass", 0)
-    return [gli / n, mass / n, (sum(st.values()) - gli - mass) / n]
+    gli = st.get("elements/gli", 0)
+    extra = st.get("frames/mass", 0) + st.get("elements/weight", 0) + st.get("frames/pose", 0)
+    return [gli / n, extra / n, (sum(st.values()) - gli - extra) / n]
 
 
 def close_contact_index(path: Path, n: int) -> dict:
@@ -105,11 +106,12 @@ def run(quick: bool, results: dict) -> list[Table]:
                  "cold CLI ms", "cold first search ms", "same as brute force", "target <100 ms warm"])
     foot = Table("Footprint: index on disk and peak memory of a query process",
                  ["index", "frames", "elements/frame", "tangled share", "index MB", "bytes/frame",
-                  "of which gli", "of which mass summary", "of which rest", "target <=256",
+                  "of which gli", "of which mass summary / weights + poses", "of which rest", "target <=256",
                   "peak RSS query (in-process) MB", "peak RSS CLI query MB", "target <=1536 MB"],
-                 note="Bytes per dataset from HDF5's storage size (after gzip + shuffle). The mass "
-                      "summary is /frames/mass (float16, (N, 100)); tangleidx recomputes the masses "
-                      "from the elements when it opens an index.")
+                 note="Bytes per dataset from HDF5's storage size (after gzip + shuffle). Format 1 "
+                      "held a mass summary /frames/mass (float16, (N, 100)); format 2 holds instead "
+                      "/elements/weight (uint8) and /frames/pose (uint8, (N, 36)) for the graded "
+                      "similarity.")
     growth: dict[str, list[float]] = {"plain": [], "swap+mirror": [], "brute plain": [], "brute swap+mirror": []}
     cli = shutil.which("tangleidx")
     plain_note = ""

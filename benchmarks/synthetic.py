@@ -81,19 +81,21 @@ def synthetic_table(n: int, seed: int, sources=None):
         frame = t.element_frame()
         c = cut[clip_of_row][frame]
         sel = (t.path_pair < c) if keep_low else (t.path_pair >= c)
-        parts.append((frame[sel], t.path_pair[sel], t.kind[sel], t.twist[sel], t.gli[sel]))
-    frame, pp, kind, twist, gli = (np.concatenate(x) for x in zip(*parts))
+        parts.append((frame[sel], t.path_pair[sel], t.kind[sel], t.twist[sel], t.gli[sel], t.weight[sel]))
+    frame, pp, kind, twist, gli, weight = (np.concatenate(x) for x in zip(*parts))
     # Part 1 holds path pairs < cut, part 2 those >= cut: a stable sort by frame keeps each
     # frame's elements sorted by path pair and in TangleList order.
     order = np.argsort(frame, kind="stable")
-    frame, pp, kind, twist, gli = frame[order], pp[order], kind[order], twist[order], gli[order]
+    frame, pp, kind, twist, gli, weight = (x[order] for x in (frame, pp, kind, twist, gli, weight))
     reps = np.ones(len(gli), np.int64)
     u = rng.random(len(gli))
     reps[u < 0.04] = 0
     reps[u > 0.97] = 2
-    frame, pp, kind, twist, gli = (np.repeat(x, reps) for x in (frame, pp, kind, twist, gli))
+    frame, pp, kind, twist, gli, weight = (np.repeat(x, reps) for x in (frame, pp, kind, twist, gli, weight))
     gli = gli * np.exp(rng.normal(0, 0.08, len(gli)))
-    return TangleTable.from_elements(n, frame, pp, kind, twist, gli), clip_len
+    # The weights and the relative poses (graded similarity) come with the source rows: the
+    # poses of the first source, whose rows give most of a frame's elements.
+    return TangleTable.from_elements(n, frame, pp, kind, twist, gli, weight=weight, pose=big.pose[rows1]), clip_len
 
 
 def write_synthetic_index(path: Path, n: int, seed: int, sources=None) -> tuple[dict, object]:

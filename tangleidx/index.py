@@ -37,16 +37,14 @@ from numba import njit
 from . import body
 from .errors import IndexError_, InputError, ReferenceError_
 from .parallel import threads
-from .tanglelist import (KIND_NAMES, N_POSE, TWIST_NAMES, WEIGHT_LEVELS, TangleTable, mass_from_elements,
-                         total_from_elements)
+from .tanglelist import KIND_NAMES, N_POSE, TWIST_NAMES, WEIGHT_LEVELS, TangleTable, total_from_elements
 
 FORMAT_VERSION = 2          # 2: /elements/weight and /frames/pose (the graded similarity)
 FORMAT_ATTR = "tangleidx_format"
 VERSION_ATTR = "tangleidx_version"
 
-# Dtypes on disk. The mass is a float16 summary (3 significant digits, for readers and for
-# verify); Index recomputes it in float32 from the elements, which are the data.
-MASS_DTYPE = np.float16
+# Dtypes on disk (format 2 dropped format 1's float16 /frames/mass summary: tangleidx
+# recomputed the masses from the elements anyway, and it was a third of the file).
 GLI_DTYPE = np.float32
 FRAME_CHUNK = 16384          # rows per chunk of the per-frame arrays
 ELEMENT_CHUNK = 1 << 17       # elements per chunk of the element arrays
@@ -61,7 +59,7 @@ CLIP_INT_FIELDS = ("n_frames_a", "n_frames_b", "n_frames", "n_indexed", "first_r
 CLIP_FLOAT_FIELDS = ("frame_time",)
 REQUIRED_DATASETS = (
     tuple(f"clips/{n}" for n in CLIP_STRING_FIELDS + CLIP_HASH_FIELDS + CLIP_INT_FIELDS + CLIP_FLOAT_FIELDS)
-    + ("frames/clip", "frames/frame", "frames/mass", "frames/pose",
+    + ("frames/clip", "frames/frame", "frames/pose",
        "elements/offsets", "elements/path_pair", "elements/kind", "elements/twist", "elements/gli",
        "elements/weight")
 )
@@ -210,38 +208,6 @@ def _chunked_dataset(group, name: str, shape: tuple, dtype, chunks: tuple):
                                 compression_opts=COMPRESSION_OPTS, shuffle=True, track_times=False)
 
 
-def _mass_summary_dataset(group, offsets: np.ndarray, path_pair: np.ndarray, gli32: np.ndarray) -> None:
-    """``group["mass"]``: the float16 (N, 100) summary of the elements' |gli| sums, one path
-    pair per chunk of FRAME_CHUNK rows, made range of rows by range of rows on all cores
-    (masses, float16, 100 compressed chunks each), so the (100, N) float32 masses of the
-    whole index (400 bytes a row) are never held at once. Filtered and written as
-    :func:`_dataset` does; edge chunks zero-padded."""
-    n = len(offsets) - 1
-    if n == 0:
-        group.create_dataset("mass", data=np.zeros((0, body.N_PATH_PAIRS), MASS_DTYPE), track_times=False)
-        return
-    rows = min(FRAME_CHUNK, n)
-    dset = _chunked_dataset(group, "mass", (n, body.N_PATH_PAIRS), MASS_DTYPE, (rows, 1))
-    starts = range(0, n, rows)
-
-    def chunks(r0: int) -> list[bytes]:
-        r1 = min(n, r0 + rows)
-        e0, e1 = offsets[r0], offsets[r1]
-        cols, _ = mass_from_elements(offsets[r0:r1 + 1] - e0, path_pair[e0:e1], gli32[e0:e1])
-        padded = np.zeros((body.N_PATH_PAIRS, rows), dtype=MASS_DTYPE)
-        # A mass beyond float16's range (65504) is stored as +inf, which verify accepts
-        # there. No real descriptor comes near it: a path pair's mass is at most about half
-        # its cell count (50); only tables made up with huge GLIs, as tests of scale do, reach it.
-        with np.errstate(over="ignore"):
-            padded[:, :r1 - r0] = cols
-        return [_shuffle_deflate(column) for column in padded]
-
-    with ThreadPoolExecutor(max_workers=threads(len(starts))) as pool:
-        for r0, payloads in zip(starts, pool.map(chunks, starts)):
-            for p, payload in enumerate(payloads):
-                dset.id.write_direct_chunk((r0, p), payload)
-
-
 def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number: np.ndarray,
                     params: IndexParams, tangleidx_version: str) -> None:
     """Fill an open, empty h5py.File with the index (see docs/INDEX_FORMAT.md)."""
@@ -285,13 +251,9 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
                if clips else np.zeros(0, np.int32))
     _dataset(fr, "clip", clip_id, FRAME_CHUNK)
     _dataset(fr, "frame", frame_number.astype(np.int64), FRAME_CHUNK)
-    # The float16 summary is computed from the GLI as stored (float32), not taken from
-    # table.mass, so the file depends on the stored elements only: rewriting a reused clip
-    # gives the same bytes of content as indexing it afresh.
     offsets = np.asarray(table.offsets, dtype=np.int64)
     path_pair = np.asarray(table.path_pair, dtype=np.uint8)
     gli32 = np.asarray(table.gli, dtype=GLI_DTYPE)
-    _mass_summary_dataset(fr, offsets, path_pair, gli32)
     _dataset(fr, "pose", np.asarray(table.pose, dtype=np.uint8).reshape(n, N_POSE), FRAME_CHUNK)
 
     el = f.create_group("elements")
@@ -359,7 +321,7 @@ def write_index(path: str | os.PathLike, clips: Sequence[ClipRecord], table: Tan
 
     ``clips`` in row order (``first_row`` is recomputed from that order), ``table`` the
     TangleTable of all their indexed frames (``n_frames = sum(n_indexed)``; GLI is stored as
-    float32 and the float16 mass summary is computed from it, ``table.mass`` is not used),
+    float32, the weights as multiples of 1/255, ``table.mass`` is not used),
     ``frame_number``
     (N,) the frame of each row in its file (default ``arange(n_indexed) * stride`` per clip).
     The file appears at ``path`` complete or not at all; on any error the previous file at
@@ -452,7 +414,7 @@ def _check_structure(f, path: Path) -> None:
             raise IndexError_(f"damaged index: /{name} has shape {f[name].shape}, expected ({n_clips},)", path)
     n = f["frames/clip"].shape[0]
     e = f["elements/gli"].shape[0]
-    expect = {"frames/frame": (n,), "frames/mass": (n, body.N_PATH_PAIRS), "frames/pose": (n, N_POSE),
+    expect = {"frames/frame": (n,), "frames/pose": (n, N_POSE),
               "elements/offsets": (n + 1,), "elements/path_pair": (e,), "elements/kind": (e,),
               "elements/twist": (e,), "elements/weight": (e,)}
     for name, shape in expect.items():
@@ -596,8 +558,8 @@ class Index:
     Read on first use: ``table`` (TangleTable, float64 gli) and ``total_mass`` float64 (N,).
     Computed from the elements on the first use of either: ``table.mass`` float32 (N, 100)
     and ``mass_columns``, its transpose, (100, N) C-contiguous (the same memory), 400 bytes a
-    row that the search never needs. The masses are recomputed from the elements (exact in
-    float32), not read from the float16 ``/frames/mass`` summary (see :meth:`stored_mass`).
+    row that the search never needs (the file holds no masses: they are recomputed from the
+    elements, exact in float32).
     Close with :meth:`close` or use as a context manager.
     """
 
@@ -690,24 +652,6 @@ class Index:
             self._read_elements()
         return self._total_mass
 
-    def stored_mass(self, rows=None) -> np.ndarray:
-        """The float16 ``/frames/mass`` summary as stored, (N, 100) or (len(rows), 100)."""
-        f = self._need_file()
-        ds = f["frames/mass"]
-        try:
-            if rows is None:
-                return ds[()]
-            rows = np.asarray(rows, dtype=np.int64)
-            order = np.argsort(rows)
-            out = np.empty((len(rows), body.N_PATH_PAIRS), dtype=ds.dtype)
-            if len(rows):
-                uniq, inv = np.unique(rows[order], return_inverse=True)
-                out[order] = ds[uniq][inv]
-            return out
-        except (OSError, RuntimeError, ValueError) as exc:
-            raise IndexError_(f"damaged index: cannot read /frames/mass ({' '.join(str(exc).split())})",
-                              self.path) from None
-
     # -- lookup ----------------------------------------------------------------------------
     def clip_id(self, name: str) -> int:
         """Position of clip ``name`` in :attr:`clips` (ReferenceError_ if unknown)."""
@@ -796,9 +740,6 @@ def read_params(path: str | os.PathLike) -> IndexParams:
 # ----------------------------------------------------------------------------------------
 
 _HEX64 = re.compile(r"^[0-9a-f]{64}$")
-# Stored mass vs the |gli| sums: float16 keeps 11 significant bits (relative rounding 4.9e-4).
-MASS_RTOL = 1e-3 if MASS_DTYPE == np.float16 else 1e-5
-MASS_ATOL = 1e-4
 
 
 def _first(mask: np.ndarray) -> int:
@@ -813,8 +754,7 @@ def verify(path: str | os.PathLike) -> list[str]:
     Checks: root counts; params; clip table (hashes, frame times, frame counts, contiguous
     and covering row ranges, frame numbers increasing and in range); elements (offsets
     monotone and in range, path_pair < 100, kind < 4, twist < 3, finite GLI, sorted by path
-    pair within a frame); the stored mass against the |gli| sums (float16 tolerance; +inf
-    where they are beyond float16's range).
+    pair within a frame).
     """
     with open_index(path) as idx:
         f = idx._file
@@ -913,44 +853,4 @@ def _verify_elements(idx: Index, f, offsets, path_pair, kind, twist, gli) -> lis
     unsorted = np.diff(key) < 0
     if unsorted.any():
         out.append(f"elements not sorted by path pair within frame {int(frame[1 + _first(unsorted)])}")
-    # The stored float16 mass must match the |gli| sums per (frame, path pair), zero elsewhere.
-    cols, _ = mass_from_elements(offsets, path_pair, gli)    # float32 (100, N)
-    n_bad = n_nonfinite = n_negative = 0
-    first_bad = first_nonfinite = first_negative = None
-    for r0 in range(0, n, FRAME_CHUNK):
-        r1 = min(n, r0 + FRAME_CHUNK)
-        try:
-            stored = f["frames/mass"][r0:r1].astype(np.float64)
-        except (OSError, RuntimeError, ValueError) as exc:
-            out.append(f"cannot read /frames/mass rows {r0}..{r1 - 1} ({' '.join(str(exc).split())})")
-            return out
-        expect = cols[:, r0:r1].T.astype(np.float64)
-        # +inf is right where the elements' sum rounds beyond the summary's range.
-        with np.errstate(over="ignore"):
-            overflowed = (stored == np.inf) & (expect.astype(MASS_DTYPE) == np.inf)
-        finite = np.isfinite(stored) | overflowed
-        if not finite.all():
-            n_nonfinite += int((~finite).sum())
-            if first_nonfinite is None:
-                first_nonfinite = tuple(int(x) for x in np.argwhere(~finite)[0] + (r0, 0))
-        negative = stored < 0
-        if negative.any():
-            n_negative += int(negative.sum())
-            if first_negative is None:
-                first_negative = tuple(int(x) for x in np.argwhere(negative)[0] + (r0, 0))
-        bad = np.isfinite(stored) & (np.abs(stored - expect) > MASS_ATOL + MASS_RTOL * expect)
-        if bad.any():
-            n_bad += int(bad.sum())
-            if first_bad is None:
-                i, j = np.argwhere(bad)[0]
-                first_bad = (int(i) + r0, int(j), float(stored[i, j]), float(expect[i, j]))
-    if first_nonfinite:
-        out.append(f"/frames/mass[{first_nonfinite[0]}, {first_nonfinite[1]}] is not finite; "
-                   f"{n_nonfinite} such entries")
-    if first_negative:
-        out.append(f"/frames/mass[{first_negative[0]}, {first_negative[1]}] is negative; {n_negative} such entries")
-    if first_bad:
-        r, p, got, want = first_bad
-        out.append(f"/frames/mass[{r}, {p}] = {got:.5g} but the frame's elements on path pair {p} have "
-                   f"|gli| summing to {want:.5g}; {n_bad} such entries")
     return out

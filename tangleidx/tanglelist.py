@@ -67,7 +67,7 @@ EXTENT_SHARE = 0.1
 # The graded similarity (docs/ALGORITHM.md §6): an element's weight rises from 0 to 1 while
 # its twist region's |GLI| goes from the threshold to the threshold + WEIGHT_RAMP, and is
 # kept in steps of 1/WEIGHT_LEVELS (one byte in the index).
-WEIGHT_RAMP = 0.25
+WEIGHT_RAMP = 0.5
 WEIGHT_LEVELS = 255
 # The relative pose (docs/ALGORITHM.md §7): POSE_POINTS x POSE_POINTS distances, one byte each.
 POSE_POINTS = 6

@@ -143,7 +143,7 @@ def test_changed_file_is_reindexed(tmp_path, capture, motions):
         for name in ("apart", "headlock"):       # the others are byte for byte the same
             c = idx.clip(name)
             rows = slice(c.first_row, c.first_row + c.n_indexed)
-            assert np.array_equal(f["frames/mass"][rows], old["frames/mass"][rows])
+            assert np.array_equal(f["frames/pose"][rows], old["frames/pose"][rows])
     assert verify(path) == []
 
 

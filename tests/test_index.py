@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from tangleidx import body, index as ix, parallel
 from tangleidx.errors import IndexError_, InputError, ReferenceError_
 from tangleidx.index import ClipRecord, IndexParams, open_index, verify, write_index
-from tangleidx.tanglelist import TangleTable
+from tangleidx.tanglelist import TangleTable, mass_from_elements, total_from_elements
 
 PARAMS = IndexParams(threshold=0.5, stride=1, tangleidx_version="0.1.0")
 
@@ -85,10 +85,9 @@ def test_round_trip_exact(small):
         assert idx.clips[1].mapping_b == {"pelvis": "mixamorig:Hips"}
         assert np.array_equal(idx.frame_clip, np.r_[np.zeros(20), np.ones(30)])
         assert np.array_equal(idx.frame_number, np.r_[np.arange(20), np.arange(30)])
-        stored = idx.stored_mass()
-        assert stored.dtype == np.float16
-        np.testing.assert_allclose(stored, table.mass, rtol=1e-3, atol=0)  # float16: 11 bits
-        assert np.array_equal(idx.stored_mass([31, 2, 31]), stored[[31, 2, 31]])
+        # Weights come back as stored (multiples of 1/255), poses as they are (uint8).
+        assert np.array_equal(idx.table.weight, np.round(table.weight * 255) / 255)
+        assert np.array_equal(idx.table.pose, table.pose)
     assert verify(path) == []
 
 
@@ -126,7 +125,7 @@ def test_mass_from_elements_equals_a_plain_accumulation(seed, n, sort):
         order = np.lexsort((pp, frame))
         pp = pp[order]
     gli = rng.normal(0.0, 2.0, len(frame))
-    cols, total = ix.mass_from_elements(offsets, pp, gli)
+    cols, total = mass_from_elements(offsets, pp, gli)
     expect_cols = np.zeros((body.N_PATH_PAIRS, n))
     ok = pp < body.N_PATH_PAIRS
     np.add.at(expect_cols, (pp[ok].astype(np.intp), frame[ok]), np.abs(gli[ok]))
@@ -135,7 +134,7 @@ def test_mass_from_elements_equals_a_plain_accumulation(seed, n, sort):
     assert cols.dtype == np.float32 and cols.shape == (body.N_PATH_PAIRS, n)
     assert np.array_equal(cols, expect_cols.astype(np.float32))
     assert np.array_equal(total, expect_total)
-    assert np.array_equal(ix.total_from_elements(offsets, gli), total)     # the totals alone, same bits
+    assert np.array_equal(total_from_elements(offsets, gli), total)     # the totals alone, same bits
 
 
 def test_table_mass_is_made_on_first_use_only():
@@ -151,7 +150,7 @@ def test_table_mass_is_made_on_first_use_only():
     part = t.take([3, 1, 1])
     both = ix.TangleTable.concatenate([t, part])
     assert t._mass is None and part._mass is None and both._mass is None
-    cols, _ = ix.mass_from_elements(t.offsets, t.path_pair, t.gli)
+    cols, _ = mass_from_elements(t.offsets, t.path_pair, t.gli)
     assert np.array_equal(t.mass, cols.T) and t.mass is t.mass               # made once, kept
     assert np.array_equal(part.mass, cols.T[[3, 1, 1]])
     assert np.array_equal(t.take([7]).mass, cols.T[[7]]) and t.take([7])._mass is not None
@@ -169,9 +168,9 @@ def test_mass_from_elements_on_frame_ranges_in_threads(monkeypatch):
     pp = rng.integers(0, 110, len(frame)).astype(np.uint8)
     gli = rng.normal(0.0, 2.0, len(frame))
     monkeypatch.setattr(parallel, "usable_cpus", lambda: 1)
-    one_cols, one_total = ix.mass_from_elements(offsets, pp, gli)
+    one_cols, one_total = mass_from_elements(offsets, pp, gli)
     monkeypatch.setattr(parallel, "usable_cpus", lambda: 3)
-    cols, total = ix.mass_from_elements(offsets, pp, gli)
+    cols, total = mass_from_elements(offsets, pp, gli)
     assert np.array_equal(cols, one_cols) and np.array_equal(total, one_total)
     ok = pp < body.N_PATH_PAIRS
     expect = np.zeros((body.N_PATH_PAIRS, n))
@@ -186,8 +185,9 @@ def test_plain_h5py_layout(small):
         assert json.loads(f.attrs["path_pair_names"]) == list(body.PATH_PAIR_NAMES)
         assert list(f["clips/name"].asstr()[()]) == ["walk", "hug"]
         assert f["clips/sha256_a"][0] == b"a" * 64
-        assert f["frames/mass"].dtype == np.float16 and f["frames/mass"].shape == (50, 100)
-        assert f["frames/mass"].chunks == (50, 1)      # one path pair per chunk
+        assert "mass" not in f["frames"]                 # format 2 keeps no mass summary
+        assert f["frames/pose"].dtype == np.uint8 and f["frames/pose"].shape == (50, 36)
+        assert f["elements/weight"].dtype == np.uint8 and f["elements/weight"].shape == f["elements/gli"].shape
         assert f["elements/gli"].dtype == np.float32
         assert f["elements/gli"].compression == "gzip" and f["elements/gli"].shuffle
         assert f["params"].attrs["stride"] == 1 and f["params"].attrs["threshold"] == 0.5
@@ -223,31 +223,6 @@ def test_parallel_chunk_writer_matches_the_hdf5_filter_pipeline(tmp_path, dtype,
     with h5py.File(tmp_path / "ours.h5", "r") as a, h5py.File(tmp_path / "theirs.h5", "r") as b:
         last = (shape[0] - 1) // chunk * chunk       # the zero-padded edge chunk
         _same_as_h5py(a["d"], b["d"], (0,) * len(shape), (last,) + (0,) * (len(shape) - 1))
-
-
-@pytest.mark.parametrize("n, chunk", [(300, 64), (50, 128), (128, 64)])
-def test_mass_summary_written_range_by_range_is_the_whole_arrays(tmp_path, monkeypatch, n, chunk):
-    """The float16 summary made range of rows by range of rows (one path pair per chunk) is
-    the float16 of the whole index's masses, laid out as h5py's own pipeline lays out that
-    array with (chunk, 1) chunks; also past float16's range (+inf) and with a short last range."""
-    rng = np.random.default_rng(n)
-    counts = rng.poisson(4.0, n) * (rng.random(n) < 0.7)
-    offsets = np.r_[0, np.cumsum(counts)].astype(np.int64)
-    pp = rng.integers(0, 100, offsets[-1]).astype(np.uint8)
-    gli = (rng.normal(size=offsets[-1]) * 3).astype(np.float32)
-    gli[:3] = 7e4                                                  # masses beyond float16's largest
-    monkeypatch.setattr(ix, "FRAME_CHUNK", chunk)
-    with h5py.File(tmp_path / "ours.h5", "w") as f:
-        ix._mass_summary_dataset(f, offsets, pp, gli)
-    cols, _ = ix.mass_from_elements(offsets, pp, gli.astype(np.float64))
-    with np.errstate(over="ignore"):
-        whole = cols.T.astype(np.float16)
-    with h5py.File(tmp_path / "theirs.h5", "w") as f:
-        f.create_dataset("mass", data=whole, chunks=(min(chunk, n), 1), compression="gzip",
-                         compression_opts=ix.COMPRESSION_OPTS, shuffle=True)
-    with h5py.File(tmp_path / "ours.h5", "r") as a, h5py.File(tmp_path / "theirs.h5", "r") as b:
-        assert np.isinf(a["mass"][()]).any()
-        _same_as_h5py(a["mass"], b["mass"], (0, 0), ((n - 1) // chunk * chunk, 99))
 
 
 @pytest.mark.parametrize("dtype, n, chunk, out_dtype", [
@@ -499,9 +474,6 @@ def _set(f, name, index, value):
     (lambda f: _set(f, "elements/gli", 2, np.nan), r"^/elements/gli\[2\] is not finite"),
     (lambda f: _set(f, "elements/offsets", 10, 10**6), r"^/elements/offsets decrease at frame 10$"),
     (lambda f: _set(f, "elements/offsets", 0, 1), r"^/elements/offsets\[0\] = 1, expected 0$"),
-    (lambda f: _set(f, "frames/mass", (7, 0), 9.0), r"^/frames/mass\[7, 0\] = 9 but .* summing to 0; 1 such"),
-    (lambda f: _set(f, "frames/mass", (4, 4), -1.0), r"^/frames/mass\[4, 4\] is negative"),
-    (lambda f: _set(f, "frames/mass", (4, 4), np.inf), r"^/frames/mass\[4, 4\] is not finite"),
     (lambda f: _set(f, "frames/frame", 25, 0), r"^clip 1 \('hug'\): frame numbers not increasing at row 25$"),
     (lambda f: _set(f, "frames/frame", 19, 99), r"^clip 0 \('walk'\): frame numbers 0\.\.99 outside 0\.\.19$"),
     (lambda f: _set(f, "frames/clip", 3, 1), r"^clip 0 \('walk'\): row 3 belongs to clip 1$"),
@@ -525,16 +497,6 @@ def test_verify_unsorted_elements(tmp_path):
     assert verify(path) == ["elements not sorted by path pair within frame 0"]
     with open_index(path) as idx:   # the mass is still summed right (slow path)
         assert idx.table.mass[0, 5] == np.float32(0.7) and idx.table.mass[0, 2] == np.float32(0.8)
-
-
-def test_verify_clean_stays_clean_after_small_changes(small):
-    # An edit inside the float16 tolerance of the mass is not a fault.
-    path = small[0]
-    with h5py.File(path, "r") as f:
-        r, p = np.argwhere(f["frames/mass"][()] > 1.0)[0]
-    faults = _inject(path, lambda f: _set(f, "frames/mass", (r, p), np.float16(f["frames/mass"][r, p]) *
-                                          np.float16(1.0004)))
-    assert faults == []
 
 
 # ---------------------------------------------------------------------------------------
@@ -596,19 +558,14 @@ def test_closed_index_keeps_loaded_arrays(small):
         idx2.table
 
 
-def test_mass_beyond_float16_is_stored_as_inf_and_verifies(tmp_path, recwarn):
-    """A path pair whose |gli| sum exceeds float16's largest value (65504; only made-up GLIs
-    get there) is written as +inf in the summary, without a warning, and verify accepts it
-    there; an inf where the elements sum to little is still reported (test_verify_finds_fault)."""
-    # Frame 0: one element of 7e4 (beyond float16), frame 1: 6.5e4 (just inside), frame 2: 3.
+def test_huge_glis_are_kept_and_verify(tmp_path, recwarn):
+    """GLIs far beyond any real descriptor (made-up tables of scale tests) are stored as they
+    are (float32) and their masses are summed from the elements, without a warning."""
     table = TangleTable.from_elements(3, np.array([0, 1, 2]), np.array([5, 5, 7]), np.zeros(3, np.uint8),
                                       np.zeros(3, np.uint8), np.array([7e4, -6.5e4, 3.0]))
     path = write_index(tmp_path / "big.h5", [clip("big", 3)], table, IndexParams(0.5, 1, "0.1.0"))
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
     with open_index(path) as idx:
-        stored = idx.stored_mass()
-        assert stored[0, 5] == np.inf
-        assert stored[1, 5] == np.float16(6.5e4)          # the nearest float16 (64992): inside the range
-        assert stored[2, 7] == 3.0
         assert idx.mass_columns[5, 0] == np.float32(7e4)  # the masses in use come from the elements
+        assert idx.mass_columns[5, 1] == np.float32(6.5e4) and idx.mass_columns[7, 2] == 3.0
     assert verify(path) == []
