@@ -64,8 +64,8 @@ import numpy as np
 from numba import njit
 
 from . import body
-from .distance import (check_similarity, graded_table, measure_constants, query_variants, similarity_bound,
-                       variant_similarities)
+from .distance import (check_similarity, graded_table, measure_constants, pose_distances, pose_similarity,
+                       query_variants, similarity_bound, variant_similarities)
 from .errors import InputError
 from .index import Index
 from .parallel import over_ranges
@@ -645,6 +645,7 @@ class Searcher:
         self._total: np.ndarray | None = None
         self._summary: _MassSummary | None = None
         self._classes: np.ndarray | None = None
+        self._boxes = None
 
     @property
     def table(self) -> TangleTable:
@@ -670,6 +671,40 @@ class Searcher:
         if self._classes is None:
             self._classes = _element_classes(self.table)
         return self._classes
+
+    def pose_boxes(self, block: int) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) int16 (nb, N_POSE): each block's smallest and largest relative-pose entries."""
+        if self._boxes is None or self._boxes[0] != block:
+            pose = self.table.pose
+            n = len(pose)
+            nb = -(-n // block)
+            padded = np.empty((nb * block, pose.shape[1]), dtype=np.int16)
+            padded[:n] = pose
+            padded[n:] = pose[-1] if n else 0           # the last block repeats its last row
+            cells = padded.reshape(nb, block, -1)
+            self._boxes = (block, cells.min(axis=1), cells.max(axis=1))
+        return self._boxes[1], self._boxes[2]
+
+    def pose_slack(self, variants: list[TangleTable], rows=None, blocks=None, block: int = 0) -> np.ndarray:
+        """How much lower than the bound that takes s_pose <= 1 each row's (or block's) bound
+        may be made: pose_weight (1 - s_pose's upper bound), per row from its exact pose
+        distance, per block from the distance to the block's box of poses; (V, n), 0 for the
+        paper's measure."""
+        weight = self.constants[1]
+        n = len(rows) if rows is not None else len(blocks)
+        out = np.zeros((len(variants), n))
+        if weight == 0.0 or n == 0:
+            return out
+        for v, variant in enumerate(variants):
+            q = variant.pose[0].astype(np.int16)
+            if rows is not None:
+                dist = pose_distances(q, self.table.pose[rows])
+            else:
+                lo, hi = self.pose_boxes(block)
+                lo, hi = lo[blocks], hi[blocks]
+                dist = (np.maximum(lo - q, 0) + np.maximum(q - hi, 0)).sum(axis=1, dtype=np.int64)
+            out[v] = weight * (1.0 - pose_similarity(dist))
+        return out
 
     def variants(self, query: TangleTable, swap: bool, mirror: bool) -> list[TangleTable]:
         """The query's variants as this measure compares them."""
@@ -709,6 +744,11 @@ class Searcher:
 
         # Blocks still in the race: those with a row outside the excluded clip.
         blk_bound = _block_bounds(mq)
+        if self.constants[1] > 0:
+            # The pose term's share of the bound (s_pose <= 1 in the kernels): tightened per
+            # block where it can matter, by the nearest pose of the block's box (max over variants).
+            high = np.flatnonzero(blk_bound > 1.0 - 2 * self.constants[1])
+            blk_bound[high] -= self.pose_slack(variants, blocks=high, block=block).min(axis=0)
         blk_ids = np.arange(len(blk_bound))
         if excluded is not None and excluded.stop > excluded.start:
             inside = (blk_ids * block >= excluded.start) & (np.minimum((blk_ids + 1) * block, index.n_frames)
@@ -732,6 +772,7 @@ class Searcher:
                 rest_blk = float(blk_bound.max())
             if len(taken):
                 rows, b = _mass_bounds(mq, np.sort(taken), floor, top.state(), excluded)
+                b = b - self.pose_slack(variants, rows=rows).min(axis=0)
                 mass_pool.add(rows, b)
             while True:
                 rest_mass = max(rest_blk, mass_pool.best())
@@ -744,7 +785,7 @@ class Searcher:
                     mass_pool.prune(top)
                 elif len(mass_pool) and mass_pool.best() >= rest_blk:
                     rows = np.sort(mass_pool.pop_best(CLASS_BATCH)[0])     # row order: elements read in order
-                    per_variant = self.class_bounds(tables, rows)
+                    per_variant = self.class_bounds(tables, rows) - self.pose_slack(variants, rows=rows).T
                     b = per_variant.max(axis=1)
                     keep = top.could_beat(b, rows)
                     class_pool.add(rows[keep], b[keep], per_variant[keep])

@@ -23,21 +23,31 @@ PAIRS = (0, 1, 10, 23, 45, 99)
 GLIS = (-1.5, -1.0, -0.6, 0.6, 1.0, 1.5)   # few values: many exact ties between frames
 
 
-def table_of(frames: list[list[tuple[int, int, int, float]]]) -> TangleTable:
-    """A TangleTable of frames given as lists of (path pair, kind, twist, gli)."""
+def table_of(frames: list[list[tuple[int, int, int, float]]], graded: bool = False) -> TangleTable:
+    """A TangleTable of frames given as lists of (path pair, kind, twist, gli). ``graded``:
+    with element weights (multiples of 0.2, from the element) and relative poses (from the
+    frame's elements), so that equal frames stay equal and the graded measure's weights and
+    pose term vary."""
     fr, pp, kind, twist, gli = [], [], [], [], []
+    pose = np.zeros((len(frames), 36), np.uint8)
     for f, elems in enumerate(frames):
         for p, k, t, g in sorted(elems, key=lambda e: e[0]):   # stable: list order within a pair
             fr.append(f); pp.append(p); kind.append(k); twist.append(t); gli.append(g)
+        v = sum(13 * p + 7 * k + 3 * t + int(4 * g) for p, k, t, g in elems) % 40
+        pose[f] = (v + 3 * np.arange(36)) % 256
+    weight = None
+    if graded:
+        weight = ((np.array(pp, dtype=np.int64) * 3 + np.array(kind, dtype=np.int64)) % 4 + 1) * 51 / 255
     return TangleTable.from_elements(len(frames), np.array(fr, dtype=np.int64), np.array(pp), np.array(kind),
-                                     np.array(twist), np.array(gli))
+                                     np.array(twist), np.array(gli), weight=weight,
+                                     pose=pose if graded else None)
 
 
 def make_index(folder: Path, frames: list[list[tuple[int, int, int, float]]], n_clips: int = 3,
-               stride: int = 2):
+               stride: int = 2, graded: bool = False):
     """An index of the given frames, in n_clips clips."""
     n = len(frames)
-    table = table_of(frames)
+    table = table_of(frames, graded)
     sizes = [len(a) for a in np.array_split(np.arange(n), n_clips)]
     clips = [ClipRecord(name=f"clip{i}", file_a="a.bvh", file_b="b.bvh", sha256_a="0" * 64, sha256_b="1" * 64,
                         frame_time=0.25, n_frames_a=m * stride, n_frames_b=m * stride, n_frames=m * stride,
@@ -84,8 +94,8 @@ def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_le
                                    class_batch, mass_block, measure):
     frames, q_elems = sc
     with tempfile.TemporaryDirectory() as tmp:
-        idx = make_index(Path(tmp), frames)
-        query = table_of([q_elems])
+        idx = make_index(Path(tmp), frames, graded=True)
+        query = table_of([q_elems], graded=True)
         if floor == "exact":   # a similarity that occurs: the inclusive bound matters
             s, _ = similarities(query, idx.table, swap=swap, mirror=mirror, similarity=measure)
             floor = float(np.sort(s)[len(s) // 2])
@@ -113,7 +123,7 @@ def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_le
 def test_bounds_never_below_similarity(sc, swap, mirror, mass_block):
     frames, q_elems = sc
     with tempfile.TemporaryDirectory() as tmp:
-        idx = make_index(Path(tmp), frames)
+        idx = make_index(Path(tmp), frames, graded=True)
         query = idx.table.take([0])
         s, _ = similarities(query, idx.table, swap=swap, mirror=mirror)
         old, S.MASS_BLOCK = S.MASS_BLOCK, mass_block
@@ -454,3 +464,19 @@ def test_summary_and_class_keys_on_ranges_in_threads(monkeypatch):
     for name in ("tiles", "tile_pp", "tile_start", "block_max", "mass_lo", "mass_hi"):
         assert np.array_equal(getattr(one, name), getattr(three, name)), name
     assert np.array_equal(one_keys, three_keys)
+
+
+def test_search_state_lives_in_the_searcher(medium):
+    """Issue 17: the mass summary and class tables belong to a Searcher, not to attributes
+    hung on the Index; one Searcher per measure, and an unknown measure is a one-line error."""
+    row = int(np.flatnonzero(np.diff(medium.table.offsets) > 0)[10])
+    q = medium.table.take([row])
+    for measure in ("graded", "paper"):
+        hits = search(medium, q, k=5, similarity=measure)
+        assert S.Searcher(medium, measure).search(q, k=5) == hits
+        assert hits == brute_force(medium, q, k=5, similarity=measure)
+    assert not [name for name in vars(medium) if name.startswith("_search")]
+    assert S.searcher_for(medium, "paper") is S.searcher_for(medium, "paper")
+    assert S.searcher_for(medium, "paper") is not S.searcher_for(medium, "graded")
+    with pytest.raises(InputError, match=r"^unknown similarity 'joints' \(graded or paper\)$"):
+        search(medium, q, similarity="joints")
