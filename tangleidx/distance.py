@@ -1,7 +1,10 @@
 """Distance and similarity between TangleLists, frames and symmetric variants of a frame.
 
 In: TangleTables (one query frame, many candidate frames). Out: frame distances D and
-normalised similarities s = 1 - D / (M1 + M2).
+similarities: the paper's s = 1 - D / (M1 + M2) (``similarity="paper"``) or the graded one
+(default; weighted elements, a regularised normalisation and the pair's relative pose,
+docs/ALGORITHM.md §6-7), and :func:`similarity_bound`, the upper bound on either from a lower
+bound on D that the search and the motion graph use.
 
 * Element cost: an element is the vector ``gli * e_(type, twist)`` in R^12 (4 types x 3
   twist letters); the cost of substituting one element by another is the L1 distance of

@@ -5,8 +5,12 @@ indexed frames most similar to it (:class:`Hit` list, best first), exactly those
 the query with every frame through :func:`tangleidx.distance.similarities` would rank first
 (similarity descending, ties by row ascending), with the same similarity and distance values.
 
+The state every query reads (the compared table, its masses, the mass summary, the element
+classes, the pose boxes) is prepared once by a :class:`Searcher` per index and measure.
 How it avoids computing most edit distances (s = 1 - D / (Mq + Mc); every bound below is an
-upper bound on s, so a frame whose bound cannot beat the current k-th best is never needed).
+upper bound on s, so a frame whose bound cannot beat the current k-th best is never needed;
+the graded measure, ALGORITHM.md §6, goes through the same bounds with its weighted elements,
+``distance.similarity_bound`` turning a lower bound on D into one on s).
 With ``swap`` / ``mirror`` the query has 2 or 4 variants (:func:`tangleidx.distance.query_variants`),
 s is the best over them, and each bound is the largest over the variants:
 
@@ -46,8 +50,8 @@ reaches the block bound of the blocks not yet taken, evaluate the class-bounded 
 while its bound reaches everything not class-bounded, double m, repeat until no frame is left
 that could beat the k-th best (s_k, row r_k): that needs a bound > s_k, or == s_k and a row
 < r_k (for a block: its first row < r_k). Frames with M = 0 against an untangled query have
-s = 1 exactly and bound 1, so ties go by row. A slack of 1e-6 + 3e-5 (Mq + Mc) on every bound
-covers the float32 rounding of the masses (and the block bound lets ``I`` exceed Mc by a
+s = 1 exactly and bound 1 (paper's measure), so ties go by row. A slack of 1e-6 + 3e-5 (Mq + Mc)
+on every lower bound of D (``distance.similarity_bound``) covers the float32 rounding of the masses (and the block bound lets ``I`` exceed Mc by a
 relative 1e-5 for the same reason). The pools are kept sorted by bound, so what can no longer
 beat the k-th best is cut off as a tail.
 
