@@ -475,8 +475,12 @@ def test_cmu_pair_builds_and_queries(tmp_path):
         assert hits[0].similarity == 1.0 and len(hits) == 5
         if counts[row]:
             assert row in [h.row for h in hits if h.similarity == 1.0]
-        else:                                          # nothing tangled: every frame ties at s = 1
-            assert [h.row for h in hits] == [0, 1, 2, 3, 4]
+        else:
+            # Nothing tangled: under the paper's measure every frame ties at s = 1 (index order);
+            # the graded one orders them by the pair's relative pose, the frame itself first.
+            paper = search(idx, idx.table.take([row]), k=5, swap=True, mirror=True, similarity="paper")
+            assert [h.row for h in paper] == [0, 1, 2, 3, 4]
+            assert hits[0].row == row and all(h.similarity < 1.0 for h in hits[1:])
 
 
 @pytest.mark.parametrize("at_close", [1, 3])

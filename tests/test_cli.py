@@ -378,11 +378,15 @@ def test_cmu_pair_builds_and_queries(tmp_path):
     assert [(c["name"], c["frames"]) for c in info["clips"]] == [("18_02+19_02", 76)]
     hits = query_json(index, "18_02+19_02:40", k=5)
     assert len(hits) == 5 and all(h["clip"] == "18_02+19_02" for h in hits)
-    # The frame itself is at similarity 1; when the frame is untangled, so is every other
-    # untangled frame, and ties come in row order.
+    # The frame itself is at similarity 1. Under the paper's measure, when the frame is
+    # untangled so is every other untangled frame, and ties come in row order; the graded
+    # measure (default) orders them by the pair's relative pose: the frame, then frames near
+    # it in time (within 3 frames: the handshake moves slowly at 30 fps).
     assert hits[0]["similarity"] == 1.0
     if not info["clips"][0]["tangled_frames"]:
-        assert [h["frame"] for h in hits] == [0, 1, 2, 3, 4]
+        paper = query_json(index, "18_02+19_02:40", "--similarity", "paper", k=5)
+        assert [h["frame"] for h in paper] == [0, 1, 2, 3, 4]
+        assert hits[0]["frame"] == 40 and all(abs(h["frame"] - 40) <= 3 for h in hits)
     else:
         assert any(h["frame"] == 40 for h in hits if h["similarity"] == 1.0)
     assert run(["show", index, "18_02+19_02@1.0"]).exit_code == 0

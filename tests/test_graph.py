@@ -8,6 +8,7 @@ imports these fixtures.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -387,7 +388,8 @@ def test_cli_graph(sample_index, sample_graph, tmp_path):
     assert (tmp_path / "g.graphml").is_file()
     c = g.stats["component"]
     assert f"kept component  {c['nodes']} nodes, {c['edges']} edges" in result.stdout
-    assert "headlock        headlock_b" in result.stdout
+    # (the column is as wide as its longest clip name: which clips have transitions depends on the measure)
+    assert re.search(r"^headlock +headlock_b ", result.stdout, re.M)
     js = run(["graph", sample_index, "-o", tmp_path / "h.json", "--format", "json", "--min-similarity", "0.9"])
     assert js.exit_code == 0
     rec = json.loads(js.stdout)
