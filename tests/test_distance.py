@@ -126,7 +126,7 @@ def test_similarities_equal_the_plain_python_oracle_on_the_samples(swap, mirror)
     queries = [int(r) for r in np.flatnonzero(np.diff(table.offsets) > 0)[::40]]
     assert len(queries) >= 4                     # tangled frames of several clips
     for q in queries:
-        s, d = similarities(table.take([q]), table, swap=swap, mirror=mirror)
+        s, d = similarities(table.take([q]), table, swap=swap, mirror=mirror, similarity="paper")   # the oracle's
         want = [oracle.best_similarity(frames[q], c, swap, mirror) for c in frames]
         # The same costs summed in other orders (D formed as M_q + M_c - savings there):
         # rounding of ~1e-16 relative on sums of a few dozen terms of size ~1.

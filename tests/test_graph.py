@@ -269,8 +269,8 @@ def test_roles_must_match_where_the_poses_would_allow_a_blend(holds_both_ways, m
     # (which compare path pairs with roles kept) replaced by the trivial bound 1.
     real = G.similarities
     monkeypatch.setattr(G, "similarities", lambda q, t, rows=None, **kw: real(q, t, rows=rows, swap=True))
-    monkeypatch.setattr(G, "pair_bound", lambda mass, total, a, b: np.ones(len(a)))
-    monkeypatch.setattr(G, "mass_bound_grid", lambda mp, tp, mq, tq, n_i, n_j, w: np.ones((n_i, n_j)))
+    monkeypatch.setattr(G, "pair_bound", lambda mass, total, a, b, *measure: np.ones(len(a)))
+    monkeypatch.setattr(G, "mass_bound_grid", lambda mp, tp, mq, tq, n_i, n_j, w, *measure: np.ones((n_i, n_j)))
     joined = held_joins(G.find_transitions(index, clips, params))
     assert len(joined) >= 4                # measured 8, both directions, held frames 40-81
     for t in joined:                       # ... and they are held frames on both sides
