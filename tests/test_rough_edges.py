@@ -52,12 +52,17 @@ def test_min_similarity_outside_0_1_is_refused(sample_index, value):
 
 def test_stdin_batch_of_untangled_refs_prints_one_summary_note(sample_index):
     refs = [f"apart:{f}" for f in range(0, 21)]         # 'apart' has no tangle in any frame
-    result = run(["query", sample_index, "-", "-k", "1", "--format", "tsv"], input="\n".join(refs) + "\n")
+    # The note is the paper measure's (its untangled frames all tie at 1); the graded measure
+    # orders them by pose and says nothing.
+    result = run(["query", sample_index, "-", "-k", "1", "--format", "tsv", "--similarity", "paper"],
+                 input="\n".join(refs) + "\n")
     assert result.exit_code == 0
     notes = result.stderr.strip().splitlines()
     assert len(notes) == 1, notes
     assert notes[0].startswith("tangleidx: 21 REFs have no tangles (apart:0, apart:1, apart:2 and 18 more)")
     assert len(result.stdout.splitlines()) == 1 + 21     # the header, then one row per REF: all answered
+    graded = run(["query", sample_index, "-", "-k", "1", "--format", "tsv"], input="\n".join(refs) + "\n")
+    assert graded.exit_code == 0 and graded.stderr == "" and len(graded.stdout.splitlines()) == 1 + 21
 
 
 # ---------------------------------------------------------------------------------------- hints
