@@ -175,6 +175,9 @@ def _stdin_refs():
               help="Leave out results with similarity below S.")
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip (for A.bvh,B.bvh: "
                    "the indexed clip with the same two files, by content).")
+@click.option("--similarity", type=click.Choice(["graded", "paper"]), default="graded", show_default=True,
+              help="graded: weighted elements and the pair's relative pose (docs/ALGORITHM.md §6-7); "
+                   "paper: Ho & Komura's s = 1 - D / (M1 + M2).")
 @skeleton_map_option()
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
@@ -184,7 +187,8 @@ def _stdin_refs():
               help="With --render: also DIR/query-<ref>-<rank>.gif, each result's clip from 0.5 s "
                    "before the match to 0.5 s after.")
 @click.pass_context
-def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map,
+def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarity, exclude_clip, similarity,
+          skeleton_map,
           render_dir, animate):
     """Find the indexed frames whose tangles are most like the frame REF.
 
@@ -211,7 +215,8 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarit
     tables = 0
     untangled: list[str] = []      # REFs whose frame has no tangles: one note at the end
     for line_no, q, hits in _answers(archive, refs, skeleton_map, dict(
-            k=k, swap=swap, mirror=mirror, min_similarity=min_similarity, exclude_own_clip=exclude_clip)):
+            k=k, swap=swap, mirror=mirror, min_similarity=min_similarity, exclude_own_clip=exclude_clip,
+            similarity=similarity)):
         seen += 1
         if isinstance(q, TangleIdxError):
             if not batch:
@@ -219,7 +224,7 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarit
             click.echo(f"tangleidx: error: stdin line {line_no}: {q}", err=True)
             status = EXIT_BAD
             continue
-        if q.table.n_elements == 0:
+        if q.table.n_elements == 0 and similarity == "paper":     # graded: ordered by pose
             untangled.append(q.label)
         records = [output.hit_record(q.label, rank, h, h.frame_time) for rank, h in enumerate(hits, start=1)]
         if len(archive) > 1:     # which file each hit's row is in

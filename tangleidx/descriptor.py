@@ -22,8 +22,37 @@ from . import body
 from .errors import DescriptorError, InputError
 from .gli import segment_matrix, validate_positions
 from .subtangles import DEFAULT_THRESHOLD, minimal_subtangles_into, new_workspace
-from .tanglelist import (KIND_NAMES, MAX_ELEMENTS, MAX_SUBTANGLES, TWIST_NAMES, Strands, TangleTable,
-                         merge_into_regions, new_untangle_workspace, untangle_into)
+from .tanglelist import (KIND_NAMES, MAX_ELEMENTS, MAX_SUBTANGLES, POSE_STEPS, TWIST_NAMES, Strands, TangleTable,
+                         element_weights, merge_into_regions, new_untangle_workspace, untangle_into)
+
+# The points of the relative pose: each character's pelvis and end effectors, in this order
+# (tanglelist.POSE_MIRROR exchanges 2 <-> 3 and 4 <-> 5).
+POSE_JOINTS = np.array([body.JOINT_INDEX[j] for j in
+                        ("pelvis", "head_end", "l_hand_end", "r_hand_end", "l_foot_end", "r_foot_end")])
+# A body height: head end to pelvis to ankle along the segments (the mean of the two legs').
+_HEIGHT_SEGMENTS = [body.SEGMENT_NAMES.index(n) for n in ("head", "neck", "lower_neck", "thorax", "lumbar")]
+_LEG_SEGMENTS = [[body.SEGMENT_NAMES.index(f"{s}_{n}") for n in ("pelvis", "thigh", "shin")] for s in "lr"]
+
+
+def _body_height(pos: np.ndarray) -> np.ndarray:
+    seg = np.linalg.norm(pos[:, body.SEGMENT_END] - pos[:, body.SEGMENT_START], axis=2)
+    return seg[:, _HEIGHT_SEGMENTS].sum(axis=1) + 0.5 * (seg[:, _LEG_SEGMENTS[0]].sum(axis=1)
+                                                         + seg[:, _LEG_SEGMENTS[1]].sum(axis=1))
+
+
+def relative_pose(pos_a: np.ndarray, pos_b: np.ndarray) -> np.ndarray:
+    """uint8 (F, 36): the distance from each of A's six pose points (pelvis, head, hands, feet)
+    to each of B's, row-major (A's point, B's point), in body heights (the mean of the two
+    characters' in that frame) times POSE_STEPS, rounded, capped at 255.
+
+    Invariant to rigid motion and scale; exchanging the characters transposes the 6 x 6
+    matrix and mirroring permutes both axes by POSE_MIRROR (docs/ALGORITHM.md §7).
+    """
+    a, b = pos_a[:, POSE_JOINTS], pos_b[:, POSE_JOINTS]
+    d = np.linalg.norm(a[:, :, None, :] - b[:, None, :, :], axis=3)
+    height = 0.5 * (_body_height(pos_a) + _body_height(pos_b))
+    scaled = d / np.where(height > 0, height, 1.0)[:, None, None] * POSE_STEPS
+    return np.minimum(np.round(scaled), 255).astype(np.uint8).reshape(len(d), -1)
 
 
 class Candidates(NamedTuple):
@@ -49,11 +78,14 @@ class ElementBuffers(NamedTuple):
         uint8 (capacity,): the element's type (AB, BA, AA, BB) and twist letter (H, V, N).
     gli : numpy.ndarray
         float64 (capacity,): the GLI the element releases.
+    strength : numpy.ndarray
+        float64 (capacity,): the GLI of the element's twist region (its weight's source).
     """
 
     kind: np.ndarray
     twist: np.ndarray
     gli: np.ndarray
+    strength: np.ndarray
 
 
 @njit(cache=True, nogil=True)
@@ -165,7 +197,8 @@ def untangle_one(pos_a, pos_b, f, pa, pb, paths, threshold, workspace, out, offs
     prefix = search_ws[0]
     c = merge_into_regions(subs, c, prefix)
     strands = Strands(cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, paths.joint, paths.joint)
-    return untangle_into(subs, c, prefix, matrix, strands, out.kind, out.twist, out.gli, offset, untangle_ws)
+    return untangle_into(subs, c, prefix, matrix, strands, out.kind, out.twist, out.gli, out.strength, offset,
+                         untangle_ws)
 
 
 # Cached on disk like every kernel. numba's cache of a caller does not notice edits to callees
@@ -217,7 +250,7 @@ def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float, cloc
     capacity = 2 * len(frame) + MAX_ELEMENTS
     while True:
         out = ElementBuffers(np.empty(capacity, dtype=np.uint8), np.empty(capacity, dtype=np.uint8),
-                             np.empty(capacity))
+                             np.empty(capacity), np.empty(capacity))
         used = _untangle_batch(g, pos_a, pos_b, candidates, body.PATH_TABLES, float(threshold), counts, out)
         if used != -1:
             break
@@ -226,7 +259,7 @@ def _describe_chunk(pos_a: np.ndarray, pos_b: np.ndarray, threshold: float, cloc
         raise DescriptorError(f"a tangle has more than {MAX_SUBTANGLES} minimal subtangles")
     clock["untangle"] += time.perf_counter() - t1
     return (np.repeat(frame, counts), np.repeat(path_a * body.N_PATHS + path_b, counts),
-            out.kind[:used], out.twist[:used], out.gli[:used])
+            out.kind[:used], out.twist[:used], out.gli[:used], out.strength[:used])
 
 
 def describe(positions_a: np.ndarray, positions_b: np.ndarray, threshold: float = DEFAULT_THRESHOLD,
@@ -265,7 +298,10 @@ def describe(positions_a: np.ndarray, positions_b: np.ndarray, threshold: float 
         parts.append((f + start, *rest))
     t0 = time.perf_counter()
     if parts:
-        table = TangleTable.from_elements(len(pos_a), *[np.concatenate(c) for c in zip(*parts)])
+        frame, path_pair, kind, twist, gli, strength = (np.concatenate(c) for c in zip(*parts))
+        table = TangleTable.from_elements(len(pos_a), frame, path_pair, kind, twist, gli,
+                                          weight=element_weights(np.abs(strength), threshold),
+                                          pose=relative_pose(pos_a, pos_b))
     else:
         table = TangleTable.empty(0)
     clock["untangle"] += time.perf_counter() - t0

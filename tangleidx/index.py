@@ -26,15 +26,14 @@ from .chunks import chunked_dataset, inflate_chunks, shuffle_deflate, write_data
 from .errors import IndexError_, InputError, ReferenceError_
 from .fsutil import replaced_atomically
 from .parallel import threads
-from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable, mass_from_elements, total_from_elements
+from .tanglelist import KIND_NAMES, N_POSE, TWIST_NAMES, WEIGHT_LEVELS, TangleTable, total_from_elements
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2          # 2: /elements/weight and /frames/pose (the graded similarity)
 FORMAT_ATTR = "tangleidx_format"
 VERSION_ATTR = "tangleidx_version"
 
-# Dtypes on disk. The mass is a float16 summary (3 significant digits, for readers and for
-# verify); Index recomputes it in float32 from the elements, which are the data.
-MASS_DTYPE = np.float16
+# Dtypes on disk (format 2 dropped format 1's float16 /frames/mass summary: tangleidx
+# recomputed the masses from the elements anyway, and it was a third of the file).
 GLI_DTYPE = np.float32
 FRAME_CHUNK = 16384          # rows per chunk of the per-frame arrays
 ELEMENT_CHUNK = 1 << 17       # elements per chunk of the element arrays
@@ -45,8 +44,9 @@ CLIP_INT_FIELDS = ("n_frames_a", "n_frames_b", "n_frames", "n_indexed", "first_r
 CLIP_FLOAT_FIELDS = ("frame_time",)
 REQUIRED_DATASETS = (
     tuple(f"clips/{n}" for n in CLIP_STRING_FIELDS + CLIP_HASH_FIELDS + CLIP_INT_FIELDS + CLIP_FLOAT_FIELDS)
-    + ("frames/clip", "frames/frame", "frames/mass",
-       "elements/offsets", "elements/path_pair", "elements/kind", "elements/twist", "elements/gli")
+    + ("frames/clip", "frames/frame", "frames/pose",
+       "elements/offsets", "elements/path_pair", "elements/kind", "elements/twist", "elements/gli",
+       "elements/weight")
 )
 PARAM_ATTRS = ("threshold", "stride", "tangleidx_version", "skeleton_map")
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
@@ -162,36 +162,6 @@ def _check_write_input(clips: Sequence[ClipRecord], table: TangleTable,
     return fixed, frame_number
 
 
-def _mass_summary_dataset(group, offsets: np.ndarray, path_pair: np.ndarray, gli32: np.ndarray) -> None:
-    """``group["mass"]``: the float16 (N, 100) summary of the elements' |gli| sums, one path
-    pair per chunk of FRAME_CHUNK rows, made range of rows by range of rows on all cores
-    (masses, float16, 100 compressed chunks each), so the (100, N) float32 masses of the
-    whole index (400 bytes a row) are never held at once. Filtered and written as
-    :func:`tangleidx.chunks.write_dataset` does; edge chunks zero-padded."""
-    n = len(offsets) - 1
-    if n == 0:
-        group.create_dataset("mass", data=np.zeros((0, body.N_PATH_PAIRS), MASS_DTYPE), track_times=False)
-        return
-    rows = min(FRAME_CHUNK, n)
-    dset = chunked_dataset(group, "mass", (n, body.N_PATH_PAIRS), MASS_DTYPE, (rows, 1))
-    starts = range(0, n, rows)
-
-    def chunks(r0: int) -> list[bytes]:
-        r1 = min(n, r0 + rows)
-        e0, e1 = offsets[r0], offsets[r1]
-        cols, _ = mass_from_elements(offsets[r0:r1 + 1] - e0, path_pair[e0:e1], gli32[e0:e1])
-        padded = np.zeros((body.N_PATH_PAIRS, rows), dtype=MASS_DTYPE)
-        # A mass beyond float16's range (65504) is stored as +inf, which verify accepts
-        # there. No real descriptor comes near it: a path pair's mass is at most about half
-        # its cell count (50); only tables made up with huge GLIs, as tests of scale do, reach it.
-        with np.errstate(over="ignore"):
-            padded[:, :r1 - r0] = cols
-        return [shuffle_deflate(column) for column in padded]
-
-    with ThreadPoolExecutor(max_workers=threads(len(starts))) as pool:
-        for r0, payloads in zip(starts, pool.map(chunks, starts)):
-            for p, payload in enumerate(payloads):
-                dset.id.write_direct_chunk((r0, p), payload)
 
 
 def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number: np.ndarray,
@@ -237,13 +207,10 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
                if clips else np.zeros(0, np.int32))
     write_dataset(fr, "clip", clip_id, FRAME_CHUNK)
     write_dataset(fr, "frame", frame_number.astype(np.int64), FRAME_CHUNK)
-    # The float16 summary is computed from the GLI as stored (float32), not taken from
-    # table.mass, so the file depends on the stored elements only: rewriting a reused clip
-    # gives the same bytes of content as indexing it afresh.
     offsets = np.asarray(table.offsets, dtype=np.int64)
     path_pair = np.asarray(table.path_pair, dtype=np.uint8)
     gli32 = np.asarray(table.gli, dtype=GLI_DTYPE)
-    _mass_summary_dataset(fr, offsets, path_pair, gli32)
+    write_dataset(fr, "pose", np.asarray(table.pose, dtype=np.uint8).reshape(n, N_POSE), FRAME_CHUNK)
 
     el = f.create_group("elements")
     write_dataset(el, "offsets", offsets, FRAME_CHUNK)
@@ -251,6 +218,8 @@ def _write_contents(f, clips: list[ClipRecord], table: TangleTable, frame_number
     write_dataset(el, "kind", np.asarray(table.kind, dtype=np.uint8), ELEMENT_CHUNK)
     write_dataset(el, "twist", np.asarray(table.twist, dtype=np.uint8), ELEMENT_CHUNK)
     write_dataset(el, "gli", gli32, ELEMENT_CHUNK)
+    write_dataset(el, "weight", np.round(np.asarray(table.weight, dtype=np.float64) * WEIGHT_LEVELS).astype(np.uint8),
+                  ELEMENT_CHUNK)
 
 
 def write_index(path: str | os.PathLike, clips: Sequence[ClipRecord], table: TangleTable,
@@ -260,7 +229,7 @@ def write_index(path: str | os.PathLike, clips: Sequence[ClipRecord], table: Tan
 
     ``clips`` in row order (``first_row`` is recomputed from that order), ``table`` the
     TangleTable of all their indexed frames (``n_frames = sum(n_indexed)``; GLI is stored as
-    float32 and the float16 mass summary is computed from it, ``table.mass`` is not used),
+    float32, the weights as multiples of 1/255, ``table.mass`` is not used),
     ``frame_number``
     (N,) the frame of each row in its file (default ``arange(n_indexed) * stride`` per clip).
     The file appears at ``path`` complete or not at all; on any error the previous file at
@@ -324,6 +293,9 @@ def _check_structure(f, path: Path) -> None:
         version = int(f.attrs[FORMAT_ATTR])
     except (TypeError, ValueError):
         raise IndexError_(f"bad {FORMAT_ATTR} attribute {f.attrs[FORMAT_ATTR]!r}", path) from None
+    if version < FORMAT_VERSION:
+        raise IndexError_(f"index format {version} is older than this tangleidx ({FORMAT_VERSION}): "
+                          f"rebuild it with tangleidx build", path)
     if version != FORMAT_VERSION:
         writer = f.attrs.get(VERSION_ATTR, "unknown")
         raise IndexError_(
@@ -350,8 +322,9 @@ def _check_structure(f, path: Path) -> None:
             raise IndexError_(f"damaged index: /{name} has shape {f[name].shape}, expected ({n_clips},)", path)
     n = f["frames/clip"].shape[0]
     e = f["elements/gli"].shape[0]
-    expect = {"frames/frame": (n,), "frames/mass": (n, body.N_PATH_PAIRS), "elements/offsets": (n + 1,),
-              "elements/path_pair": (e,), "elements/kind": (e,), "elements/twist": (e,)}
+    expect = {"frames/frame": (n,), "frames/pose": (n, N_POSE),
+              "elements/offsets": (n + 1,), "elements/path_pair": (e,), "elements/kind": (e,),
+              "elements/twist": (e,), "elements/weight": (e,)}
     for name, shape in expect.items():
         if f[name].shape != shape:
             raise IndexError_(f"damaged index: /{name} has shape {f[name].shape}, expected {shape}", path)
@@ -481,8 +454,8 @@ class Index:
     Read on first use: ``table`` (TangleTable, float64 gli) and ``total_mass`` float64 (N,).
     Computed from the elements on the first use of either: ``table.mass`` float32 (N, 100)
     and ``mass_columns``, its transpose, (100, N) C-contiguous (the same memory), 400 bytes a
-    row that the search never needs. The masses are recomputed from the elements (exact in
-    float32), not read from the float16 ``/frames/mass`` summary (see :meth:`stored_mass`).
+    row that the search never needs (the file holds no masses: they are recomputed from the
+    elements, exact in float32).
     Close with :meth:`close` or use as a context manager.
     """
 
@@ -553,7 +526,11 @@ class Index:
         if fault:
             raise IndexError_(f"damaged index: {fault}", self.path)
         self._total_mass = total_from_elements(offsets, gli)
-        self._table = TangleTable(offsets=offsets, path_pair=path_pair, kind=kind, twist=twist, gli=gli)
+        f = self._need_file()
+        weight = _read_whole(f, "elements/weight", self.path, np.uint8) / float(WEIGHT_LEVELS)
+        pose = _read_whole(f, "frames/pose", self.path, np.uint8)
+        self._table = TangleTable(offsets=offsets, path_pair=path_pair, kind=kind, twist=twist, gli=gli,
+                                  weight=weight, pose=pose)
 
     @property
     def table(self) -> TangleTable:
@@ -575,24 +552,6 @@ class Index:
         if self._total_mass is None:
             self._read_elements()
         return self._total_mass
-
-    def stored_mass(self, rows=None) -> np.ndarray:
-        """The float16 ``/frames/mass`` summary as stored, (N, 100) or (len(rows), 100)."""
-        f = self._need_file()
-        ds = f["frames/mass"]
-        try:
-            if rows is None:
-                return ds[()]
-            rows = np.asarray(rows, dtype=np.int64)
-            order = np.argsort(rows)
-            out = np.empty((len(rows), body.N_PATH_PAIRS), dtype=ds.dtype)
-            if len(rows):
-                uniq, inv = np.unique(rows[order], return_inverse=True)
-                out[order] = ds[uniq][inv]
-            return out
-        except (OSError, RuntimeError, ValueError) as exc:
-            raise IndexError_(f"damaged index: cannot read /frames/mass ({' '.join(str(exc).split())})",
-                              self.path) from None
 
     # -- lookup ----------------------------------------------------------------------------
     def clip_id(self, name: str) -> int:
