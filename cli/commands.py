@@ -219,12 +219,18 @@ def _stdin_refs():
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
 @click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
               help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
+@click.option("--method", type=click.Choice(["topology", "joints"]), default="topology", show_default=True,
+              help="topology: TangleList similarity (the index); joints: the joint-position baseline "
+                   "(both characters' joints after the best turn about the vertical and horizontal "
+                   "shift, mean distance in body heights; reads the clips' BVH files, see "
+                   "docs/RETRIEVAL.md). For joints, similarity = max(0, 1 - distance).")
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
                    "DIR/query-<ref>.png and one DIR/query-<ref>-<rank>.png per result ('<ref>' with "
                    "characters other than letters, digits and . _ @ - turned into _).")
 @click.pass_context
-def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir):
+def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, method,
+          render_dir):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -239,6 +245,10 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
         require_matplotlib()
         picture_folder(render_dir)
     index = _open(index_path)
+    poses = None
+    if method == "joints":
+        from tangleidx.posedistance import joint_search, load_pose_table, query_pose
+        poses = load_pose_table(index)
     batch = ref == "-"
     refs = _stdin_refs() if batch else [(None, ref)]
     status = EXIT_OK
@@ -248,15 +258,21 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
         seen += 1
         try:
             q = resolve_ref(index, text, skeleton_map=skeleton_map)
-            hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
-                          exclude_clip=q.clip if exclude_clip else None)
+            if poses is None:
+                hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
+                              exclude_clip=q.clip if exclude_clip else None)
+            else:
+                hits = [h for h in joint_search(index, poses, query_pose(index, poses, q, skeleton_map), k=k,
+                                                swap=swap, mirror=mirror,
+                                                exclude_clip=q.clip if exclude_clip else None)
+                        if h.similarity >= min_similarity]
         except TangleIdxError as exc:
             if not batch:
                 raise
             click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
             status = EXIT_BAD
             continue
-        if q.table.n_elements == 0:
+        if q.table.n_elements == 0 and poses is None:
             note_line(f"{q.label}: the frame has no tangles, so every untangled frame matches it at "
                       "similarity 1 (in index order)")
         records = [output.hit_record(q.label, rank, h) for rank, h in enumerate(hits, start=1)]
