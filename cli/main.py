@@ -19,7 +19,7 @@ import sys
 
 import click
 
-from . import commands, graph_commands, viz_commands
+from . import commands, eval_commands, graph_commands, viz_commands
 
 EXIT_OK, EXIT_NOTHING, EXIT_BAD, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -96,7 +96,8 @@ def main() -> None:
     """
 
 
-for _command in (*commands.COMMANDS, *viz_commands.COMMANDS, *graph_commands.COMMANDS):
+for _command in (*commands.COMMANDS, *viz_commands.COMMANDS, *graph_commands.COMMANDS,
+                 *eval_commands.COMMANDS):
     main.add_command(_command)
 
 

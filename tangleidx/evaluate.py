@@ -1,0 +1,315 @@
+"""Retrieval quality of an index against frame labels: precision@k, mean average precision, confusions.
+
+In: an opened :class:`~tangleidx.index.Index` and a label file (CSV, one line per clip
+``clip,label`` or per span ``clip,start,end,label``, frames as in the clip's files, both ends
+included; an optional header line, ``#`` comments and blank lines are skipped; the two forms
+may be mixed). Out: an :class:`Evaluation` record per method (per label and overall), made by
+:func:`evaluate`; ``tangleidx evaluate`` prints it. docs/RETRIEVAL.md explains the measures.
+
+Every ``every``-th labelled indexed frame of each clip (its labelled rows in order, starting
+with the first) is a query; its own clip is excluded from the results, and the top k come
+from the method's exact search over the rest of the index:
+
+- ``topology``: :func:`tangleidx.search.search` with the index's default similarity;
+- ``paper``: the same search with the paper's exact measure (``similarity="paper"`` where the
+  search offers a choice; where it does not, that measure is the only one and the two agree);
+- ``joints``: :func:`tangleidx.posedistance.joint_search`'s ranking (reads the clips' BVH files).
+
+A result is relevant when its frame has the query's label; an unlabelled result counts as not
+relevant (and as the label ``UNLABELLED`` among the confusions). For one query with R relevant
+frames outside its clip: precision@k = (relevant among the top k) / k, and the average
+precision AP@k = (1 / min(k, R)) * sum over ranks i <= k holding a relevant frame of
+precision@i, so a ranking with min(k, R) relevant frames first scores 1. Per label and overall
+the numbers are means over the queries (overall: over all queries, so a label weighs by its
+number of queries). A confusion (query label L, result label M != L) counts the result slots
+of L's queries filled by frames labelled M; its share is that count over L's k * queries.
+"""
+
+from __future__ import annotations
+
+import csv
+import inspect
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .errors import InputError, ReferenceError_
+from .index import Index
+
+__all__ = ["METHODS", "UNLABELLED", "Labels", "LabelScore", "Confusion", "MethodScore", "Evaluation",
+           "read_labels", "labels_from_rows", "evaluate", "precision_and_ap"]
+
+METHODS = ("topology", "paper", "joints")
+UNLABELLED = "UNLABELLED"
+CONFUSIONS = 10            # most frequent confusions kept per method
+
+
+@dataclass(frozen=True)
+class Labels:
+    """Row labels of an index: ``code`` (N,) int, -1 for an unlabelled row, else a position in
+    ``names`` (sorted label names); ``source`` the label file (or a description)."""
+
+    code: np.ndarray
+    names: tuple[str, ...]
+    source: str
+
+    @property
+    def labelled_rows(self) -> np.ndarray:
+        return np.flatnonzero(self.code >= 0)
+
+
+@dataclass(frozen=True)
+class LabelScore:
+    label: str
+    queries: int
+    precision: float
+    average_precision: float
+
+
+@dataclass(frozen=True)
+class Confusion:
+    query_label: str
+    result_label: str
+    count: int
+    share: float
+
+
+@dataclass
+class MethodScore:
+    """One method's scores: ``labels`` per label (sorted by name), ``precision`` and
+    ``mean_average_precision`` over all queries, the most frequent ``confusions``."""
+
+    method: str
+    precision: float
+    mean_average_precision: float
+    labels: list[LabelScore]
+    confusions: list[Confusion]
+
+
+@dataclass
+class Evaluation:
+    index: str
+    labels: str
+    k: int
+    every: int
+    queries: int
+    methods: list[MethodScore] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _bad(path, line: int, what: str) -> InputError:
+    return InputError(f"line {line}: {what}", path)
+
+
+def _int_field(path, line: int, text: str, what: str) -> int:
+    try:
+        value = int(text.strip())
+    except ValueError:
+        raise _bad(path, line, f"{what} {text.strip()!r} is not a whole frame number") from None
+    if value < 0:
+        raise _bad(path, line, f"{what} {value} is negative")
+    return value
+
+
+def read_labels(path: str | Path, index: Index) -> Labels:
+    """Labels of ``index``'s rows from a label file (see the module docstring).
+
+    Raises InputError (one line, naming the file and line) on a malformed line, a clip the
+    index does not have, a span that holds no indexed frame, or a frame given two labels.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("label file not found", path) from None
+    except UnicodeDecodeError:
+        raise InputError("label file is not UTF-8 text", path) from None
+    rows: list[tuple[int, int, str]] = []       # (first row, end row, label) per line
+    line_of: list[int] = []
+    for line_no, fields in enumerate(csv.reader(text.splitlines()), start=1):
+        fields = [f.strip() for f in fields]
+        if not fields or not any(fields) or fields[0].startswith("#"):
+            continue
+        if line_no == 1 and fields[0].lower() == "clip" and fields[-1].lower() == "label":
+            continue                              # the header
+        if len(fields) not in (2, 4):
+            raise _bad(path, line_no, f"expected clip,label or clip,start,end,label, got {len(fields)} fields")
+        clip, label = fields[0], fields[-1]
+        if not clip or not label:
+            raise _bad(path, line_no, "empty clip name or label")
+        try:
+            rec = index.clip(clip)
+        except ReferenceError_:
+            raise _bad(path, line_no, f"clip {clip!r} is not in the index {index.path}") from None
+        r0, r1 = rec.first_row, rec.first_row + rec.n_indexed
+        if len(fields) == 4:
+            start = _int_field(path, line_no, fields[1], "start")
+            end = _int_field(path, line_no, fields[2], "end")
+            if end < start:
+                raise _bad(path, line_no, f"end {end} is before start {start}")
+            frames = index.frame_number[r0:r1]
+            a = r0 + int(np.searchsorted(frames, start, side="left"))
+            b = r0 + int(np.searchsorted(frames, end, side="right"))
+            if a >= b:
+                raise _bad(path, line_no, f"frames {start}..{end} of clip {clip!r} hold no indexed frame "
+                                          f"(it has frames 0..{rec.n_frames - 1}, every {index.params.stride})")
+            r0, r1 = a, b
+        rows.append((r0, r1, label))
+        line_of.append(line_no)
+    if not rows:
+        raise InputError("no label in the file (expected lines clip,label or clip,start,end,label)", path)
+    names = tuple(sorted({lab for _, _, lab in rows}))
+    code_of = {n: i for i, n in enumerate(names)}
+    code = np.full(index.n_frames, -1, dtype=np.int64)
+    for (r0, r1, label), line_no in zip(rows, line_of):
+        c = code_of[label]
+        clash = (code[r0:r1] >= 0) & (code[r0:r1] != c)
+        if clash.any():
+            r = r0 + int(np.argmax(clash))
+            raise _bad(path, line_no, f"frame {int(index.frame_number[r])} of clip "
+                                      f"{index.clips[int(index.frame_clip[r])].name!r} already has "
+                                      f"label {names[code[r]]!r}")
+        code[r0:r1] = c
+    return Labels(code=code, names=names, source=str(path))
+
+
+def labels_from_rows(code: Sequence[int], names: Sequence[str], source: str = "labels") -> Labels:
+    """Labels from a code per row (-1 = unlabelled) and the label names."""
+    return Labels(code=np.asarray(code, dtype=np.int64), names=tuple(names), source=source)
+
+
+def query_rows(index: Index, labels: Labels, every: int) -> np.ndarray:
+    """Every ``every``-th labelled row of each clip, starting with its first labelled row."""
+    out = []
+    for rec in index.clips:
+        rows = rec.first_row + np.flatnonzero(labels.code[rec.first_row:rec.first_row + rec.n_indexed] >= 0)
+        out.append(rows[::every])
+    return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+
+
+def precision_and_ap(relevant: np.ndarray, k: int, n_relevant: int) -> tuple[float, float]:
+    """precision@k and AP@k of one ranking: ``relevant`` (<= k,) bool, best first; ``n_relevant``
+    the relevant frames the ranking could have found (R)."""
+    rel = np.asarray(relevant, dtype=bool)[:k]
+    precision = float(rel.sum()) / k
+    if n_relevant == 0:
+        return precision, 0.0
+    at = np.cumsum(rel) / np.arange(1, len(rel) + 1)
+    return precision, float(at[rel].sum()) / min(k, n_relevant)
+
+
+def _search_kwargs(similarity: str | None) -> dict:
+    """``similarity=...`` for the search when it takes one (the graded measure's choice)."""
+    from .search import search
+
+    if similarity is not None and "similarity" in inspect.signature(search).parameters:
+        return {"similarity": similarity}
+    return {}
+
+
+def _topology_rankings(index: Index, rows: np.ndarray, k: int, similarity: str | None, swap: bool,
+                       mirror: bool, tick: Callable[[], None]) -> list[np.ndarray]:
+    from .search import query_from_row, search
+
+    kwargs = _search_kwargs(similarity)
+    out = []
+    for r in rows:
+        hits = search(index, query_from_row(index, int(r)), k=k, swap=swap, mirror=mirror,
+                      exclude_clip=int(index.frame_clip[r]), **kwargs)
+        out.append(np.array([h.row for h in hits], dtype=np.int64))
+        tick()
+    return out
+
+
+def _joint_rankings(index: Index, rows: np.ndarray, k: int, swap: bool, mirror: bool,
+                    tick: Callable[[], None]) -> list[np.ndarray]:
+    from .posedistance import QUERY_BATCH, load_pose_table, pose_distances, ranked
+
+    poses = load_pose_table(index)
+    out = []
+    for q0 in range(0, len(rows), QUERY_BATCH):
+        block = rows[q0:q0 + QUERY_BATCH]
+        d = pose_distances(poses.joints[block], poses.joints, swap, mirror)
+        for r, dr in zip(block, d):
+            rec = index.clips[int(index.frame_clip[r])]
+            allowed = np.ones(len(dr), dtype=bool)
+            allowed[rec.first_row:rec.first_row + rec.n_indexed] = False
+            out.append(ranked(dr, k, allowed))
+            tick()
+    return out
+
+
+def _score(method: str, index: Index, labels: Labels, rows: np.ndarray, rankings: list[np.ndarray],
+           k: int) -> MethodScore:
+    names = labels.names
+    code = labels.code
+    # Relevant frames a query could find: its label's frames outside its own clip.
+    per_clip = np.zeros((len(index.clips), len(names)), dtype=np.int64)
+    lab = code >= 0
+    np.add.at(per_clip, (index.frame_clip[lab], code[lab]), 1)
+    total = per_clip.sum(axis=0)
+    prec = np.empty(len(rows))
+    ap = np.empty(len(rows))
+    confusions: Counter = Counter()
+    for i, (r, got) in enumerate(zip(rows, rankings)):
+        c = int(code[r])
+        got_code = code[got]
+        rel = got_code == c
+        prec[i], ap[i] = precision_and_ap(rel, k, int(total[c] - per_clip[index.frame_clip[r], c]))
+        for g in got_code[~rel]:
+            confusions[(c, int(g))] += 1
+    q_code = code[rows]
+    per_label = []
+    for c, name in enumerate(names):
+        m = q_code == c
+        if m.any():
+            per_label.append(LabelScore(name, int(m.sum()), float(prec[m].mean()), float(ap[m].mean())))
+    n_q = Counter(q_code.tolist())
+    conf = [Confusion(names[a], UNLABELLED if b < 0 else names[b], int(n), float(n) / (k * n_q[a]))
+            for (a, b), n in sorted(confusions.items(), key=lambda kv: (-kv[1], kv[0]))[:CONFUSIONS]]
+    return MethodScore(method=method, precision=float(prec.mean()) if len(rows) else 0.0,
+                       mean_average_precision=float(ap.mean()) if len(rows) else 0.0,
+                       labels=per_label, confusions=conf)
+
+
+def evaluate(index: Index, labels: Labels, k: int = 10, methods: Sequence[str] = ("topology",),
+             every: int = 1, swap: bool = False, mirror: bool = False,
+             progress: Callable[[int, int], None] | None = None) -> Evaluation:
+    """Query every ``every``-th labelled frame with each method and score the rankings.
+
+    ``progress(done, total)`` is called after each query (over all methods). Raises InputError
+    on an unknown method, k < 1, every < 1, or labels of another index's size.
+    """
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise InputError(f"unknown method {unknown[0]!r}; known: {', '.join(METHODS)}")
+    if int(k) != k or k < 1:
+        raise InputError(f"k must be an integer >= 1, got {k}")
+    if int(every) != every or every < 1:
+        raise InputError(f"every must be an integer >= 1, got {every}")
+    if len(labels.code) != index.n_frames:
+        raise InputError(f"labels are for {len(labels.code)} rows but the index has {index.n_frames}")
+    k, every = int(k), int(every)
+    rows = query_rows(index, labels, every)
+    result = Evaluation(index=str(index.path), labels=labels.source, k=k, every=every, queries=len(rows))
+    done = [0]
+    total = len(rows) * len(methods)
+
+    def tick() -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], total)
+
+    for method in dict.fromkeys(methods):
+        if method == "joints":
+            rankings = _joint_rankings(index, rows, k, swap, mirror, tick)
+        else:
+            rankings = _topology_rankings(index, rows, k, "paper" if method == "paper" else None,
+                                          swap, mirror, tick)
+        result.methods.append(_score(method, index, labels, rows, rankings, k))
+    return result
