@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 INDEX := out/sample.h5
 
-.PHONY: install demo test samples bench bench-quick clean clean-cache
+.PHONY: install demo test samples eval bench bench-quick clean clean-cache
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -32,6 +32,15 @@ clean-cache:
 
 samples: $(STAMP)
 	$(BIN)/python -m tangleidx.samples sample_bvh
+
+# The labelled evaluation set (docs/RETRIEVAL.md): generate, index, score each method.
+EVAL_DIR := out/eval_bvh
+EVAL_INDEX := out/eval.h5
+eval: $(STAMP)
+	$(BIN)/python -m tangleidx.evalset $(EVAL_DIR)
+	$(BIN)/tangleidx build $(EVAL_DIR) -o $(EVAL_INDEX) -q
+	$(BIN)/tangleidx evaluate $(EVAL_INDEX) $(EVAL_DIR)/labels.csv -k 10 --every 2 -q \
+		--method topology --method paper --method joints
 
 bench-quick: $(STAMP)
 	$(BIN)/python benchmarks/run.py --quick

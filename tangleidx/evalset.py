@@ -1,0 +1,340 @@
+"""A labelled evaluation set of two-person holds: BVH pairs plus ``labels.csv``.
+
+In: a seed, a number of clips per kind and of frames per clip. Out: ``<kind>_<nn>_A.bvh`` /
+``<kind>_<nn>_B.bvh`` pairs (30 fps, cm, Y up) and ``labels.csv`` (``clip,label``) in a
+folder, written by :func:`generate` or ``python -m tangleidx.evalset OUT_DIR``. The same
+arguments give the same bytes. docs/RETRIEVAL.md describes the set and what it is for.
+
+The clips are made with the samples' posing machinery (:mod:`tangleidx.samples`: rigs,
+per-frame torso angles, two-bone IK for the limbs, contact written as geometry in the
+partner's frame, Euler channels written by :func:`tangleidx.bvh_io.write_bvh`). Each clip is
+one relationship held for the whole clip while both bodies sway; :data:`KINDS` lists them:
+
+- *side stance* (B stands or is bent forward by a random amount, A beside B at B's left, a
+  random distance, turn and lean): ``side_by_side`` (A's right arm hangs), ``neck_front``
+  (A's right arm lies across the front of B's throat), ``side_headlock`` (wrapped round B's
+  neck; every third clip a loose wrap near the |GLI| threshold), ``hand_on_shoulder`` (A's
+  right hand rests on B's far shoulder, the forearm behind B's neck), ``arm_over_shoulders``
+  (draped over B's far shoulder, hand down B's chest). Pairs of these differ in one arm only, so the joints of the two bodies are alike
+  while the topology differs: the hard negatives of joint-position distance.
+- *face to face*: ``handshake`` (right hands joined, pumping), ``hug`` (the samples' hug),
+  ``front_headlock`` (the samples' front headlock).
+- ``piggyback`` and ``walk_assist`` (the samples' clips of those names).
+
+For the samples' scenes a window of the held phase of the samples' choreography is taken at a
+random start. Every clip has its own body proportions (scale, hip width and arm length of
+each character drawn at random), a random rigid motion of the pair (a turn about the
+vertical, a shift on the floor, and a slow drift of both over the clip), and joint noise:
+Gaussian noise on every rotation channel (and the root position), scaled so that the RMS
+displacement of the 44 canonical joints is the clip's noise level, drawn in 1-3 cm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .bvh_io import Motion, write_bvh
+from .kinematics import forward_kinematics
+from .samples import (FRAME_TIME, Body, Rig, _apply, _free_arm, _hang, _neck_ring, _plant_legs,
+                      _ry, _unit, _wave, _xz, cmu_rig, mixamo_rig, scene_front_headlock,
+                      scene_hug, scene_piggyback, scene_walk_assist)
+from . import body as _body
+
+__all__ = ["KINDS", "HARD_NEGATIVES", "DEFAULT_CLIPS", "DEFAULT_FRAMES", "DEFAULT_SEED",
+           "NOISE_CM", "make_clip", "generate", "main"]
+
+DEFAULT_CLIPS = 6          # clips per kind
+DEFAULT_FRAMES = 40        # frames per clip
+DEFAULT_SEED = 18
+NOISE_CM = (1.0, 3.0)      # range of the per-clip RMS joint noise
+LOOSE_EVERY = 3            # every third side_headlock clip (1, 4, ...) is a loose wrap
+
+
+# ---------------------------------------------------------------------------------------
+# Side stance: B at the origin facing +Z, A at B's left (+X)
+
+def _held(rng: np.random.Generator, b: Body, t: np.ndarray, bend: float) -> None:
+    """B stands (bend 0) or is bent forward (bend 1: about 60 degrees), swaying."""
+    rig = b.rig
+    f1, f2 = rng.uniform(0.4, 0.9, 2)
+    p1, p2 = rng.uniform(0.0, 1.0, 2)
+    sway = _wave(t, 1.0, f1, p1)
+    bob = _wave(t, 1.0, f2, p2)
+    root = _xz(3.0 * sway - 3.0 * bend, -6.0 * bend + 2.0 * bob,
+               rig.standing_height - 2.0 - 9.0 * bend + 1.5 * bob)
+    b.torso(root, yaw=rng.uniform(-8.0, 8.0) + 4.0 * sway, pitch=28.0 * bend + 3.0 * bob,
+            roll=-2.0 * sway,
+            spine=(30.0 * bend + 4.0 * bob, 4.0 * sway, 4.0 * sway + rng.uniform(-5.0, 5.0)),
+            neck=(8.0 * bend, 3.0 * sway, 0.0),
+            head=(-10.0 * bend - 4.0 * bob, 0.0, 6.0 * sway + rng.uniform(-10.0, 10.0)))
+    w = rng.uniform(9.0, 15.0)
+    _plant_legs(b, {"l": np.array([w, 0.0, rng.uniform(-2.0, 6.0)]),
+                    "r": np.array([-w, 0.0, rng.uniform(-18.0, 0.0)])}, 8.0 * bend)
+    for side, ph in (("l", p1), ("r", p2)):
+        _hang(b, side, swing=15.0 * bend + _wave(t, 5.0, f1, ph), abduct=rng.uniform(6.0, 14.0),
+              bend=rng.uniform(15.0, 35.0))
+
+
+# Where A's right shoulder sits about B's neck (ring angle from B's left side, degrees, towards
+# B's nape at 90; distance from B's neck axis, cm) per kind.
+_SHOULDER = {
+    "side_by_side": ((-25.0, -5.0), (17.0, 22.0)),
+    "neck_front": ((-25.0, -5.0), (17.0, 22.0)),
+    "side_headlock": ((-25.0, -5.0), (17.0, 22.0)),
+    "hand_on_shoulder": ((40.0, 70.0), (20.0, 26.0)),
+    "arm_over_shoulders": ((40.0, 70.0), (20.0, 26.0)),
+}
+
+
+def _side(kind: str, rng: np.random.Generator, rig_a: Rig, rig_b: Rig, n: int,
+          loose: bool = False) -> tuple[Body, Body]:
+    t = np.arange(n) * FRAME_TIME
+    a, b = Body(rig_a, n), Body(rig_b, n)
+    _held(rng, b, t, rng.uniform(0.0, 0.9))
+    ring = _neck_ring(b, np.broadcast_to([1.0, 0.0, 0.0], (n, 3)))
+    (th0, th1), (r0, r1) = _SHOULDER[kind]
+    fa, pa = rng.uniform(0.5, 1.0), rng.uniform()
+    squeeze = _wave(t, 1.0, fa, pa)
+    th_s = rng.uniform(th0, th1)
+    shoulder = ring.at(th_s + 4.0 * squeeze, rng.uniform(r0, r1) + 1.0 * squeeze,
+                       rng.uniform(-6.0, 0.0))
+    lean = rng.uniform(0.0, 15.0)
+    args = dict(yaw=rng.uniform(-25.0, 10.0) + 3.0 * _wave(t, 1.0, 0.4, pa), pitch=6.0 + 0.5 * lean,
+                roll=0.5 * lean, spine=(8.0 + 0.5 * lean + 2.0 * squeeze, 0.6 * lean, rng.uniform(-8.0, 0.0)),
+                neck=(5.0, -4.0, rng.uniform(0.0, 10.0)), head=(5.0, -5.0, rng.uniform(-10.0, 10.0)))
+    a.torso(np.zeros((n, 3)), **args)
+    root = shoulder - a.canon("r_shoulder")
+    stand = rig_a.standing_height
+    root[:, 1] = np.clip(root[:, 1], stand - 35.0, stand - 3.0)
+    a.torso(root, **args)
+    w = rng.uniform(10.0, 16.0)
+    feet = {s: root[0] + _apply(_ry(float(a.yaw[0])), [g * w, 0.0, rng.uniform(-8.0, 12.0)])
+            for s, g in (("l", 1.0), ("r", -1.0))}
+    for s in feet:
+        feet[s] = np.array([feet[s][0], 0.0, feet[s][2]])
+    _plant_legs(a, feet, a.yaw, knee_out=0.3)
+    _hang(a, "l", swing=_wave(t, 6.0, fa, pa), abduct=rng.uniform(6.0, 14.0), bend=rng.uniform(15.0, 35.0))
+    Cb = b.frame()
+    wob = _wave(t, 1.0, rng.uniform(0.6, 1.2), rng.uniform())
+    if kind == "side_by_side":
+        # The right hand rests on B's upper back, below the neck, on the near side.
+        th = th_s + rng.uniform(70.0, 95.0) + 4.0 * wob
+        wrist = ring.at(th, 15.0, rng.uniform(-20.0, -14.0))
+        a.arm("r", wrist, _unit(ring.direction(th_s) - ring.n), ring.at(th + 30.0, 15.0, -18.0) - wrist,
+              ring.c - wrist)
+    elif kind == "neck_front":
+        # Elbow in front of the throat, wrist at the far side, the hand pointing away.
+        th = th_s - rng.uniform(125.0, 145.0) + 4.0 * wob
+        wrist = ring.at(th, 13.0 + wob, 2.0)
+        a.arm("r", wrist, ring.direction(th_s - 70.0), ring.at(th - 10.0, 26.0, 2.0) - wrist,
+              ring.n)
+    elif kind == "side_headlock":
+        # Round the front of the throat, the far side and behind the nape (a loose wrap stops
+        # at the far side, further off the neck).
+        if loose:
+            th, rad, tip, pole = th_s - rng.uniform(185.0, 200.0), rng.uniform(17.0, 21.0), -30.0, -95.0
+        else:
+            th, rad, tip, pole = th_s - rng.uniform(235.0, 260.0), rng.uniform(10.0, 13.0), -60.0, -115.0
+        th = th + 5.0 * wob
+        wrist = ring.at(th, rad - 1.0 * wob, 2.0)
+        a.arm("r", wrist, ring.direction(th_s + pole), ring.at(th + tip, rad - 0.5, 4.0) - wrist,
+              ring.c - wrist)
+    elif kind == "hand_on_shoulder":
+        wrist = b.canon("l_shoulder") + _apply(Cb, [1.0 + wob, 7.0, rng.uniform(-5.0, -1.0)])
+        a.arm("r", wrist, _apply(Cb, [1.0, -0.5, -0.3]), _apply(Cb, [-0.3, -0.3, 0.9]),
+              _apply(Cb, [0.0, -1.0, 0.0]))
+    elif kind == "arm_over_shoulders":
+        wrist = b.canon("r_shoulder") + _apply(Cb, [rng.uniform(5.0, 9.0), -6.0 + wob, 11.0])
+        a.arm("r", wrist, _apply(Cb, [-0.3, 0.7, -0.6]), _apply(Cb, [0.8, -0.5, 0.2]),
+              _apply(Cb, [0.0, 0.0, -1.0]))
+    else:
+        raise KeyError(kind)
+    return a, b
+
+
+# ---------------------------------------------------------------------------------------
+# Face to face
+
+def _handshake(rng: np.random.Generator, rig_a: Rig, rig_b: Rig, n: int) -> tuple[Body, Body]:
+    t = np.arange(n) * FRAME_TIME
+    a, b = Body(rig_a, n), Body(rig_b, n)
+    half = rng.uniform(40.0, 50.0)
+    height = rng.uniform(92.0, 108.0)
+    pump = _wave(t, rng.uniform(2.0, 4.0), rng.uniform(1.8, 2.6), rng.uniform())
+    meet = _xz(rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 4.0), height) + pump[:, None] * np.array([0, 1.0, 0])
+    for body, sgn, ph in ((a, 1.0, rng.uniform()), (b, -1.0, rng.uniform())):
+        rig = body.rig
+        shift = _wave(t, 1.0, rng.uniform(0.5, 1.0), ph)
+        yaw = (0.0 if sgn > 0 else 180.0) + rng.uniform(-12.0, 12.0)
+        root = _xz(14.0 * sgn + rng.uniform(-3.0, 3.0) + 2.0 * shift, -sgn * half,
+                   rig.standing_height - rng.uniform(2.0, 5.0))
+        body.torso(root, yaw=yaw + 3.0 * shift, pitch=rng.uniform(2.0, 8.0), roll=2.0 * shift,
+                   spine=(rng.uniform(2.0, 8.0), 0.0, rng.uniform(4.0, 12.0)),
+                   neck=(-3.0, 0.0, 0.0), head=(rng.uniform(0.0, 8.0), 0.0, 6.0 * shift))
+        w = rng.uniform(9.0, 14.0)
+        off = {s: root[0] + _apply(_ry(yaw), [g * w, 0.0, rng.uniform(-10.0, 8.0)])
+               for s, g in (("l", 1.0), ("r", -1.0))}
+        _plant_legs(body, {s: np.array([p[0], 0.0, p[2]]) for s, p in off.items()}, yaw)
+        _hang(body, "l", swing=rng.uniform(-5.0, 10.0), abduct=rng.uniform(6.0, 12.0),
+              bend=rng.uniform(15.0, 30.0))
+        body.arm("r", meet + np.array([-2.5 * sgn, 0.0, -8.0 * sgn]),
+                 np.broadcast_to([-0.4 * sgn, -1.0, -0.3 * sgn], (n, 3)),
+                 np.broadcast_to(_unit([0.08 * sgn, -0.12, sgn]), (n, 3)),
+                 np.broadcast_to([sgn, 0.0, 0.0], (n, 3)))
+    return a, b
+
+
+def _window(scene: Callable, first_held: int) -> Callable:
+    """A kind made of a window of a sample scene's held phase (from frame ``first_held``)."""
+    def make(rng: np.random.Generator, rig_a: Rig, rig_b: Rig, n: int) -> tuple[Body, Body]:
+        a, b = scene(rig_a, rig_b)
+        last = a.n - n
+        if last < first_held:
+            raise ValueError(f"at most {a.n - first_held} frames per clip of this kind, asked {n}")
+        start = int(rng.integers(first_held, last + 1))
+        return _sliced(a, start, n), _sliced(b, start, n)
+    return make
+
+
+def _sliced(b: Body, start: int, n: int) -> Body:
+    out = Body(b.rig, n)
+    out._root = b.root[start:start + n].copy()
+    out._world = {j: R[start:start + n].copy() for j, R in b._world.items()}
+    out.yaw = b.yaw[start:start + n].copy()
+    return out
+
+
+#: kind -> function (rng, rig_a, rig_b, n_frames) -> (Body A, Body B).
+KINDS: dict[str, Callable] = {
+    "side_by_side": lambda rng, ra, rb, n: _side("side_by_side", rng, ra, rb, n),
+    "neck_front": lambda rng, ra, rb, n: _side("neck_front", rng, ra, rb, n),
+    "side_headlock": lambda rng, ra, rb, n: _side("side_headlock", rng, ra, rb, n),
+    "hand_on_shoulder": lambda rng, ra, rb, n: _side("hand_on_shoulder", rng, ra, rb, n),
+    "arm_over_shoulders": lambda rng, ra, rb, n: _side("arm_over_shoulders", rng, ra, rb, n),
+    "handshake": _handshake,
+    "hug": _window(scene_hug, 38),
+    "front_headlock": _window(scene_front_headlock, 30),
+    "piggyback": _window(scene_piggyback, 0),
+    "walk_assist": _window(scene_walk_assist, 0),
+}
+
+#: (label, label) pairs that joint-position distance confuses and topology should not.
+HARD_NEGATIVES = (("neck_front", "side_headlock"), ("hand_on_shoulder", "arm_over_shoulders"),
+                  ("side_by_side", "side_headlock"))
+
+
+def is_loose(kind: str, number: int) -> bool:
+    """Whether clip ``number`` (0-based) of ``kind`` is a loose, near-threshold wrap."""
+    return kind == "side_headlock" and number % LOOSE_EVERY == 1
+
+
+# ---------------------------------------------------------------------------------------
+# Clips: rigs, rigid motion, noise
+
+def _rig(rng: np.random.Generator, family: str) -> Rig:
+    make = mixamo_rig if family == "mixamo" else cmu_rig
+    return make(rng.uniform(0.88, 1.08), hips=rng.uniform(0.94, 1.1), arms=rng.uniform(0.93, 1.05))
+
+
+def _move(bodies: Sequence[Body], rng: np.random.Generator) -> None:
+    """Turn both bodies about the vertical through the origin and shift them on the floor: a
+    random rigid motion plus a slow drift of up to 20 degrees and 30 cm over the clip."""
+    n = bodies[0].n
+    u = np.linspace(0.0, 1.0, n)
+    yaw = rng.uniform(0.0, 360.0) + rng.uniform(-20.0, 20.0) * u
+    shift = rng.uniform(-250.0, 250.0, 2)[None, :] + rng.uniform(-30.0, 30.0, 2)[None, :] * u[:, None]
+    R = _ry(yaw)
+    for b in bodies:
+        b._world = {j: R @ W for j, W in b._world.items()}
+        root = _apply(R, b.root)
+        root[:, 0] += shift[:, 0]
+        root[:, 2] += shift[:, 1]
+        b._root = root
+
+
+def _canonical_columns(rig: Rig) -> np.ndarray:
+    return np.array([rig.joint(rig.canon[j]) for j in _body.JOINTS])
+
+
+def _noisy(b: Body, rng: np.random.Generator, rms_cm: float) -> Motion:
+    """The body's motion with Gaussian noise on every channel, scaled so that the canonical
+    joints move by ``rms_cm`` (RMS over joints and frames)."""
+    clean = b.motion()
+    sk = clean.skeleton
+    z = rng.standard_normal(clean.frames.shape)
+    cols = _canonical_columns(b.rig)
+    p0 = forward_kinematics(sk, clean.frames)[:, cols]
+    # Small angles: the displacement grows linearly with the noise, so one trial scale finds it.
+    trial = 0.5
+    p1 = forward_kinematics(sk, clean.frames + trial * z)[:, cols]
+    rms = float(np.sqrt(np.mean(np.sum((p1 - p0) ** 2, axis=-1))))
+    frames = clean.frames + (trial * rms_cm / rms) * z
+    return Motion(skeleton=sk, frames=frames, frame_time=clean.frame_time)
+
+
+def make_clip(kind: str, number: int, n_frames: int = DEFAULT_FRAMES,
+              seed: int = DEFAULT_SEED) -> tuple[Motion, Motion]:
+    """Clip ``number`` of ``kind``: the BVH motions of A and B (deterministic in the arguments)."""
+    if kind not in KINDS:
+        raise KeyError(f"unknown kind {kind!r}; known: {', '.join(KINDS)}")
+    k = list(KINDS).index(kind)
+    rng = np.random.default_rng([seed, k, number])
+    family = "mixamo" if kind == "hug" and number % 2 == 1 else "cmu"
+    rig_a, rig_b = _rig(rng, family), _rig(rng, family)
+    if kind == "side_headlock":
+        a, b = _side(kind, rng, rig_a, rig_b, n_frames, loose=is_loose(kind, number))
+    else:
+        a, b = KINDS[kind](rng, rig_a, rig_b, n_frames)
+    _move((a, b), rng)
+    noise = rng.uniform(*NOISE_CM)
+    return _noisy(a, rng, noise), _noisy(b, rng, noise)
+
+
+def clip_name(kind: str, number: int) -> str:
+    return f"{kind}_{'loose_' if is_loose(kind, number) else ''}{number:02d}"
+
+
+def generate(out_dir: str | Path, clips: int = DEFAULT_CLIPS, n_frames: int = DEFAULT_FRAMES,
+             seed: int = DEFAULT_SEED, kinds: Sequence[str] | None = None) -> list[Path]:
+    """Write ``clips`` clips of every kind (or of ``kinds``) and ``labels.csv`` into ``out_dir``.
+
+    Returns the written paths (A, B per clip, then labels.csv).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written, lines = [], ["clip,label"]
+    for kind in (kinds or list(KINDS)):
+        for number in range(clips):
+            name = clip_name(kind, number)
+            for tag, motion in zip("AB", make_clip(kind, number, n_frames, seed)):
+                written.append(write_bvh(out / f"{name}_{tag}.bvh", motion))
+            lines.append(f"{name},{kind}")
+    labels = out / "labels.csv"
+    labels.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    written.append(labels)
+    return written
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: ``python -m tangleidx.evalset OUT_DIR [--clips N] [--frames F] [--seed S]``."""
+    parser = argparse.ArgumentParser(prog="python -m tangleidx.evalset",
+                                     description="Write the labelled evaluation set (BVH pairs + labels.csv).")
+    parser.add_argument("out_dir")
+    parser.add_argument("--clips", type=int, default=DEFAULT_CLIPS, help="clips per kind")
+    parser.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help="frames per clip")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    args = parser.parse_args(argv)
+    if args.clips < 1 or args.frames < 2:
+        parser.error("--clips must be >= 1 and --frames >= 2")
+    paths = generate(args.out_dir, args.clips, args.frames, args.seed)
+    print(f"wrote {len(paths) - 1} BVH files and {paths[-1]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
