@@ -40,7 +40,7 @@ from .errors import InputError, ReferenceError_
 from .index import Index
 
 __all__ = ["METHODS", "UNLABELLED", "Labels", "LabelScore", "Confusion", "MethodScore", "Evaluation",
-           "read_labels", "labels_from_rows", "evaluate", "precision_and_ap"]
+           "read_labels", "labels_from_rows", "evaluate", "precision_and_ap", "score_rankings", "query_rows"]
 
 METHODS = ("topology", "paper", "joints")
 UNLABELLED = "UNLABELLED"
@@ -244,8 +244,9 @@ def _joint_rankings(index: Index, rows: np.ndarray, k: int, swap: bool, mirror: 
     return out
 
 
-def _score(method: str, index: Index, labels: Labels, rows: np.ndarray, rankings: list[np.ndarray],
-           k: int) -> MethodScore:
+def score_rankings(method: str, index: Index, labels: Labels, rows: np.ndarray, rankings: list[np.ndarray],
+                   k: int) -> MethodScore:
+    """Scores of the rankings (rows of results, best first, at most k each) of the query ``rows``."""
     names = labels.names
     code = labels.code
     # Relevant frames a query could find: its label's frames outside its own clip.
@@ -311,5 +312,5 @@ def evaluate(index: Index, labels: Labels, k: int = 10, methods: Sequence[str] =
         else:
             rankings = _topology_rankings(index, rows, k, "paper" if method == "paper" else None,
                                           swap, mirror, tick)
-        result.methods.append(_score(method, index, labels, rows, rankings, k))
+        result.methods.append(score_rankings(method, index, labels, rows, rankings, k))
     return result
