@@ -17,11 +17,14 @@ METHOD_NAMES = ("topology", "paper", "joints")
 
 
 def _nth(n: int) -> str:
-    return "" if n == 1 else f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
+    """'' for 1, else '2nd ', '3rd ', '11th ', ..."""
+    if n == 1:
+        return ""
+    return f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')} "
 
 
 def _table(result) -> str:
-    blocks = [f"{result.queries} queries (every {_nth(result.every)} labelled frame of each clip, "
+    blocks = [f"{result.queries} queries (every {_nth(result.every)}labelled frame of each clip, "
               f"own clip excluded), k = {result.k}"]
     for m in result.methods:
         rows = [(s.label, s.queries, f"{s.precision:.3f}", f"{s.average_precision:.3f}") for s in m.labels]

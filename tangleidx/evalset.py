@@ -11,8 +11,9 @@ partner's frame, Euler channels written by :func:`tangleidx.bvh_io.write_bvh`). 
 one relationship held for the whole clip while both bodies sway; :data:`KINDS` lists them:
 
 - *side stance* (B stands or is bent forward by a random amount, A beside B at B's left, a
-  random distance, turn and lean): ``side_by_side`` (A's right arm hangs), ``neck_front``
-  (A's right arm lies across the front of B's throat), ``side_headlock`` (wrapped round B's
+  random distance, turn and lean): ``side_by_side`` (both standing, B upright or nearly, A a
+  little further off, A's right arm hangs), ``hand_on_back`` (A's right hand rests on B's
+  upper back), ``neck_front`` (A's right arm lies across the front of B's throat), ``side_headlock`` (wrapped round B's
   neck; every third clip a loose wrap near the |GLI| threshold), ``hand_on_shoulder`` (A's
   right hand rests on B's far shoulder, the forearm behind B's neck), ``arm_over_shoulders``
   (draped over B's far shoulder, hand down B's chest). Pairs of these differ in one arm only, so the joints of the two bodies are alike
@@ -83,7 +84,8 @@ def _held(rng: np.random.Generator, b: Body, t: np.ndarray, bend: float) -> None
 # Where A's right shoulder sits about B's neck (ring angle from B's left side, degrees, towards
 # B's nape at 90; distance from B's neck axis, cm) per kind.
 _SHOULDER = {
-    "side_by_side": ((-25.0, -5.0), (17.0, 22.0)),
+    "side_by_side": ((-25.0, -5.0), (30.0, 38.0)),
+    "hand_on_back": ((-25.0, -5.0), (17.0, 22.0)),
     "neck_front": ((-25.0, -5.0), (17.0, 22.0)),
     "side_headlock": ((-25.0, -5.0), (17.0, 22.0)),
     "hand_on_shoulder": ((40.0, 70.0), (20.0, 26.0)),
@@ -95,7 +97,8 @@ def _side(kind: str, rng: np.random.Generator, rig_a: Rig, rig_b: Rig, n: int,
           loose: bool = False) -> tuple[Body, Body]:
     t = np.arange(n) * FRAME_TIME
     a, b = Body(rig_a, n), Body(rig_b, n)
-    _held(rng, b, t, rng.uniform(0.0, 0.9))
+    # Side by side is standing: B upright or nearly (bent over, B's head would hang beside A's arm).
+    _held(rng, b, t, rng.uniform(0.0, 0.3 if kind == "side_by_side" else 0.9))
     ring = _neck_ring(b, np.broadcast_to([1.0, 0.0, 0.0], (n, 3)))
     (th0, th1), (r0, r1) = _SHOULDER[kind]
     fa, pa = rng.uniform(0.5, 1.0), rng.uniform()
@@ -122,6 +125,10 @@ def _side(kind: str, rng: np.random.Generator, rig_a: Rig, rig_b: Rig, n: int,
     Cb = b.frame()
     wob = _wave(t, 1.0, rng.uniform(0.6, 1.2), rng.uniform())
     if kind == "side_by_side":
+        # The right arm hangs, a little forward and close to A's side.
+        _hang(a, "r", swing=rng.uniform(5.0, 25.0) + 5.0 * wob, abduct=rng.uniform(0.0, 6.0),
+              bend=rng.uniform(15.0, 35.0))
+    elif kind == "hand_on_back":
         # The right hand rests on B's upper back, below the neck, on the near side.
         th = th_s + rng.uniform(70.0, 95.0) + 4.0 * wob
         wrist = ring.at(th, 15.0, rng.uniform(-20.0, -14.0))
@@ -212,6 +219,7 @@ def _sliced(b: Body, start: int, n: int) -> Body:
 #: kind -> function (rng, rig_a, rig_b, n_frames) -> (Body A, Body B).
 KINDS: dict[str, Callable] = {
     "side_by_side": lambda rng, ra, rb, n: _side("side_by_side", rng, ra, rb, n),
+    "hand_on_back": lambda rng, ra, rb, n: _side("hand_on_back", rng, ra, rb, n),
     "neck_front": lambda rng, ra, rb, n: _side("neck_front", rng, ra, rb, n),
     "side_headlock": lambda rng, ra, rb, n: _side("side_headlock", rng, ra, rb, n),
     "hand_on_shoulder": lambda rng, ra, rb, n: _side("hand_on_shoulder", rng, ra, rb, n),
@@ -225,7 +233,7 @@ KINDS: dict[str, Callable] = {
 
 #: (label, label) pairs that joint-position distance confuses and topology should not.
 HARD_NEGATIVES = (("neck_front", "side_headlock"), ("hand_on_shoulder", "arm_over_shoulders"),
-                  ("side_by_side", "side_headlock"))
+                  ("side_by_side", "side_headlock"), ("hand_on_back", "side_headlock"))
 
 
 def is_loose(kind: str, number: int) -> bool:

@@ -17,7 +17,7 @@ from tangleidx.evaluate import (UNLABELLED, labels_from_rows, precision_and_ap, 
 from tangleidx.index import open_index
 from tangleidx.posedistance import joint_search, load_pose_table, pose_distances
 
-CLIPS, FRAMES = 4, 6        # the tiny set: 10 kinds x 4 clips x 6 frames = 240 frames
+CLIPS, FRAMES = 4, 6        # the tiny set: 11 kinds x 4 clips x 6 frames = 264 frames
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +144,7 @@ def test_joint_search_is_the_exact_top_k(tiny_index, tiny_poses):
 
 @settings(max_examples=25, deadline=None)
 @given(yaw=st.floats(0.0, 360.0), dx=st.floats(-300.0, 300.0), dz=st.floats(-300.0, 300.0),
-       row=st.integers(0, 239))
+       row=st.integers(0, 263))
 def test_joint_distance_ignores_a_rigid_motion_of_the_pair(tiny_poses, yaw, dx, dz, row):
     P = tiny_poses.joints
     others = P[::17]
@@ -231,7 +231,7 @@ def test_cli_evaluate_scores_every_query(tiny_set):
                   "--method", "topology", "--method", "joints", "--format", "json", "-q"])
     assert result.exit_code == 0, result.stderr
     rec = json.loads(result.stdout)
-    assert rec["queries"] == 10 * CLIPS * FRAMES // 2 and rec["k"] == 5
+    assert rec["queries"] == len(evalset.KINDS) * CLIPS * FRAMES // 2 and rec["k"] == 5
     for m in rec["methods"]:
         assert sum(x["queries"] for x in m["labels"]) == rec["queries"]
         weighted = sum(x["queries"] * x["precision"] for x in m["labels"]) / rec["queries"]
