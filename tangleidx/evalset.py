@@ -41,9 +41,9 @@ import numpy as np
 
 from .bvh_io import Motion, write_bvh
 from .kinematics import forward_kinematics
-from .samples import (FRAME_TIME, Body, Rig, _apply, _free_arm, _hang, _neck_ring, _plant_legs,
-                      _ry, _unit, _wave, _xz, cmu_rig, mixamo_rig, scene_front_headlock,
-                      scene_hug, scene_piggyback, scene_walk_assist)
+from .samples import (FRAME_TIME, Body, Rig, cmu_rig, floor_xz, hang, mixamo_rig, neck_ring,
+                      plant_legs, rotate, scene_front_headlock, scene_hug, scene_piggyback,
+                      scene_walk_assist, unit, wave, yaw_matrix)
 from . import body as _body
 
 __all__ = ["KINDS", "HARD_NEGATIVES", "DEFAULT_CLIPS", "DEFAULT_FRAMES", "DEFAULT_SEED",
@@ -64,9 +64,9 @@ def _held(rng: np.random.Generator, b: Body, t: np.ndarray, bend: float) -> None
     rig = b.rig
     f1, f2 = rng.uniform(0.4, 0.9, 2)
     p1, p2 = rng.uniform(0.0, 1.0, 2)
-    sway = _wave(t, 1.0, f1, p1)
-    bob = _wave(t, 1.0, f2, p2)
-    root = _xz(3.0 * sway - 3.0 * bend, -6.0 * bend + 2.0 * bob,
+    sway = wave(t, 1.0, f1, p1)
+    bob = wave(t, 1.0, f2, p2)
+    root = floor_xz(3.0 * sway - 3.0 * bend, -6.0 * bend + 2.0 * bob,
                rig.standing_height - 2.0 - 9.0 * bend + 1.5 * bob)
     b.torso(root, yaw=rng.uniform(-8.0, 8.0) + 4.0 * sway, pitch=28.0 * bend + 3.0 * bob,
             roll=-2.0 * sway,
@@ -74,10 +74,10 @@ def _held(rng: np.random.Generator, b: Body, t: np.ndarray, bend: float) -> None
             neck=(8.0 * bend, 3.0 * sway, 0.0),
             head=(-10.0 * bend - 4.0 * bob, 0.0, 6.0 * sway + rng.uniform(-10.0, 10.0)))
     w = rng.uniform(9.0, 15.0)
-    _plant_legs(b, {"l": np.array([w, 0.0, rng.uniform(-2.0, 6.0)]),
+    plant_legs(b, {"l": np.array([w, 0.0, rng.uniform(-2.0, 6.0)]),
                     "r": np.array([-w, 0.0, rng.uniform(-18.0, 0.0)])}, 8.0 * bend)
     for side, ph in (("l", p1), ("r", p2)):
-        _hang(b, side, swing=15.0 * bend + _wave(t, 5.0, f1, ph), abduct=rng.uniform(6.0, 14.0),
+        hang(b, side, swing=15.0 * bend + wave(t, 5.0, f1, ph), abduct=rng.uniform(6.0, 14.0),
               bend=rng.uniform(15.0, 35.0))
 
 
@@ -99,15 +99,15 @@ def _side(kind: str, rng: np.random.Generator, rig_a: Rig, rig_b: Rig, n: int,
     a, b = Body(rig_a, n), Body(rig_b, n)
     # Side by side is standing: B upright or nearly (bent over, B's head would hang beside A's arm).
     _held(rng, b, t, rng.uniform(0.0, 0.3 if kind == "side_by_side" else 0.9))
-    ring = _neck_ring(b, np.broadcast_to([1.0, 0.0, 0.0], (n, 3)))
+    ring = neck_ring(b, np.broadcast_to([1.0, 0.0, 0.0], (n, 3)))
     (th0, th1), (r0, r1) = _SHOULDER[kind]
     fa, pa = rng.uniform(0.5, 1.0), rng.uniform()
-    squeeze = _wave(t, 1.0, fa, pa)
+    squeeze = wave(t, 1.0, fa, pa)
     th_s = rng.uniform(th0, th1)
     shoulder = ring.at(th_s + 4.0 * squeeze, rng.uniform(r0, r1) + 1.0 * squeeze,
                        rng.uniform(-6.0, 0.0))
     lean = rng.uniform(0.0, 15.0)
-    args = dict(yaw=rng.uniform(-25.0, 10.0) + 3.0 * _wave(t, 1.0, 0.4, pa), pitch=6.0 + 0.5 * lean,
+    args = dict(yaw=rng.uniform(-25.0, 10.0) + 3.0 * wave(t, 1.0, 0.4, pa), pitch=6.0 + 0.5 * lean,
                 roll=0.5 * lean, spine=(8.0 + 0.5 * lean + 2.0 * squeeze, 0.6 * lean, rng.uniform(-8.0, 0.0)),
                 neck=(5.0, -4.0, rng.uniform(0.0, 10.0)), head=(5.0, -5.0, rng.uniform(-10.0, 10.0)))
     a.torso(np.zeros((n, 3)), **args)
@@ -116,23 +116,23 @@ def _side(kind: str, rng: np.random.Generator, rig_a: Rig, rig_b: Rig, n: int,
     root[:, 1] = np.clip(root[:, 1], stand - 35.0, stand - 3.0)
     a.torso(root, **args)
     w = rng.uniform(10.0, 16.0)
-    feet = {s: root[0] + _apply(_ry(float(a.yaw[0])), [g * w, 0.0, rng.uniform(-8.0, 12.0)])
+    feet = {s: root[0] + rotate(yaw_matrix(float(a.yaw[0])), [g * w, 0.0, rng.uniform(-8.0, 12.0)])
             for s, g in (("l", 1.0), ("r", -1.0))}
     for s in feet:
         feet[s] = np.array([feet[s][0], 0.0, feet[s][2]])
-    _plant_legs(a, feet, a.yaw, knee_out=0.3)
-    _hang(a, "l", swing=_wave(t, 6.0, fa, pa), abduct=rng.uniform(6.0, 14.0), bend=rng.uniform(15.0, 35.0))
+    plant_legs(a, feet, a.yaw, knee_out=0.3)
+    hang(a, "l", swing=wave(t, 6.0, fa, pa), abduct=rng.uniform(6.0, 14.0), bend=rng.uniform(15.0, 35.0))
     Cb = b.frame()
-    wob = _wave(t, 1.0, rng.uniform(0.6, 1.2), rng.uniform())
+    wob = wave(t, 1.0, rng.uniform(0.6, 1.2), rng.uniform())
     if kind == "side_by_side":
         # The right arm hangs, a little forward and close to A's side.
-        _hang(a, "r", swing=rng.uniform(5.0, 25.0) + 5.0 * wob, abduct=rng.uniform(0.0, 6.0),
+        hang(a, "r", swing=rng.uniform(5.0, 25.0) + 5.0 * wob, abduct=rng.uniform(0.0, 6.0),
               bend=rng.uniform(15.0, 35.0))
     elif kind == "hand_on_back":
         # The right hand rests on B's upper back, below the neck, on the near side.
         th = th_s + rng.uniform(70.0, 95.0) + 4.0 * wob
         wrist = ring.at(th, 15.0, rng.uniform(-20.0, -14.0))
-        a.arm("r", wrist, _unit(ring.direction(th_s) - ring.n), ring.at(th + 30.0, 15.0, -18.0) - wrist,
+        a.arm("r", wrist, unit(ring.direction(th_s) - ring.n), ring.at(th + 30.0, 15.0, -18.0) - wrist,
               ring.c - wrist)
     elif kind == "neck_front":
         # Elbow in front of the throat, wrist at the far side, the hand pointing away.
@@ -152,13 +152,13 @@ def _side(kind: str, rng: np.random.Generator, rig_a: Rig, rig_b: Rig, n: int,
         a.arm("r", wrist, ring.direction(th_s + pole), ring.at(th + tip, rad - 0.5, 4.0) - wrist,
               ring.c - wrist)
     elif kind == "hand_on_shoulder":
-        wrist = b.canon("l_shoulder") + _apply(Cb, [1.0 + wob, 7.0, rng.uniform(-5.0, -1.0)])
-        a.arm("r", wrist, _apply(Cb, [1.0, -0.5, -0.3]), _apply(Cb, [-0.3, -0.3, 0.9]),
-              _apply(Cb, [0.0, -1.0, 0.0]))
+        wrist = b.canon("l_shoulder") + rotate(Cb, [1.0 + wob, 7.0, rng.uniform(-5.0, -1.0)])
+        a.arm("r", wrist, rotate(Cb, [1.0, -0.5, -0.3]), rotate(Cb, [-0.3, -0.3, 0.9]),
+              rotate(Cb, [0.0, -1.0, 0.0]))
     elif kind == "arm_over_shoulders":
-        wrist = b.canon("r_shoulder") + _apply(Cb, [rng.uniform(5.0, 9.0), -6.0 + wob, 11.0])
-        a.arm("r", wrist, _apply(Cb, [-0.3, 0.7, -0.6]), _apply(Cb, [0.8, -0.5, 0.2]),
-              _apply(Cb, [0.0, 0.0, -1.0]))
+        wrist = b.canon("r_shoulder") + rotate(Cb, [rng.uniform(5.0, 9.0), -6.0 + wob, 11.0])
+        a.arm("r", wrist, rotate(Cb, [-0.3, 0.7, -0.6]), rotate(Cb, [0.8, -0.5, 0.2]),
+              rotate(Cb, [0.0, 0.0, -1.0]))
     else:
         raise KeyError(kind)
     return a, b
@@ -172,26 +172,26 @@ def _handshake(rng: np.random.Generator, rig_a: Rig, rig_b: Rig, n: int) -> tupl
     a, b = Body(rig_a, n), Body(rig_b, n)
     half = rng.uniform(40.0, 50.0)
     height = rng.uniform(92.0, 108.0)
-    pump = _wave(t, rng.uniform(2.0, 4.0), rng.uniform(1.8, 2.6), rng.uniform())
-    meet = _xz(rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 4.0), height) + pump[:, None] * np.array([0, 1.0, 0])
+    pump = wave(t, rng.uniform(2.0, 4.0), rng.uniform(1.8, 2.6), rng.uniform())
+    meet = floor_xz(rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 4.0), height) + pump[:, None] * np.array([0, 1.0, 0])
     for body, sgn, ph in ((a, 1.0, rng.uniform()), (b, -1.0, rng.uniform())):
         rig = body.rig
-        shift = _wave(t, 1.0, rng.uniform(0.5, 1.0), ph)
+        shift = wave(t, 1.0, rng.uniform(0.5, 1.0), ph)
         yaw = (0.0 if sgn > 0 else 180.0) + rng.uniform(-12.0, 12.0)
-        root = _xz(14.0 * sgn + rng.uniform(-3.0, 3.0) + 2.0 * shift, -sgn * half,
+        root = floor_xz(14.0 * sgn + rng.uniform(-3.0, 3.0) + 2.0 * shift, -sgn * half,
                    rig.standing_height - rng.uniform(2.0, 5.0))
         body.torso(root, yaw=yaw + 3.0 * shift, pitch=rng.uniform(2.0, 8.0), roll=2.0 * shift,
                    spine=(rng.uniform(2.0, 8.0), 0.0, rng.uniform(4.0, 12.0)),
                    neck=(-3.0, 0.0, 0.0), head=(rng.uniform(0.0, 8.0), 0.0, 6.0 * shift))
         w = rng.uniform(9.0, 14.0)
-        off = {s: root[0] + _apply(_ry(yaw), [g * w, 0.0, rng.uniform(-10.0, 8.0)])
+        off = {s: root[0] + rotate(yaw_matrix(yaw), [g * w, 0.0, rng.uniform(-10.0, 8.0)])
                for s, g in (("l", 1.0), ("r", -1.0))}
-        _plant_legs(body, {s: np.array([p[0], 0.0, p[2]]) for s, p in off.items()}, yaw)
-        _hang(body, "l", swing=rng.uniform(-5.0, 10.0), abduct=rng.uniform(6.0, 12.0),
+        plant_legs(body, {s: np.array([p[0], 0.0, p[2]]) for s, p in off.items()}, yaw)
+        hang(body, "l", swing=rng.uniform(-5.0, 10.0), abduct=rng.uniform(6.0, 12.0),
               bend=rng.uniform(15.0, 30.0))
         body.arm("r", meet + np.array([-2.5 * sgn, 0.0, -8.0 * sgn]),
                  np.broadcast_to([-0.4 * sgn, -1.0, -0.3 * sgn], (n, 3)),
-                 np.broadcast_to(_unit([0.08 * sgn, -0.12, sgn]), (n, 3)),
+                 np.broadcast_to(unit([0.08 * sgn, -0.12, sgn]), (n, 3)),
                  np.broadcast_to([sgn, 0.0, 0.0], (n, 3)))
     return a, b
 
@@ -209,9 +209,13 @@ def _window(scene: Callable, first_held: int) -> Callable:
 
 
 def _sliced(b: Body, start: int, n: int) -> Body:
+    """Frames start .. start + n - 1 of a posed body, as a body of n frames."""
+    names = b.rig.skeleton.names
+    worlds = [b.world(j)[start:start + n] for j in range(len(names))]   # all read before any is set
     out = Body(b.rig, n)
-    out._root = b.root[start:start + n].copy()
-    out._world = {j: R[start:start + n].copy() for j, R in b._world.items()}
+    out.root[:] = b.root[start:start + n]
+    for name, R in zip(names, worlds):
+        out.set_world(name, R)
     out.yaw = b.yaw[start:start + n].copy()
     return out
 
@@ -256,13 +260,16 @@ def _move(bodies: Sequence[Body], rng: np.random.Generator) -> None:
     u = np.linspace(0.0, 1.0, n)
     yaw = rng.uniform(0.0, 360.0) + rng.uniform(-20.0, 20.0) * u
     shift = rng.uniform(-250.0, 250.0, 2)[None, :] + rng.uniform(-30.0, 30.0, 2)[None, :] * u[:, None]
-    R = _ry(yaw)
+    R = yaw_matrix(yaw)
     for b in bodies:
-        b._world = {j: R @ W for j, W in b._world.items()}
-        root = _apply(R, b.root)
+        names = b.rig.skeleton.names
+        worlds = [b.world(j) for j in range(len(names))]     # all read before any is set
+        for name, W in zip(names, worlds):
+            b.set_world(name, R @ W)
+        root = rotate(R, b.root)
         root[:, 0] += shift[:, 0]
         root[:, 2] += shift[:, 1]
-        b._root = root
+        b.root[:] = root
 
 
 def _canonical_columns(rig: Rig) -> np.ndarray:

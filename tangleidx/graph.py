@@ -878,3 +878,10 @@ def read_graph(path: str | os.PathLike) -> MotionGraph:
     if any(not lst for lst in graph.out_edges()):
         raise _bad(path, "a node has no out-edge (a walk would dead-end)")
     return graph
+
+
+def rest_height(character) -> float:
+    """A character's rest height (head end above the lowest foot joint, file units), as the
+    graph's pose distance scales by it; also the joint-position baseline's body height
+    (:mod:`tangleidx.posedistance`). InputError unless the rest pose stands along +Y."""
+    return _rest_height(character)

@@ -28,7 +28,7 @@ import numpy as np
 
 from . import body
 from .errors import InputError
-from .graph import _rest_height, load_clip_data, pose_distance_grid
+from .graph import load_clip_data, pose_distance_grid, rest_height
 from .index import Index
 from .search import Hit
 
@@ -73,7 +73,7 @@ def file_pair_pose(path_a: str | Path, path_b: str | Path, frame: int, skeleton_
     from .skeleton import load_character
 
     chars = [load_character(Path(p), skeleton_map) for p in (path_a, path_b)]
-    h = float(np.mean([_rest_height(c) for c in chars]))
+    h = float(np.mean([rest_height(c) for c in chars]))
     return np.concatenate([c.positions[frame] for c in chars], axis=0) / h
 
 

@@ -871,6 +871,11 @@ def _time(n_frames: int) -> np.ndarray:
     return np.arange(n_frames) / FPS
 
 
+# The posing helpers another generator reuses (tangleidx.evalset), by public names.
+unit, rotate, yaw_matrix, wave, floor_xz = _unit, _apply, _ry, _wave, _xz
+free_arm, hang, plant_legs, neck_ring = _free_arm, _hang, _plant_legs, _neck_ring
+
+
 def scene_apart(rig_a: Rig, rig_b: Rig) -> tuple[Body, Body]:
     """A walks across the room along +X; B stands 2.6 m away, sways, looks and waves."""
     F = 72
