@@ -259,3 +259,21 @@ def test_cli_evaluate_refuses_bad_label_files(tiny_set, tmp_path, text, fragment
     path = tmp_path / "labels.csv"
     path.write_text(text)
     one_line_error(run(["evaluate", index_path, path]), str(path), fragment)
+
+
+def test_cli_query_method_joints(tiny_set, tiny_index, tiny_poses):
+    folder, index_path = tiny_set
+    rec = tiny_index.clips[7]
+    row = rec.first_row + 2
+    result = run(["query", index_path, f"{rec.name}:2", "-k", "4", "--method", "joints",
+                  "--exclude-clip", "--format", "json"])
+    assert result.exit_code == 0, result.stderr
+    got = [json.loads(line) for line in result.stdout.splitlines()]
+    want = joint_search(tiny_index, tiny_poses, tiny_poses.joints[row], k=4, exclude_clip=rec.name)
+    assert [g["row"] for g in got] == [h.row for h in want]
+    assert [g["distance"] for g in got] == pytest.approx([h.distance for h in want], abs=1e-12)
+    # The same frame named by its files: read and scaled the same way, so it finds itself first.
+    files = f"{folder / (rec.name + '_A.bvh')},{folder / (rec.name + '_B.bvh')}:2"
+    result = run(["query", index_path, files, "-k", "1", "--method", "joints", "--format", "json"])
+    hit = json.loads(result.stdout)
+    assert hit["row"] == row and hit["distance"] < 1e-9
