@@ -13,17 +13,17 @@ one relationship held for the whole clip while both bodies sway; :data:`KINDS` l
 - *side stance* (B stands or is bent forward by a random amount, A beside B at B's left, a
   random distance, turn and lean): ``side_by_side`` (both standing, B upright or nearly, A a
   little further off, A's right arm hangs), ``hand_on_back`` (A's right hand rests on B's
-  upper back), ``neck_front`` (A's right arm lies across the front of B's throat), ``side_headlock`` (wrapped round B's
-  neck; every third clip a loose wrap near the |GLI| threshold), ``hand_on_shoulder`` (A's
-  right hand rests on B's far shoulder, the forearm behind B's neck), ``arm_over_shoulders``
-  (draped over B's far shoulder, hand down B's chest). Pairs of these differ in one arm only, so the joints of the two bodies are alike
-  while the topology differs: the hard negatives of joint-position distance.
+  upper back), ``neck_front`` (A's right arm lies across the front of B's throat),
+  ``side_headlock`` (wrapped round B's neck: throat, far side, nape; every third clip a loose
+  wrap that stops at the far side), ``hand_on_shoulder`` (A's right hand rests on B's near
+  shoulder), ``arm_over_shoulders`` (behind B's neck, over B's far shoulder, hand down B's
+  chest). The kinds of one stance differ in A's right arm only, so the two bodies' joints are
+  alike while the topology differs: the hard negatives of joint-position distance.
 - *face to face*: ``handshake`` (right hands joined, pumping), ``hug`` (the samples' hug),
   ``front_headlock`` (the samples' front headlock).
 - ``piggyback`` and ``walk_assist`` (the samples' clips of those names).
 
-For the samples' scenes a window of the held phase of the samples' choreography is taken at a
-random start. Every clip has its own body proportions (scale, hip width and arm length of
+Of a sample scene a window of its held phase is taken, at a random start. Every clip has its own body proportions (scale, hip width and arm length of
 each character drawn at random), a random rigid motion of the pair (a turn about the
 vertical, a shift on the floor, and a slow drift of both over the clip), and joint noise:
 Gaussian noise on every rotation channel (and the root position), scaled so that the RMS
@@ -40,6 +40,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .bvh_io import Motion, write_bvh
+from .errors import InputError, TangleIdxError
 from .kinematics import forward_kinematics
 from .samples import (FRAME_TIME, Body, Rig, cmu_rig, floor_xz, hang, mixamo_rig, neck_ring,
                       plant_legs, rotate, scene_front_headlock, scene_hug, scene_piggyback,
@@ -202,7 +203,8 @@ def _window(scene: Callable, first_held: int) -> Callable:
         a, b = scene(rig_a, rig_b)
         last = a.n - n
         if last < first_held:
-            raise ValueError(f"at most {a.n - first_held} frames per clip of this kind, asked {n}")
+            raise InputError(f"at most {a.n - first_held} frames per clip of kind {scene.__name__[6:]!r}, "
+                             f"asked for {n}")
         start = int(rng.integers(first_held, last + 1))
         return _sliced(a, start, n), _sliced(b, start, n)
     return make
@@ -346,7 +348,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.clips < 1 or args.frames < 2:
         parser.error("--clips must be >= 1 and --frames >= 2")
-    paths = generate(args.out_dir, args.clips, args.frames, args.seed)
+    try:
+        paths = generate(args.out_dir, args.clips, args.frames, args.seed)
+    except TangleIdxError as exc:
+        parser.error(str(exc))
     print(f"wrote {len(paths) - 1} BVH files and {paths[-1]}")
     return 0
 
