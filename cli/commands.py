@@ -214,22 +214,22 @@ def _stdin_refs():
               help="table: aligned columns for people; json: one object per line; tsv: header + rows.")
 @click.option("--swap", is_flag=True, help="Also match the frame with characters A and B exchanged.")
 @click.option("--mirror", is_flag=True, help="Also match the left/right mirror image of the frame.")
-@click.option("--min-similarity", type=float, default=0.0, show_default=True, metavar="S",
-              help="Leave out results with similarity below S.")
-@click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
-@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
-              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
 @click.option("--method", type=click.Choice(["topology", "joints"]), default="topology", show_default=True,
               help="topology: TangleList similarity (the index); joints: the joint-position baseline "
                    "(both characters' joints after the best turn about the vertical and horizontal "
                    "shift, mean distance in body heights; reads the clips' BVH files, see "
                    "docs/RETRIEVAL.md). For joints, similarity = max(0, 1 - distance).")
+@click.option("--min-similarity", type=float, default=0.0, show_default=True, metavar="S",
+              help="Leave out results with similarity below S.")
+@click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
+@click.option("--skeleton-map", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="FILE",
+              help="Joint name mapping for A.bvh,B.bvh REFs (as for build).")
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
                    "DIR/query-<ref>.png and one DIR/query-<ref>-<rank>.png per result ('<ref>' with "
                    "characters other than letters, digits and . _ @ - turned into _).")
 @click.pass_context
-def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, method,
+def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, exclude_clip, skeleton_map,
           render_dir):
     """Find the indexed frames whose tangles are most like the frame REF.
 
@@ -245,15 +245,15 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
         require_matplotlib()
         picture_folder(render_dir)
     index = _open(index_path)
-    poses = None
-    if method == "joints":
-        from tangleidx.posedistance import joint_search, load_pose_table, query_pose
-        poses = load_pose_table(index)
     batch = ref == "-"
     refs = _stdin_refs() if batch else [(None, ref)]
     status = EXIT_OK
     seen = 0
     tables = 0
+    poses = None
+    if method == "joints":
+        from tangleidx.posedistance import joint_search, load_pose_table, query_pose
+        poses = load_pose_table(index)
     for line_no, text in refs:
         seen += 1
         try:
