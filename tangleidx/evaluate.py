@@ -36,7 +36,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .errors import InputError, ReferenceError_
+from .errors import InputError
 from .index import Index
 
 __all__ = ["METHODS", "UNLABELLED", "Labels", "LabelScore", "Confusion", "MethodScore", "Evaluation",
@@ -129,6 +129,7 @@ def read_labels(path: str | Path, index: Index) -> Labels:
         raise InputError("label file not found", path) from None
     except UnicodeDecodeError:
         raise InputError("label file is not UTF-8 text", path) from None
+    clip_names = {c.name for c in index.clips}
     rows: list[tuple[int, int, str]] = []       # (first row, end row, label) per line
     line_of: list[int] = []
     for line_no, fields in enumerate(csv.reader(text.splitlines()), start=1):
@@ -142,10 +143,9 @@ def read_labels(path: str | Path, index: Index) -> Labels:
         clip, label = fields[0], fields[-1]
         if not clip or not label:
             raise _bad(path, line_no, "empty clip name or label")
-        try:
-            rec = index.clip(clip)
-        except ReferenceError_:
-            raise _bad(path, line_no, f"clip {clip!r} is not in the index {index.path}") from None
+        if clip not in clip_names:
+            raise _bad(path, line_no, f"clip {clip!r} is not in the index {index.path}")
+        rec = index.clip(clip)
         r0, r1 = rec.first_row, rec.first_row + rec.n_indexed
         if len(fields) == 4:
             start = _int_field(path, line_no, fields[1], "start")
