@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 
 from . import output
-from .commands import epilog
+from .common import epilog, index_argument, open_index, progress_bar
 
 METHOD_NAMES = ("topology", "paper", "joints")
 
@@ -51,7 +51,7 @@ def _table(result) -> str:
     "  CLIP,LABEL             every indexed frame of the clip",
     "  CLIP,START,END,LABEL   its frames START..END (file frames, both included)",
 ))
-@click.argument("index_path", metavar="INDEX", type=click.Path(dir_okay=False, path_type=Path))
+@index_argument
 @click.argument("labels_path", metavar="LABELS.csv", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-k", "k", type=click.IntRange(min=1), default=10, show_default=True,
               help="Results per query: precision@k and AP@k.")
@@ -69,26 +69,13 @@ def evaluate(index_path, labels_path, k, methods, every, swap, mirror, fmt, quie
     is a query, its own clip left out; prints precision@k and mean average precision per label
     and overall, and the most frequent confusions.
     """
-    from tqdm import tqdm
-
     from tangleidx.evaluate import evaluate as run_evaluation, read_labels
-    from tangleidx.index import open_index
 
     index = open_index(index_path).load()
     labels = read_labels(labels_path, index)
-    bar = None if quiet else tqdm(total=0, unit="query", desc="evaluate", leave=False)
-
-    def progress(done: int, total: int) -> None:
-        if bar is not None:
-            bar.total = total
-            bar.update(done - bar.n)
-
-    try:
+    with progress_bar("evaluate", "query", quiet=quiet, leave=False) as progress:
         result = run_evaluation(index, labels, k=k, methods=methods or ("topology",), every=every,
                                 swap=swap, mirror=mirror, progress=progress)
-    finally:
-        if bar is not None:
-            bar.close()
     if fmt == "json":
         click.echo(output.json_line(result.to_dict()))
     else:

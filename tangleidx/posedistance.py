@@ -1,8 +1,9 @@
 """Joint-position distance between two-character frames: the baseline the paper argues against.
 
 In: an opened :class:`~tangleidx.index.Index` (the index stores no joint positions, so each
-clip's two BVH files are read back from the paths in its clips table, their sha256 checked,
-through :func:`tangleidx.graph.load_clip_data`), or joint arrays. Out: a :class:`PoseTable`
+clip's two BVH files are read back from the paths in its clips table, their sha256 checked, by
+:func:`tangleidx.sources.read_clip` through the motion graph's :func:`tangleidx.graph.load_clip_data`,
+which also gives the characters' rest heights), or joint arrays. Out: a :class:`PoseTable`
 (both characters' 44 canonical joints per indexed row, in body heights) and exact top-k
 :class:`~tangleidx.search.Hit` lists ranked by pose distance.
 
