@@ -1,33 +1,13 @@
 """A labelled evaluation set of two-person holds: BVH pairs plus ``labels.csv``.
 
-In: a seed, a number of clips per kind and of frames per clip. Out: ``<kind>_<nn>_A.bvh`` /
-``<kind>_<nn>_B.bvh`` pairs (30 fps, cm, Y up) and ``labels.csv`` (``clip,label``) in a
-folder, written by :func:`generate` or ``python -m tangleidx.evalset OUT_DIR``. The same
-arguments give the same bytes. docs/RETRIEVAL.md describes the set and what it is for.
-
-The clips are made with the samples' posing machinery (:mod:`tangleidx.samples`: rigs,
-per-frame torso angles, two-bone IK for the limbs, contact written as geometry in the
-partner's frame, Euler channels written by :func:`tangleidx.bvh_io.write_bvh`). Each clip is
-one relationship held for the whole clip while both bodies sway; :data:`KINDS` lists them:
-
-- *side stance* (B stands or is bent forward by a random amount, A beside B at B's left, a
-  random distance, turn and lean): ``side_by_side`` (both standing, B upright or nearly, A a
-  little further off, A's right arm hangs), ``hand_on_back`` (A's right hand rests on B's
-  upper back), ``neck_front`` (A's right arm lies across the front of B's throat),
-  ``side_headlock`` (wrapped round B's neck: throat, far side, nape; every third clip a loose
-  wrap that stops at the far side), ``hand_on_shoulder`` (A's right hand rests on B's near
-  shoulder), ``arm_over_shoulders`` (behind B's neck, over B's far shoulder, hand down B's
-  chest). The kinds of one stance differ in A's right arm only, so the two bodies' joints are
-  alike while the topology differs: the hard negatives of joint-position distance.
-- *face to face*: ``handshake`` (right hands joined, pumping), ``hug`` (the samples' hug),
-  ``front_headlock`` (the samples' front headlock).
-- ``piggyback`` and ``walk_assist`` (the samples' clips of those names).
-
-Of a sample scene a window of its held phase is taken, at a random start. Every clip has its own body proportions (scale, hip width and arm length of
-each character drawn at random), a random rigid motion of the pair (a turn about the
-vertical, a shift on the floor, and a slow drift of both over the clip), and joint noise:
-Gaussian noise on every rotation channel (and the root position), scaled so that the RMS
-displacement of the 44 canonical joints is the clip's noise level, drawn in 1-3 cm.
+In: a seed, clips per kind, frames per clip. Out: ``<kind>_<nn>_A.bvh`` / ``_B.bvh`` pairs (30
+fps, cm, Y up) and ``labels.csv`` (``clip,label``) in a folder, by :func:`generate` or
+``python -m tangleidx.evalset OUT_DIR``; the same arguments give the same bytes. The clips are
+posed with :mod:`tangleidx.samples`' machinery (rigs, torso angles, two-bone IK, contacts as
+geometry in the partner's frame), one relationship held per clip (:data:`KINDS`; the side-stance
+kinds differ in A's right arm only: the hard negatives of joint distance), each with its own
+body proportions, a random rigid motion of the pair and 1-3 cm RMS joint noise. The kinds and
+how they are made: docs/RETRIEVAL.md ("The evaluation set").
 """
 
 from __future__ import annotations

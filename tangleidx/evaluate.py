@@ -1,28 +1,12 @@
-"""Retrieval quality of an index against frame labels: precision@k, mean average precision, confusions.
+"""Retrieval quality of an index against frame labels: precision@k, AP@k, confusions.
 
-In: an opened :class:`~tangleidx.index.Index` and a label file (CSV, one line per clip
-``clip,label`` or per span ``clip,start,end,label``, frames as in the clip's files, both ends
-included; an optional header line, ``#`` comments and blank lines are skipped; the two forms
-may be mixed). Out: an :class:`Evaluation` record per method (per label and overall), made by
-:func:`evaluate`; ``tangleidx evaluate`` prints it. docs/RETRIEVAL.md explains the measures.
-
-Every ``every``-th labelled indexed frame of each clip (its labelled rows in order, starting
-with the first) is a query; its own clip is excluded from the results, and the top k come
-from the method's exact search over the rest of the index:
-
-- ``topology``: :func:`tangleidx.search.search` with the index's default similarity;
-- ``paper``: the same search with the paper's exact measure (``similarity="paper"`` where the
-  search offers a choice; where it does not, that measure is the only one and the two agree);
-- ``joints``: :func:`tangleidx.posedistance.joint_search`'s ranking (reads the clips' BVH files).
-
-A result is relevant when its frame has the query's label; an unlabelled result counts as not
-relevant (and as the label ``UNLABELLED`` among the confusions). For one query with R relevant
-frames outside its clip: precision@k = (relevant among the top k) / k, and the average
-precision AP@k = (1 / min(k, R)) * sum over ranks i <= k holding a relevant frame of
-precision@i, so a ranking with min(k, R) relevant frames first scores 1. Per label and overall
-the numbers are means over the queries (overall: over all queries, so a label weighs by its
-number of queries). A confusion (query label L, result label M != L) counts the result slots
-of L's queries filled by frames labelled M; its share is that count over L's k * queries.
+In: an opened :class:`~tangleidx.index.Index` and a label file (CSV lines ``clip,label`` or
+``clip,start,end,label``, file frames, both ends included). Out: an :class:`Evaluation`
+record (per method: per label and overall precision@k and mean AP@k, the most frequent
+confusions), made by :func:`evaluate` from the exact top k of each method (``topology``: the
+search's default similarity; ``paper``: ``similarity="paper"`` where the search takes it;
+``joints``: :mod:`tangleidx.posedistance`) for every ``every``-th labelled frame of each clip,
+its own clip excluded. The measures defined: docs/RETRIEVAL.md ("The measures").
 """
 
 from __future__ import annotations

@@ -1,22 +1,13 @@
 """Joint-position distance between two-character frames: the baseline the paper argues against.
 
-In: an opened :class:`~tangleidx.index.Index` (the index stores no joint positions, so each
-clip's two BVH files are read back from the paths in its clips table, their sha256 checked, by
-:func:`tangleidx.sources.read_clip` through the motion graph's :func:`tangleidx.graph.load_clip_data`,
-which also gives the characters' rest heights), or joint arrays. Out: a :class:`PoseTable`
-(both characters' 44 canonical joints per indexed row, in body heights) and exact top-k
-:class:`~tangleidx.search.Hit` lists ranked by pose distance.
-
-The distance is the motion graph's (:func:`tangleidx.graph.pose_distance_grid` with a window
-of one frame): the candidate pair is turned about the vertical axis and shifted horizontally
-to fit the query's root frames (pelvis and hips of A and of B) in the least-squares sense,
-then the 44 joints' mean 3-D distance is taken. Each clip's joints are divided by the mean
-rest height of its two characters first, so the distance is in body heights whatever the
-files' units and the characters' sizes. ``swap`` exchanges the query's characters, ``mirror``
-reflects it left-right (x -> -x with the left and right joints exchanged; with the heading
-free, any vertical mirror plane gives the same distances); the distance is the least over the
-variants. Ranking: distance ascending, ties by row ascending; a hit's ``similarity`` is
-``max(0, 1 - distance)`` (for display; the ranking uses the distance). docs/RETRIEVAL.md.
+In: an opened :class:`~tangleidx.index.Index` (its clips' BVH files are read back, sha256
+checked, by :func:`tangleidx.graph.load_clip_data`: the index stores no joint positions) or
+joint arrays. Out: a :class:`PoseTable` (both characters' 44 joints per row, in body heights)
+and exact top-k :class:`~tangleidx.search.Hit` lists by pose distance: the motion graph's
+(:func:`tangleidx.graph.pose_distance_grid`, one-frame window: least-squares turn about the
+vertical and shift on the floor of the root joints, then the mean 3-D joint distance).
+Ranking: distance ascending, ties by row; ``similarity`` = max(0, 1 - distance), for display.
+The details and the decisions: docs/RETRIEVAL.md ("The joint-position baseline").
 """
 
 from __future__ import annotations
