@@ -15,7 +15,7 @@ import click
 from . import output
 from .common import (CLIError, epilog, index_argument, note_line, open_index, progress_bar,
                      skeleton_map_option, warn_line)
-from .exit_codes import EXIT_BAD, EXIT_NOTHING, EXIT_OK
+from .exit_codes import EXIT_BAD, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_NOTHING, EXIT_OK
 
 # ----------------------------------------------------------------------------------------- build
 
@@ -31,6 +31,13 @@ from .exit_codes import EXIT_BAD, EXIT_NOTHING, EXIT_OK
     "     directory); the clip is named after the common stem (hug_A/hug_B -> hug)",
     "  3. <name>_A.bvh + <name>_B.bvh (also _a/_b, _1/_2), in subfolders too:",
     "     sub/<name>; any other .bvh file is named in a warning and skipped",
+    exits={EXIT_OK: "success: the index is written, or already up to date (a bad file is a "
+                    "warning and skipped)",
+           EXIT_BAD: "bad usage or bad input: no pair found, bad pairs.csv or skeleton map, a file "
+                     "refused with --strict, an existing INDEX that is not an index",
+           EXIT_INTERRUPTED: "interrupted (Ctrl-C; 143 for SIGTERM): INDEX is as it was; running "
+                             "the build again finishes the work",
+           EXIT_BROKEN_PIPE: None},
 ))
 @click.argument("capture_dir", type=click.Path(path_type=Path))
 @click.option("-o", "--output", "index_path", required=True, metavar="INDEX",
@@ -80,11 +87,13 @@ def build(capture_dir, index_path, jobs, stride, skeleton_map, pairs, strict, pr
         raise CLIError(f"{index_path}: cannot write the index: {index_path.parent} is not a folder")
     sources = find_pairs(capture_dir, explicit_pairs=pairs, warn=pairing_warn)
     index_path.parent.mkdir(parents=True, exist_ok=True)   # like `mkdir -p`, once there is work to do
-    stride, threshold = build_params(index_path, stride, threshold)
+    notice = None if quiet else note_line
+    stride, threshold = build_params(index_path, stride, threshold, notice=notice)
     with progress_bar("indexing", unit="frame", unit_scale=True, quiet=quiet) as progress:
         report = build_index(
             sources, index_path, jobs=jobs or usable_cpus(), stride=stride, skeleton_map=skeleton_map,
             strict=strict, prune=prune, threshold=threshold, progress=progress, warn=warn_line,
+            notice=notice,
         )
     if not quiet:
         click.echo(output.build_summary(report))
@@ -119,6 +128,12 @@ def _stdin_refs():
     "",
     "Output columns: query, rank, clip, frame, time (seconds), similarity",
     "(1 - D/(M1+M2): 1 = same tangles), distance D (TangleList edit distance).",
+    exits={EXIT_OK: None,
+           EXIT_NOTHING: "ran but some REF had no result at or above --min-similarity (the "
+                         "others are still printed)",
+           EXIT_BAD: "bad usage or bad input: bad REF, unreadable BVH files, not an index (in a "
+                     "stdin batch: some line; the others are still answered)",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 @click.argument("ref", metavar="REF")
@@ -134,9 +149,10 @@ def _stdin_refs():
                    "(both characters' joints after the best turn about the vertical and horizontal "
                    "shift, mean distance in body heights; reads the clips' BVH files, see "
                    "docs/RETRIEVAL.md). For joints, similarity = max(0, 1 - distance).")
-@click.option("--min-similarity", type=float, default=0.0, show_default=True, metavar="S",
+@click.option("--min-similarity", type=click.FloatRange(0, 1), default=0.0, show_default=True, metavar="S",
               help="Leave out results with similarity below S.")
-@click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip.")
+@click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip (for A.bvh,B.bvh: "
+                   "the indexed clip with the same two files, by content).")
 @skeleton_map_option()
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
@@ -169,6 +185,7 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, ex
     status = EXIT_OK
     seen = 0
     tables = 0
+    untangled: list[str] = []      # REFs whose frame has no tangles: one note at the end
     poses = None
     if method == "joints":
         from tangleidx.posedistance import joint_search, load_pose_table, query_pose
@@ -179,11 +196,11 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, ex
             q = resolve_ref(index, text, skeleton_map=skeleton_map)
             if poses is None:
                 hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
-                              exclude_clip=q.clip if exclude_clip else None)
+                              exclude_clip=q.own_clip if exclude_clip else None)
             else:
                 hits = [h for h in joint_search(index, poses, query_pose(index, poses, q, skeleton_map), k=k,
                                                 swap=swap, mirror=mirror,
-                                                exclude_clip=q.clip if exclude_clip else None)
+                                                exclude_clip=q.own_clip if exclude_clip else None)
                         if h.similarity >= min_similarity]
         except TangleIdxError as exc:
             if not batch:
@@ -192,9 +209,9 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, ex
             status = EXIT_BAD
             continue
         if q.table.n_elements == 0 and poses is None:
-            note_line(f"{q.label}: the frame has no tangles, so every untangled frame matches it at "
-                      "similarity 1 (in index order)")
-        records = [output.hit_record(q.label, rank, h) for rank, h in enumerate(hits, start=1)]
+            untangled.append(q.label)
+        records = [output.hit_record(q.label, rank, h, index.clip(h.clip).frame_time)
+                   for rank, h in enumerate(hits, start=1)]
         if fmt == "json":
             for r in records:
                 click.echo(output.json_line(r))
@@ -229,6 +246,8 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, ex
                       + (f" and {gifs} animation{'s' if gifs != 1 else ''}" if gifs else ""))
     if batch and seen == 0:
         raise CLIError("no REF on stdin (expected one REF per line)")
+    if untangled:
+        note_line(output.untangled_note(untangled))
     ctx.exit(status)
 
 
@@ -242,6 +261,8 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, ex
     "REF is CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (see 'tangleidx query --help').",
     "Each TangleList element is (type, GLI, twist): type AB/BA/AA/BB says which ends",
     "were twisted, twist H/V alternates, N marks a non-rational remainder.",
+    exits={EXIT_OK: None, EXIT_BAD: "bad usage or bad input: bad REF, unreadable BVH files, not an index",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 @click.argument("ref", metavar="REF")
@@ -266,6 +287,8 @@ def show(index_path, ref, fmt, skeleton_map):
 @click.command(epilog=epilog(
     "  tangleidx info samples.h5",
     "  tangleidx info samples.h5 --format json | jq '.clips[].name'",
+    exits={EXIT_OK: None, EXIT_BAD: "bad usage, or INDEX is missing or not a usable index",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
@@ -283,6 +306,10 @@ def info(index_path, fmt):
 
 @click.command(epilog=epilog(
     "  tangleidx verify samples.h5 && echo ok",
+    exits={EXIT_OK: "the index is sound ('INDEX: ok')",
+           EXIT_BAD: "a fault was found (each on a line of stdout), or INDEX is missing or not an "
+                     "index, or bad usage",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 def verify(index_path):
