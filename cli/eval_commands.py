@@ -12,6 +12,7 @@ import click
 
 from . import output
 from .common import epilog, index_argument, open_index, progress_bar
+from .exit_codes import EXIT_BAD, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_OK
 
 METHOD_NAMES = ("topology", "paper", "joints")
 
@@ -50,6 +51,10 @@ def _table(result) -> str:
     "LABELS.csv lines (header 'clip,label' or 'clip,start,end,label' optional, '#' comments):",
     "  CLIP,LABEL             every indexed frame of the clip",
     "  CLIP,START,END,LABEL   its frames START..END (file frames, both included)",
+    exits={EXIT_OK: "the scores are printed",
+           EXIT_BAD: "bad usage or bad input: a malformed label file, a clip the index does not have, "
+                     "not an index, a clip's BVH file moved or changed (--method joints)",
+           EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @index_argument
 @click.argument("labels_path", metavar="LABELS.csv", type=click.Path(dir_okay=False, path_type=Path))

@@ -150,7 +150,10 @@ def timeline(index_path, clip, out, size):
     "from --seconds before each match to --seconds after); the bones that carry the",
     "tangle in vermilion; the result table beside. URL parameters: #elev=20&azim=120",
     "&zoom=1.5&t=0.3 (see docs/VIZ.md).",
-    exits=PICTURE_EXITS,
+    exits={EXIT_OK: "the page is written",
+           EXIT_BAD: "bad usage or bad input: bad REF, FILE's folder missing or its extension not "
+                     ".html, the clips' BVH files moved or changed since the build",
+           EXIT_INTERRUPTED: None},
 ))
 @index_argument
 @click.argument("ref", metavar="REF")
