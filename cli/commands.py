@@ -153,6 +153,9 @@ def _stdin_refs():
               help="Leave out results with similarity below S.")
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip (for A.bvh,B.bvh: "
                    "the indexed clip with the same two files, by content).")
+@click.option("--similarity", type=click.Choice(["graded", "paper"]), default="graded", show_default=True,
+              help="graded: weighted elements and the pair's relative pose (docs/ALGORITHM.md §6-7); "
+                   "paper: Ho & Komura's s = 1 - D / (M1 + M2).")
 @skeleton_map_option()
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
@@ -162,8 +165,8 @@ def _stdin_refs():
               help="With --render: also DIR/query-<ref>-<rank>.gif, each result's clip from 0.5 s "
                    "before the match to 0.5 s after.")
 @click.pass_context
-def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, exclude_clip, skeleton_map,
-          render_dir, animate):
+def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, exclude_clip, similarity,
+          skeleton_map, render_dir, animate):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -196,7 +199,7 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, ex
             q = resolve_ref(index, text, skeleton_map=skeleton_map)
             if poses is None:
                 hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
-                              exclude_clip=q.own_clip if exclude_clip else None)
+                              exclude_clip=q.own_clip if exclude_clip else None, similarity=similarity)
             else:
                 hits = [h for h in joint_search(index, poses, query_pose(index, poses, q, skeleton_map), k=k,
                                                 swap=swap, mirror=mirror,
@@ -208,7 +211,7 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, ex
             click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
             status = EXIT_BAD
             continue
-        if q.table.n_elements == 0 and poses is None:
+        if q.table.n_elements == 0 and similarity == "paper" and poses is None:   # graded: ordered by pose
             untangled.append(q.label)
         records = [output.hit_record(q.label, rank, h, index.clip(h.clip).frame_time)
                    for rank, h in enumerate(hits, start=1)]

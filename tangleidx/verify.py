@@ -1,8 +1,8 @@
 """Checking an index file's content.
 
 In: the path of an index file. Out: the faults of its content, one line each ([] = sound):
-counts, parameters, the clip table, the elements and the stored mass summary against the
-elements. docs/INDEX_FORMAT.md describes what a sound file holds.
+counts, parameters, the clip table, the elements (and their weights). docs/INDEX_FORMAT.md
+describes what a sound file holds.
 """
 
 from __future__ import annotations
@@ -14,13 +14,10 @@ import numpy as np
 
 from . import body
 from .errors import IndexFileError
-from .index import FRAME_CHUNK, MASS_DTYPE, Index, offsets_fault, open_index, read_raw_elements
-from .tanglelist import KIND_NAMES, TWIST_NAMES, mass_from_elements
+from .index import Index, offsets_fault, open_index, read_raw_elements
+from .tanglelist import KIND_NAMES, TWIST_NAMES
 
 _HEX64 = re.compile(r"^[0-9a-f]{64}$")
-# Stored mass vs the |gli| sums: float16 keeps 11 significant bits (relative rounding 4.9e-4).
-MASS_RTOL = 1e-3 if MASS_DTYPE == np.float16 else 1e-5
-MASS_ATOL = 1e-4
 
 
 def _first(mask: np.ndarray) -> int:
@@ -41,8 +38,7 @@ def verify(path: str | os.PathLike) -> list[str]:
         Its faults, one line each ([] = sound). Checked: root counts; params; clip table
         (hashes, frame times, frame counts, contiguous and covering row ranges, frame numbers
         increasing and in range); elements (offsets monotone and in range, path_pair < 100,
-        kind < 4, twist < 3, finite GLI, sorted by path pair within a frame); the stored mass
-        against the |gli| sums (float16 tolerance; +inf where they are beyond float16's range).
+        kind < 4, twist < 3, finite GLI, sorted by path pair within a frame).
 
     Raises
     ------
@@ -147,44 +143,4 @@ def _verify_elements(idx: Index, f, offsets, path_pair, kind, twist, gli) -> lis
     unsorted = np.diff(key) < 0
     if unsorted.any():
         out.append(f"elements not sorted by path pair within frame {int(frame[1 + _first(unsorted)])}")
-    # The stored float16 mass must match the |gli| sums per (frame, path pair), zero elsewhere.
-    cols, _ = mass_from_elements(offsets, path_pair, gli)    # float32 (100, N)
-    n_bad = n_nonfinite = n_negative = 0
-    first_bad = first_nonfinite = first_negative = None
-    for r0 in range(0, n, FRAME_CHUNK):
-        r1 = min(n, r0 + FRAME_CHUNK)
-        try:
-            stored = f["frames/mass"][r0:r1].astype(np.float64)
-        except (OSError, RuntimeError, ValueError) as exc:
-            out.append(f"cannot read /frames/mass rows {r0}..{r1 - 1} ({' '.join(str(exc).split())})")
-            return out
-        expect = cols[:, r0:r1].T.astype(np.float64)
-        # +inf is right where the elements' sum rounds beyond the summary's range.
-        with np.errstate(over="ignore"):
-            overflowed = (stored == np.inf) & (expect.astype(MASS_DTYPE) == np.inf)
-        finite = np.isfinite(stored) | overflowed
-        if not finite.all():
-            n_nonfinite += int((~finite).sum())
-            if first_nonfinite is None:
-                first_nonfinite = tuple(int(x) for x in np.argwhere(~finite)[0] + (r0, 0))
-        negative = stored < 0
-        if negative.any():
-            n_negative += int(negative.sum())
-            if first_negative is None:
-                first_negative = tuple(int(x) for x in np.argwhere(negative)[0] + (r0, 0))
-        bad = np.isfinite(stored) & (np.abs(stored - expect) > MASS_ATOL + MASS_RTOL * expect)
-        if bad.any():
-            n_bad += int(bad.sum())
-            if first_bad is None:
-                i, j = np.argwhere(bad)[0]
-                first_bad = (int(i) + r0, int(j), float(stored[i, j]), float(expect[i, j]))
-    if first_nonfinite:
-        out.append(f"/frames/mass[{first_nonfinite[0]}, {first_nonfinite[1]}] is not finite; "
-                   f"{n_nonfinite} such entries")
-    if first_negative:
-        out.append(f"/frames/mass[{first_negative[0]}, {first_negative[1]}] is negative; {n_negative} such entries")
-    if first_bad:
-        r, p, got, want = first_bad
-        out.append(f"/frames/mass[{r}, {p}] = {got:.5g} but the frame's elements on path pair {p} have "
-                   f"|gli| summing to {want:.5g}; {n_bad} such entries")
     return out
