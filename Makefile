@@ -44,6 +44,7 @@ EVAL_DIR := out/eval_bvh
 EVAL_INDEX := out/eval.h5
 eval: $(STAMP)
 	$(BIN)/python -m tangleidx.evalset $(EVAL_DIR)
+	rm -f $(EVAL_INDEX)
 	$(BIN)/tangleidx build $(EVAL_DIR) -o $(EVAL_INDEX) -q
 	$(BIN)/tangleidx evaluate $(EVAL_INDEX) $(EVAL_DIR)/labels.csv -k 10 --every 2 -q \
 		--method topology --method paper --method joints

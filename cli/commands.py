@@ -148,7 +148,8 @@ def _stdin_refs():
               help="topology: TangleList similarity (the index); joints: the joint-position baseline "
                    "(both characters' joints after the best turn about the vertical and horizontal "
                    "shift, mean distance in body heights; reads the clips' BVH files, see "
-                   "docs/RETRIEVAL.md). For joints, similarity = max(0, 1 - distance).")
+                   "docs/RETRIEVAL.md). For joints, similarity = max(0, 1 - distance) and "
+                   "--similarity does not apply.")
 @click.option("--min-similarity", type=click.FloatRange(0, 1), default=0.0, show_default=True, metavar="S",
               help="Leave out results with similarity below S.")
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip (for A.bvh,B.bvh: "

@@ -61,7 +61,7 @@ def _table(result) -> str:
 @click.option("-k", "k", type=click.IntRange(min=1), default=10, show_default=True,
               help="Results per query: precision@k and AP@k.")
 @click.option("--method", "methods", type=click.Choice(METHOD_NAMES), multiple=True,
-              help="Ranking to score (repeatable) [default: topology]. topology: the index's "
+              help="Ranking to score (repeatable) [default: topology]. topology: the graded TangleList "
                    "similarity; paper: the paper's exact measure; joints: the joint-position baseline.")
 @click.option("--every", type=click.IntRange(min=1), default=1, show_default=True, metavar="N",
               help="Query every N-th labelled frame of each clip.")

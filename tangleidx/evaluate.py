@@ -4,15 +4,14 @@ In: an opened :class:`~tangleidx.index.Index` and a label file (CSV lines ``clip
 ``clip,start,end,label``, file frames, both ends included). Out: an :class:`Evaluation`
 record (per method: per label and overall precision@k and mean AP@k, the most frequent
 confusions), made by :func:`evaluate` from the exact top k of each method (``topology``: the
-search's default similarity; ``paper``: ``similarity="paper"`` where the search takes it;
-``joints``: :mod:`tangleidx.posedistance`) for every ``every``-th labelled frame of each clip,
+search with the graded similarity; ``paper``: with the paper's measure; ``joints``:
+:mod:`tangleidx.posedistance`) for every ``every``-th labelled frame of each clip,
 its own clip excluded. The measures defined: docs/RETRIEVAL.md ("The measures").
 """
 
 from __future__ import annotations
 
 import csv
-import inspect
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -187,24 +186,14 @@ def precision_and_ap(relevant: np.ndarray, k: int, n_relevant: int) -> tuple[flo
     return precision, float(at[rel].sum()) / min(k, n_relevant)
 
 
-def _search_kwargs(similarity: str | None) -> dict:
-    """``similarity=...`` for the search when it takes one (the graded measure's choice)."""
-    from .search import search
-
-    if similarity is not None and "similarity" in inspect.signature(search).parameters:
-        return {"similarity": similarity}
-    return {}
-
-
-def _topology_rankings(index: Index, rows: np.ndarray, k: int, similarity: str | None, swap: bool,
+def _topology_rankings(index: Index, rows: np.ndarray, k: int, similarity: str, swap: bool,
                        mirror: bool, tick: Callable[[], None]) -> list[np.ndarray]:
     from .search import query_from_row, search
 
-    kwargs = _search_kwargs(similarity)
     out = []
     for r in rows:
         hits = search(index, query_from_row(index, int(r)), k=k, swap=swap, mirror=mirror,
-                      exclude_clip=int(index.frame_clip[r]), **kwargs)
+                      exclude_clip=int(index.frame_clip[r]), similarity=similarity)
         out.append(np.array([h.row for h in hits], dtype=np.int64))
         tick()
     return out
@@ -294,7 +283,7 @@ def evaluate(index: Index, labels: Labels, k: int = 10, methods: Sequence[str] =
         if method == "joints":
             rankings = _joint_rankings(index, rows, k, swap, mirror, tick)
         else:
-            rankings = _topology_rankings(index, rows, k, "paper" if method == "paper" else None,
+            rankings = _topology_rankings(index, rows, k, "paper" if method == "paper" else "graded",
                                           swap, mirror, tick)
         result.methods.append(score_rankings(method, index, labels, rows, rankings, k))
     return result
