@@ -171,6 +171,12 @@ def _stdin_refs():
               help="table: aligned columns for people; json: one object per line; tsv: header + rows.")
 @click.option("--swap", is_flag=True, help="Also match the frame with characters A and B exchanged.")
 @click.option("--mirror", is_flag=True, help="Also match the left/right mirror image of the frame.")
+@click.option("--method", type=click.Choice(["topology", "joints"]), default="topology", show_default=True,
+              help="topology: TangleList similarity (the index); joints: the joint-position baseline "
+                   "(both characters' joints after the best turn about the vertical and horizontal "
+                   "shift, mean distance in body heights; reads the clips' BVH files, see "
+                   "docs/RETRIEVAL.md). For joints, similarity = max(0, 1 - distance) and "
+                   "--similarity does not apply.")
 @click.option("--min-similarity", type=click.FloatRange(0, 1), default=0.0, show_default=True, metavar="S",
               help="Leave out results with similarity below S.")
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip (for A.bvh,B.bvh: "
@@ -187,9 +193,8 @@ def _stdin_refs():
               help="With --render: also DIR/query-<ref>-<rank>.gif, each result's clip from 0.5 s "
                    "before the match to 0.5 s after.")
 @click.pass_context
-def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarity, exclude_clip, similarity,
-          skeleton_map,
-          render_dir, animate):
+def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, method, min_similarity, exclude_clip,
+          similarity, skeleton_map, render_dir, animate):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -214,9 +219,16 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarit
     seen = 0
     tables = 0
     untangled: list[str] = []      # REFs whose frame has no tangles: one note at the end
-    for line_no, q, hits in _answers(archive, refs, skeleton_map, dict(
+    if method == "joints":
+        if len(archive) > 1:
+            raise CLIError("--method joints searches one index; give a single INDEX")
+        answers = _joint_answers(archive.index(0), refs, skeleton_map, k, swap, mirror, min_similarity,
+                                 exclude_clip)
+    else:
+        answers = _answers(archive, refs, skeleton_map, dict(
             k=k, swap=swap, mirror=mirror, min_similarity=min_similarity, exclude_own_clip=exclude_clip,
-            similarity=similarity)):
+            similarity=similarity))
+    for line_no, q, hits in answers:
         seen += 1
         if isinstance(q, TangleIdxError):
             if not batch:
@@ -224,9 +236,11 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarit
             click.echo(f"tangleidx: error: stdin line {line_no}: {q}", err=True)
             status = EXIT_BAD
             continue
-        if q.table.n_elements == 0 and similarity == "paper":     # graded: ordered by pose
+        if q.table.n_elements == 0 and similarity == "paper" and method != "joints":   # graded: ordered by pose
             untangled.append(q.label)
-        records = [output.hit_record(q.label, rank, h, h.frame_time) for rank, h in enumerate(hits, start=1)]
+        records = [output.hit_record(q.label, rank, h, getattr(h, "frame_time", None)
+                                     or archive.index(0).clip(h.clip).frame_time)
+                   for rank, h in enumerate(hits, start=1)]
         if len(archive) > 1:     # which file each hit's row is in
             records = [{**r, "index": h.index} for r, h in zip(records, hits)]
         if fmt == "json":
@@ -266,6 +280,26 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, min_similarit
     if untangled:
         note_line(output.untangled_note(untangled))
     ctx.exit(status)
+
+
+def _joint_answers(index, refs, skeleton_map, k, swap, mirror, min_similarity, exclude_clip):
+    """As :func:`_answers`, by the joint-position baseline (one index)."""
+    from tangleidx.errors import TangleIdxError
+    from tangleidx.posedistance import joint_search, load_pose_table, query_pose
+    from tangleidx.refs import resolve_ref
+
+    poses = load_pose_table(index)
+    for line_no, text in refs:
+        try:
+            q = resolve_ref(index, text, skeleton_map=skeleton_map)
+            hits = [h for h in joint_search(index, poses, query_pose(index, poses, q, skeleton_map), k=k,
+                                            swap=swap, mirror=mirror,
+                                            exclude_clip=q.own_clip if exclude_clip else None)
+                    if h.similarity >= min_similarity]
+        except TangleIdxError as exc:
+            yield line_no, exc, None
+            continue
+        yield line_no, q, hits
 
 
 def _answers(archive, refs, skeleton_map, search_args):

@@ -20,7 +20,7 @@ import sys
 
 import click
 
-from . import commands, graph_commands, viz_commands
+from . import commands, eval_commands, graph_commands, viz_commands
 from .common import CLIError, Interrupted, Terminated, epilog, sigterm_raises
 from .exit_codes import EXIT_BROKEN_PIPE, EXIT_TEXT
 
@@ -127,7 +127,8 @@ def main() -> None:
     """
 
 
-for _command in (*commands.COMMANDS, *viz_commands.COMMANDS, *graph_commands.COMMANDS):
+for _command in (*commands.COMMANDS, *viz_commands.COMMANDS, *graph_commands.COMMANDS,
+                 *eval_commands.COMMANDS):
     main.add_command(_command)
 
 
