@@ -1,0 +1,645 @@
+"""Segment queries: the k indexed segments most like a query span, by subsequence DTW.
+
+In: a frame measure (:class:`FrameMeasure`: the distance in [0, 1] between each of the Q
+query frames and any indexed row, with cheap lower bounds of it), the clips' row ranges, k.
+Out: the k best segments (:class:`Segment`, best first): clip, first and last frame, score,
+alignment length; no two overlap by more than half of the shorter one (non-maximum
+suppression). :func:`search_segments` answers from an opened index and a query TangleTable
+with the topology measure (:class:`TopologyMeasure`), :func:`brute_force_segments` is the
+reference it equals. The definition (path steps, slope band, normalisation, ties, pruning) is
+docs/ALGORITHM.md, "Segment queries".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, Sequence
+
+import numpy as np
+from numba import njit
+
+from .distance import similarities
+from .errors import InputError
+from .index import Index
+from .search import MASS_BLOCK, similarity_bounds
+from .tanglelist import TangleTable
+
+MAX_OVERLAP = 0.5     # results overlap by at most this share of the shorter one
+_CHUNK = 1024         # rows per chunk of the cell caches
+_START_BATCH = 16     # starts evaluated exactly at a time
+_BLOCK_BATCH = 8      # blocks whose starts get bounded at a time
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One result: ``clip`` name, frames ``start``..``end`` (inclusive, as in the clip's
+    files), their times in seconds, rows ``start_row``..``end_row`` in the index,
+    ``distance`` (the normalised DTW cost in [0, 1]), ``score`` = 1 - distance, and
+    ``length``, the number of (query frame, segment frame) pairs on the warping path."""
+
+    clip: str
+    start: int
+    end: int
+    start_time: float
+    end_time: float
+    start_row: int
+    end_row: int
+    score: float
+    distance: float
+    length: int
+
+
+# ---------------------------------------------------------------------------------------
+# Frame measures
+# ---------------------------------------------------------------------------------------
+
+class FrameMeasure(Protocol):
+    """The frame distance the segment search runs on, between query frame i and row r.
+
+    ``n_query``: Q. ``block``: rows per block of :meth:`block_lower_bounds`.
+    :meth:`distances` (exact, in [0, 1]) and :meth:`lower_bounds` (never above it) take
+    pairs: query frame ``qi[p]`` against row ``rows[p]``. :meth:`block_lower_bounds` (Q, nb)
+    bounds every row of each block of ``block`` rows from below. A measure without bounds
+    returns zeros: the search stays exact, only slower.
+    """
+
+    n_query: int
+    block: int
+
+    def distances(self, qi: np.ndarray, rows: np.ndarray) -> np.ndarray: ...
+
+    def lower_bounds(self, qi: np.ndarray, rows: np.ndarray) -> np.ndarray: ...
+
+    def block_lower_bounds(self) -> np.ndarray: ...
+
+
+def _by_query_frame(qi: np.ndarray, rows: np.ndarray, n_query: int, fn) -> np.ndarray:
+    """out[p] = fn(i, rows of the pairs with qi == i)[...] for each query frame i."""
+    qi = np.asarray(qi, dtype=np.int64)
+    rows = np.asarray(rows, dtype=np.int64)
+    out = np.empty(len(qi))
+    order = np.argsort(qi, kind="stable")
+    bounds = np.searchsorted(qi[order], np.arange(n_query + 1))
+    for i in range(n_query):
+        sel = order[bounds[i]:bounds[i + 1]]
+        if len(sel):
+            out[sel] = fn(i, rows[sel])
+    return out
+
+
+class TopologyMeasure:
+    """d = 1 - s of :func:`tangleidx.distance.similarities` (best over the allowed
+    symmetries), bounded below by 1 - the index's similarity bounds
+    (:func:`tangleidx.search.similarity_bounds`: the class bound per pair, the block bound
+    per block of rows)."""
+
+    def __init__(self, index: Index, query: TangleTable, swap: bool = False, mirror: bool = False):
+        if not isinstance(query, TangleTable) or query.n_frames < 1:
+            raise InputError(f"the query must be a TangleTable of at least 1 frame, got "
+                             f"{getattr(query, 'n_frames', type(query).__name__)}")
+        self.index, self.swap, self.mirror = index, bool(swap), bool(mirror)
+        self.frames = [query.take([i]) for i in range(query.n_frames)]
+        self.n_query = query.n_frames
+        self.block = int(MASS_BLOCK)
+
+    def distances(self, qi, rows):
+        table = self.index.table
+        return _by_query_frame(qi, rows, self.n_query, lambda i, r: 1.0 - similarities(
+            self.frames[i], table, rows=r, swap=self.swap, mirror=self.mirror)[0])
+
+    def lower_bounds(self, qi, rows):
+        return _by_query_frame(qi, rows, self.n_query, lambda i, r: 1.0 - similarity_bounds(
+            self.index, self.frames[i], swap=self.swap, mirror=self.mirror, rows=r, kind="class"))
+
+    def block_lower_bounds(self):
+        n = self.index.n_frames
+        out = np.empty((self.n_query, -(-n // self.block)))
+        for i, q in enumerate(self.frames):
+            per_row = similarity_bounds(self.index, q, swap=self.swap, mirror=self.mirror, kind="block")
+            out[i] = 1.0 - per_row[:: self.block]
+        return np.maximum(out, 0.0)
+
+
+class MatrixMeasure:
+    """A measure given as a dense (Q, N) distance matrix (tests, small baselines), with
+    optional (Q, N) lower bounds; the block bounds are their minima over blocks."""
+
+    def __init__(self, dist: np.ndarray, lower: np.ndarray | None = None, block: int = MASS_BLOCK):
+        self.dist = np.asarray(dist, dtype=np.float64)
+        self.lower = self.dist if lower is None else np.asarray(lower, dtype=np.float64)
+        self.n_query = self.dist.shape[0]
+        self.block = int(block)
+
+    def distances(self, qi, rows):
+        return self.dist[np.asarray(qi, dtype=np.int64), np.asarray(rows, dtype=np.int64)]
+
+    def lower_bounds(self, qi, rows):
+        return self.lower[np.asarray(qi, dtype=np.int64), np.asarray(rows, dtype=np.int64)]
+
+    def block_lower_bounds(self):
+        n = self.dist.shape[1]
+        nb = -(-n // self.block)
+        pad = np.full((self.n_query, nb * self.block), np.inf)
+        pad[:, :n] = self.lower
+        return pad.reshape(self.n_query, nb, self.block).min(axis=2)
+
+
+# ---------------------------------------------------------------------------------------
+# The warping band and the DP
+# ---------------------------------------------------------------------------------------
+
+def shortest(q: int) -> int:
+    """The shortest segment a Q-frame query can match (ceil(Q / 2))."""
+    return (q + 1) // 2
+
+
+def band_limits(q: int) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) int64 (Q,): the offsets t = j - a from the start a that query frame i can
+    be aligned with on an admissible path, lo[i] <= t <= hi[i] (before the clip's end cuts
+    them). Reachable from (0, 0): t <= 2i + 1 and i <= 2t + 1; able to reach an end
+    (Q - 1, b) with b < 2Q: t <= 2Q - 1 - ceil((Q - 1 - i - 1) / 2) and
+    t >= b_min - 2 (Q - 1 - i) - 1 with b_min = ceil(Q / 2) - 1."""
+    i = np.arange(q)
+    rest = q - 1 - i
+    lo = np.maximum(np.maximum(0, -(-(i - 1) // 2)), shortest(q) - 1 - 2 * rest - 1)
+    hi = np.minimum(np.minimum(2 * i + 1, 2 * q - 1), 2 * q - 1 - np.maximum(0, -(-(rest - 1) // 2)))
+    return lo.astype(np.int64), hi.astype(np.int64)
+
+
+@njit(cache=True, nogil=True)
+def _dtw_start(dm, lo, hi, width, out):
+    """Subsequence DTW of the Q query frames against the ``width`` columns from one start.
+
+    dm (Q, >= width): the frame distances, read only inside the band lo[i] <= t <= hi[i].
+    Steps (1, 1) weight 2, (0, 1) and (1, 0) weight 1, never two (0, 1) or two (1, 0) in a
+    row; the first cell weighs 2. For every end t (segment length t + 1 >= ceil(Q / 2)) the
+    cost is the least weighted sum over those paths, over Q + t + 1. out = (best normalised
+    cost, its t (the smallest on ties), the path's cell count) or (inf, -1, 0) when no end
+    fits. Ties between predecessors go diagonal, then (0, 1), then (1, 0)."""
+    q = dm.shape[0]
+    inf = np.inf
+    # per column t: cost and length of the path arriving diagonally (g), by (0, 1) (h), by (1, 0) (v)
+    pg = np.full(width, inf)
+    ph = np.full(width, inf)
+    pv = np.full(width, inf)
+    lg = np.zeros(width, np.int64)
+    lh = np.zeros(width, np.int64)
+    lv = np.zeros(width, np.int64)
+    cg = np.full(width, inf)
+    ch = np.full(width, inf)
+    cv = np.full(width, inf)
+    mg = np.zeros(width, np.int64)
+    mh = np.zeros(width, np.int64)
+    mv = np.zeros(width, np.int64)
+    for i in range(q):
+        t0 = lo[i]
+        t1 = min(hi[i], width - 1)
+        cg[:] = inf
+        ch[:] = inf
+        cv[:] = inf
+        for t in range(t0, t1 + 1):
+            d = dm[i, t]
+            if i == 0 and t == 0:
+                cg[0] = 2.0 * d
+                mg[0] = 1
+                continue
+            if i > 0 and t > 0:
+                # diagonal from (i - 1, t - 1): any last step
+                b = pg[t - 1]
+                bl = lg[t - 1]
+                if ph[t - 1] < b:
+                    b = ph[t - 1]
+                    bl = lh[t - 1]
+                if pv[t - 1] < b:
+                    b = pv[t - 1]
+                    bl = lv[t - 1]
+                if b < inf:
+                    cg[t] = b + 2.0 * d
+                    mg[t] = bl + 1
+            if t > 0:
+                # (0, 1) from (i, t - 1): its last step was not (0, 1)
+                b = cg[t - 1]
+                bl = mg[t - 1]
+                if cv[t - 1] < b:
+                    b = cv[t - 1]
+                    bl = mv[t - 1]
+                if b < inf:
+                    ch[t] = b + d
+                    mh[t] = bl + 1
+            if i > 0:
+                # (1, 0) from (i - 1, t): its last step was not (1, 0)
+                b = pg[t]
+                bl = lg[t]
+                if ph[t] < b:
+                    b = ph[t]
+                    bl = lh[t]
+                if b < inf:
+                    cv[t] = b + d
+                    mv[t] = bl + 1
+        pg, cg = cg, pg
+        ph, ch = ch, ph
+        pv, cv = cv, pv
+        lg, mg = mg, lg
+        lh, mh = mh, lh
+        lv, mv = mv, lv
+    best = inf
+    best_t = -1
+    best_len = 0
+    for t in range(max(lo[q - 1], (q + 1) // 2 - 1), min(hi[q - 1], width - 1) + 1):
+        c = pg[t]
+        ln = lg[t]
+        if ph[t] < c:
+            c = ph[t]
+            ln = lh[t]
+        if pv[t] < c:
+            c = pv[t]
+            ln = lv[t]
+        if c < inf:
+            x = c / (q + t + 1)
+            if x < best:
+                best = x
+                best_t = t
+                best_len = ln
+    out[0] = best
+    out[1] = best_t
+    out[2] = best_len
+
+
+@njit(cache=True, nogil=True)
+def _dtw_starts(dm, col0, starts, widths, lo, hi, out):
+    """_dtw_start for each start: its columns are dm[:, starts[s] - col0 :]."""
+    q = dm.shape[0]
+    tmp = np.empty(3)
+    for s in range(starts.shape[0]):
+        c = starts[s] - col0
+        _dtw_start(dm[:, c:c + 2 * q], lo, hi, widths[s], tmp)
+        out[s, 0] = tmp[0]
+        out[s, 1] = tmp[1]
+        out[s, 2] = tmp[2]
+
+
+@njit(cache=True, nogil=True)
+def _nms(order, starts, ends, k, max_overlap, picked):
+    """Greedy non-maximum suppression: walk ``order`` (best first) and keep a candidate when
+    it overlaps every kept one by at most max_overlap of the shorter (rows; clips never
+    share rows). Returns how many were kept (<= k) into picked."""
+    n = 0
+    for p in range(order.shape[0]):
+        c = order[p]
+        a, b = starts[c], ends[c]
+        ok = True
+        for m in range(n):
+            o = picked[m]
+            inter = min(b, ends[o]) - max(a, starts[o]) + 1
+            if inter > 0 and inter > max_overlap * min(b - a + 1, ends[o] - starts[o] + 1):
+                ok = False
+                break
+        if ok:
+            picked[n] = c
+            n += 1
+            if n == k:
+                break
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _block_bounds_kernel(blb, block, lo, hi, first, last, cmin, out):
+    """out[b] = a lower bound of the normalised cost of every start in block b.
+
+    Row term: each query frame i is entered once, at an offset in [lo[i], hi[i]] from the
+    start, weight 1, so it costs at least the least block bound over the blocks those columns
+    can fall in. Column term: each segment frame is entered once, weight 1: at least M times
+    the least bound over query frames and the blocks the segment can span (cmin). With the
+    row term R and c that least column bound, (R + M c) / (Q + M) is monotone in M: its
+    minimum over ceil(Q/2) <= M <= 2Q is at an end. Blocks with no start get inf."""
+    q = blb.shape[0]
+    nb = blb.shape[1]
+    m_lo = (q + 1) // 2
+    m_hi = 2 * q
+    for b in range(nb):
+        if first[b] > last[b]:
+            out[b] = np.inf
+            continue
+        r = 0.0
+        for i in range(q):
+            c0 = (first[b] + lo[i]) // block
+            c1 = min(nb - 1, (last[b] + hi[i]) // block)
+            m = np.inf
+            for c in range(c0, c1 + 1):
+                if blb[i, c] < m:
+                    m = blb[i, c]
+            if m == np.inf:
+                m = 0.0
+            r += m
+        c1 = min(nb - 1, (last[b] + 2 * q - 1) // block)
+        cm = np.inf
+        for c in range(first[b] // block, c1 + 1):
+            if cmin[c] < cm:
+                cm = cmin[c]
+        if cm == np.inf:
+            cm = 0.0
+        out[b] = min((r + m_lo * cm) / (q + m_lo), (r + m_hi * cm) / (q + m_hi))
+
+
+# ---------------------------------------------------------------------------------------
+# The search, on rows
+# ---------------------------------------------------------------------------------------
+
+@dataclass
+class SegmentRows:
+    """The result on rows: start / end rows (inclusive), normalised cost, path cell count."""
+
+    start: np.ndarray
+    end: np.ndarray
+    cost: np.ndarray
+    length: np.ndarray
+    n_exact_cells: int = 0      # exact frame distances the search computed
+    n_bounded_cells: int = 0    # per-pair lower bounds it computed
+    n_exact_starts: int = 0     # starts whose DTW ran on exact distances
+
+
+def _candidate_starts(q: int, clips: Sequence[tuple[int, int]], excluded: tuple[int, int] | None):
+    """(starts, clip end row + 1 of each) of every admissible start (rows), ascending."""
+    starts, stops = [], []
+    m_lo = shortest(q)
+    for r0, r1 in clips:
+        if excluded is not None and (r0, r1) == tuple(excluded):
+            continue
+        s = np.arange(r0, r1 - m_lo + 1, dtype=np.int64)
+        starts.append(s)
+        stops.append(np.full(len(s), r1, dtype=np.int64))
+    if not starts:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate(starts), np.concatenate(stops)
+
+
+def _check_clips(clips, n: int) -> list[tuple[int, int]]:
+    out = []
+    prev = 0
+    for r0, r1 in clips:
+        r0, r1 = int(r0), int(r1)
+        if not (prev <= r0 <= r1 <= n):
+            raise InputError(f"clip rows {r0}..{r1} are not ordered, disjoint ranges within 0..{n}")
+        out.append((r0, r1))
+        prev = r1
+    return out
+
+
+class _Cells:
+    """Values of (query frame, row) cells computed once, in chunks of rows (NaN: not yet)."""
+
+    def __init__(self, q: int, fn):
+        self.q, self.fn = q, fn
+        self.chunks: dict[int, np.ndarray] = {}
+        self.computed = 0
+
+    def window(self, r0: int, r1: int, qi: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """(Q, r1 - r0) of rows r0..r1 - 1 with at least the cells (qi, rows) filled."""
+        need = self.get_missing(qi, rows)
+        if len(need[0]):
+            vals = self.fn(*need)
+            self.computed += len(vals)
+            self._put(need[0], need[1], vals)
+        out = np.full((self.q, r1 - r0), np.nan)
+        for c in range(r0 // _CHUNK, (r1 - 1) // _CHUNK + 1):
+            arr = self.chunks.get(c)
+            if arr is None:
+                continue
+            a, b = max(r0, c * _CHUNK), min(r1, (c + 1) * _CHUNK)
+            out[:, a - r0:b - r0] = arr[:, a - c * _CHUNK:b - c * _CHUNK]
+        return out
+
+    def get_missing(self, qi, rows):
+        chunk = rows // _CHUNK
+        have = np.zeros(len(rows), dtype=bool)
+        for c in np.unique(chunk):
+            arr = self.chunks.get(int(c))
+            if arr is None:
+                self.chunks[int(c)] = np.full((self.q, _CHUNK), np.nan)
+                continue
+            sel = np.flatnonzero(chunk == c)
+            have[sel] = ~np.isnan(arr[qi[sel], rows[sel] - c * _CHUNK])
+        return qi[~have], rows[~have]
+
+    def _put(self, qi, rows, vals):
+        chunk = rows // _CHUNK
+        for c in np.unique(chunk):
+            sel = np.flatnonzero(chunk == c)
+            self.chunks[int(c)][qi[sel], rows[sel] - c * _CHUNK] = vals[sel]
+
+
+def _band_cells(q, lo, hi, starts, stops):
+    """The (query frame, row) cells in the band of any of ``starts`` (unique)."""
+    qi, rows = [], []
+    for i in range(q):
+        a = starts + lo[i]
+        b = np.minimum(starts + hi[i], stops - 1)
+        cnt = np.maximum(b - a + 1, 0)
+        r = np.repeat(a, cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+        r = np.unique(r)
+        qi.append(np.full(len(r), i, dtype=np.int64))
+        rows.append(r)
+    return np.concatenate(qi), np.concatenate(rows)
+
+
+def _run_dtw(cells: _Cells, q, lo, hi, starts, stops):
+    """(Q, 3) DTW results (cost, end offset, length) of ``starts`` on the values of ``cells``."""
+    qi, rows = _band_cells(q, lo, hi, starts, stops)
+    r0, r1 = int(starts.min()), int(min(stops.max(), starts.max() + 2 * q))
+    dm = cells.window(r0, r1 + 2 * q, qi, rows)
+    dm = np.where(np.isnan(dm), 1.0, dm)       # outside the band: never read
+    widths = np.minimum(2 * q, stops - starts)
+    out = np.empty((len(starts), 3))
+    _dtw_starts(np.ascontiguousarray(dm), r0, starts, widths, lo, hi, out)
+    return out
+
+
+def _select(ev_cost, ev_start, ev_end, k, max_overlap):
+    """Greedy NMS over the evaluated candidates (cost asc, start row asc)."""
+    order = np.lexsort((ev_start, ev_cost))
+    picked = np.empty(k, np.int64)
+    n = _nms(order, ev_start, ev_end, k, max_overlap, picked)
+    return picked[:n]
+
+
+def brute_force_rows(measure: FrameMeasure, clips: Sequence[tuple[int, int]], k: int = 10,
+                     excluded: tuple[int, int] | None = None, max_overlap: float = MAX_OVERLAP,
+                     n_rows: int | None = None) -> SegmentRows:
+    """The reference: every start's DTW on the exact distances of all its band cells, then
+    NMS. ``clips`` are half-open row ranges (r0, r1); ``excluded`` one of them, left out."""
+    q = int(measure.n_query)
+    n = n_rows if n_rows is not None else max([r1 for _, r1 in clips] + [0])
+    clips = _check_clips(clips, n)
+    lo, hi = band_limits(q)
+    starts, stops = _candidate_starts(q, clips, excluded)
+    if not len(starts):
+        return SegmentRows(*(np.zeros(0, t) for t in (np.int64, np.int64, float, np.int64)))
+    cells = _Cells(q, measure.distances)
+    res = _run_dtw(cells, q, lo, hi, starts, stops)
+    ok = res[:, 1] >= 0
+    starts, res = starts[ok], res[ok]
+    ends = starts + res[:, 1].astype(np.int64)
+    pick = _select(res[:, 0], starts, ends, int(k), max_overlap)
+    return SegmentRows(starts[pick], ends[pick], res[pick, 0], res[pick, 2].astype(np.int64),
+                       n_exact_cells=cells.computed, n_exact_starts=len(starts))
+
+
+def top_rows(measure: FrameMeasure, clips: Sequence[tuple[int, int]], k: int = 10,
+             excluded: tuple[int, int] | None = None, max_overlap: float = MAX_OVERLAP,
+             n_rows: int | None = None) -> SegmentRows:
+    """The same result as :func:`brute_force_rows`, computing few exact distances.
+
+    Best first over three levels of lower bounds on a start's cost (docs/ALGORITHM.md):
+    blocks of starts (from the measure's block bounds), single starts (the DTW itself run on
+    the per-pair lower bounds, never above the exact DTW since the DP is monotone in its
+    cell costs), and exact starts. It stops when nothing left unevaluated can rank before the
+    k-th result (cost, start row): such a candidate cannot change greedy NMS's first k picks.
+    """
+    q = int(measure.n_query)
+    k = int(k)
+    n = n_rows if n_rows is not None else max([r1 for _, r1 in clips] + [0])
+    clips = _check_clips(clips, n)
+    lo, hi = band_limits(q)
+    starts, stops = _candidate_starts(q, clips, excluded)
+    empty = SegmentRows(*(np.zeros(0, t) for t in (np.int64, np.int64, float, np.int64)))
+    if not len(starts):
+        return empty
+    block = int(measure.block)
+    blb = np.asarray(measure.block_lower_bounds(), dtype=np.float64)
+    nb = blb.shape[1]
+    # First and last candidate start of each block (first > last: none).
+    blk_of = starts // block
+    first = np.full(nb, np.iinfo(np.int64).max, np.int64)
+    last = np.full(nb, -1, np.int64)
+    np.minimum.at(first, blk_of, starts)
+    np.maximum.at(last, blk_of, starts)
+    bb = np.empty(nb)
+    _block_bounds_kernel(np.ascontiguousarray(blb), block, lo, hi, first, last, blb.min(axis=0), bb)
+    live = np.flatnonzero(np.isfinite(bb))
+    blk_order = live[np.lexsort((live, bb[live]))]
+    blk_pos = 0
+    start_pos = np.searchsorted(starts, np.arange(nb + 1) * block)
+
+    lb_cells = _Cells(q, measure.lower_bounds)
+    ex_cells = _Cells(q, measure.distances)
+    pool_lb = np.zeros(0)
+    pool_start = np.zeros(0, np.int64)
+    pool_stop = np.zeros(0, np.int64)
+    ev_cost, ev_start, ev_end, ev_len = (np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
+                                         np.zeros(0, np.int64))
+    picked = np.zeros(0, np.int64)
+
+    def ranks_after_kth(bound: float, row: int) -> bool:
+        if len(picked) < k:
+            return False
+        c_k, a_k = ev_cost[picked[-1]], ev_start[picked[-1]]
+        return bound > c_k or (bound == c_k and row > a_k)
+
+    while True:
+        next_blk = (bb[blk_order[blk_pos]], int(first[blk_order[blk_pos]])) if blk_pos < len(blk_order) \
+            else (np.inf, 0)
+        if len(pool_lb):
+            j = np.lexsort((pool_start, pool_lb))
+            pool_lb, pool_start, pool_stop = pool_lb[j], pool_start[j], pool_stop[j]
+        best_pool = (pool_lb[0], int(pool_start[0])) if len(pool_lb) else (np.inf, 0)
+        frontier = min(next_blk, best_pool)
+        if frontier[0] == np.inf or ranks_after_kth(*frontier):
+            break
+        if best_pool <= next_blk:
+            # Exact DTW of the pool's best starts that still rank before the next block.
+            take = 1
+            while (take < min(_START_BATCH, len(pool_lb))
+                   and (pool_lb[take], int(pool_start[take])) <= next_blk):
+                take += 1
+            s, e = pool_start[:take], pool_stop[:take]
+            pool_lb, pool_start, pool_stop = pool_lb[take:], pool_start[take:], pool_stop[take:]
+            o = np.argsort(s)
+            s, e = s[o], e[o]
+            res = _run_dtw(ex_cells, q, lo, hi, s, e)
+            ok = res[:, 1] >= 0
+            ev_cost = np.concatenate([ev_cost, res[ok, 0]])
+            ev_start = np.concatenate([ev_start, s[ok]])
+            ev_end = np.concatenate([ev_end, s[ok] + res[ok, 1].astype(np.int64)])
+            ev_len = np.concatenate([ev_len, res[ok, 2].astype(np.int64)])
+            picked = _select(ev_cost, ev_start, ev_end, k, max_overlap)
+        else:
+            # Bound the starts of the next blocks by the DTW on the per-pair lower bounds.
+            blks = blk_order[blk_pos:blk_pos + _BLOCK_BATCH]
+            blks = blks[[not ranks_after_kth(bb[b], int(first[b])) for b in blks]] if len(picked) == k else blks
+            blk_pos += _BLOCK_BATCH
+            if not len(blks):
+                continue
+            sel = np.concatenate([np.arange(start_pos[b], start_pos[b + 1]) for b in np.sort(blks)])
+            s, e = starts[sel], stops[sel]
+            res = _run_dtw(lb_cells, q, lo, hi, s, e)
+            ok = res[:, 1] >= 0
+            lb = np.maximum(res[ok, 0], np.repeat(bb, np.diff(start_pos))[sel][ok])
+            pool_lb = np.concatenate([pool_lb, lb])
+            pool_start = np.concatenate([pool_start, s[ok]])
+            pool_stop = np.concatenate([pool_stop, e[ok]])
+    return SegmentRows(ev_start[picked], ev_end[picked], ev_cost[picked], ev_len[picked],
+                       n_exact_cells=ex_cells.computed, n_bounded_cells=lb_cells.computed,
+                       n_exact_starts=len(ev_cost))
+
+
+# ---------------------------------------------------------------------------------------
+# On an index
+# ---------------------------------------------------------------------------------------
+
+def _clip_ranges(index: Index) -> list[tuple[int, int]]:
+    return [(c.first_row, c.first_row + c.n_indexed) for c in index.clips]
+
+
+def _excluded(index: Index, exclude_clip) -> tuple[int, int] | None:
+    if exclude_clip is None:
+        return None
+    if isinstance(exclude_clip, (int, np.integer)) and not isinstance(exclude_clip, bool):
+        if not 0 <= int(exclude_clip) < index.n_clips:
+            raise InputError(f"exclude_clip {exclude_clip} is not a clip id (0..{index.n_clips - 1})")
+        c = index.clips[int(exclude_clip)]
+    else:
+        c = index.clip(str(exclude_clip))
+    return c.first_row, c.first_row + c.n_indexed
+
+
+def _segments(index: Index, r: SegmentRows) -> list[Segment]:
+    seconds = index.frame_seconds
+    out = []
+    for a, b, cost, ln in zip(r.start, r.end, r.cost, r.length):
+        clip = index.clips[int(index.frame_clip[a])]
+        out.append(Segment(clip=clip.name, start=int(index.frame_number[a]), end=int(index.frame_number[b]),
+                           start_time=float(seconds[a]), end_time=float(seconds[b]), start_row=int(a),
+                           end_row=int(b), score=float(1.0 - cost), distance=float(cost), length=int(ln)))
+    return out
+
+
+def _check_k(k) -> int:
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise InputError(f"k must be a positive integer, got {k!r}")
+    return int(k)
+
+
+def search_segments(index: Index, query: TangleTable | None = None, k: int = 10, swap: bool = False,
+                    mirror: bool = False, exclude_clip: str | int | None = None,
+                    measure: FrameMeasure | None = None, max_overlap: float = MAX_OVERLAP) -> list[Segment]:
+    """The k segments of ``index`` most like the Q frames of ``query``, best first.
+
+    ``measure`` replaces the topology measure of ``query`` (then ``query``, ``swap`` and
+    ``mirror`` are not used). Exact: the segments and values of :func:`brute_force_segments`.
+    """
+    k = _check_k(k)
+    measure = measure if measure is not None else TopologyMeasure(index, query, swap, mirror)
+    r = top_rows(measure, _clip_ranges(index), k, _excluded(index, exclude_clip), max_overlap, index.n_frames)
+    return _segments(index, r)
+
+
+def brute_force_segments(index: Index, query: TangleTable | None = None, k: int = 10, swap: bool = False,
+                         mirror: bool = False, exclude_clip: str | int | None = None,
+                         measure: FrameMeasure | None = None,
+                         max_overlap: float = MAX_OVERLAP) -> list[Segment]:
+    """The reference for :func:`search_segments`: the DTW of every start on exact distances."""
+    k = _check_k(k)
+    measure = measure if measure is not None else TopologyMeasure(index, query, swap, mirror)
+    r = brute_force_rows(measure, _clip_ranges(index), k, _excluded(index, exclude_clip), max_overlap,
+                         index.n_frames)
+    return _segments(index, r)
