@@ -18,7 +18,7 @@ from typing import Protocol, Sequence
 import numpy as np
 from numba import njit
 
-from .distance import similarities
+from .distance import query_variants, similarity_from_distance
 from .errors import InputError
 from .index import Index
 from .search import MASS_BLOCK, similarity_bounds
@@ -27,7 +27,7 @@ from .tanglelist import TangleTable
 MAX_OVERLAP = 0.5     # results overlap by at most this share of the shorter one
 _CHUNK = 1024         # rows per chunk of the cell caches
 _START_BATCH = 16     # starts evaluated exactly at a time
-_BLOCK_BATCH = 8      # blocks whose starts get bounded at a time
+_BLOCK_BATCH = 32     # blocks whose starts get bounded at a time
 
 
 @dataclass(frozen=True)
@@ -87,9 +87,72 @@ def _by_query_frame(qi: np.ndarray, rows: np.ndarray, n_query: int, fn) -> np.nd
     return out
 
 
+@njit(cache=True, nogil=True)
+def _pair_distance_kernel(q_off, q_pp, q_lab, q_gli, c_off, c_pp, c_lab, c_gli, qi, rows, prev, cur,
+                          out_d, out_mc):
+    """out_d[p] = D between query frame qi[p] and table row rows[p], out_mc[p] the row's M:
+    the compiled form of :func:`tangleidx.distance.distances` (per path pair the edit
+    distance of the two lists, a path pair in one frame only costs its mass; D snapped to 0
+    within 1e-12 (M_q + M_c) as there). prev / cur: DP rows, longer than any list."""
+    for p in range(qi.shape[0]):
+        i, i1 = q_off[qi[p]], q_off[qi[p] + 1]
+        j, j1 = c_off[rows[p]], c_off[rows[p] + 1]
+        d = 0.0
+        mq = 0.0
+        mc = 0.0
+        while i < i1 or j < j1:
+            pa = q_pp[i] if i < i1 else 1 << 20
+            pb = c_pp[j] if j < j1 else 1 << 20
+            if pa < pb:
+                while i < i1 and q_pp[i] == pa:
+                    d += abs(q_gli[i])
+                    mq += abs(q_gli[i])
+                    i += 1
+            elif pb < pa:
+                while j < j1 and c_pp[j] == pb:
+                    d += abs(c_gli[j])
+                    mc += abs(c_gli[j])
+                    j += 1
+            else:
+                i2 = i
+                while i2 < i1 and q_pp[i2] == pa:
+                    mq += abs(q_gli[i2])
+                    i2 += 1
+                j2 = j
+                prev[0] = 0.0
+                while j2 < j1 and c_pp[j2] == pb:
+                    mc += abs(c_gli[j2])
+                    prev[j2 - j + 1] = prev[j2 - j] + abs(c_gli[j2])
+                    j2 += 1
+                n = j2 - j
+                for a in range(i, i2):
+                    qa = abs(q_gli[a])
+                    cur[0] = prev[0] + qa
+                    for b in range(n):
+                        cb = abs(c_gli[j + b])
+                        sub = abs(q_gli[a] - c_gli[j + b]) if q_lab[a] == c_lab[j + b] else qa + cb
+                        x = prev[b + 1] + qa
+                        y = cur[b] + cb
+                        z = prev[b] + sub
+                        cur[b + 1] = min(min(x, y), z)
+                    for b in range(n + 1):
+                        prev[b] = cur[b]
+                d += prev[n]
+                i, j = i2, j2
+        if d <= 1e-12 * (mq + mc):
+            d = 0.0
+        out_d[p] = d
+        out_mc[p] = mc
+
+
+def _labels(t: TangleTable) -> np.ndarray:
+    return t.kind.astype(np.int64) * 3 + t.twist.astype(np.int64)
+
+
 class TopologyMeasure:
-    """d = 1 - s of :func:`tangleidx.distance.similarities` (best over the allowed
-    symmetries), bounded below by 1 - the index's similarity bounds
+    """d = 1 - s, s the similarity of :func:`tangleidx.distance.similarities` (best over the
+    allowed symmetries, the first on ties), computed by a compiled kernel (equal within
+    1e-12, tests/test_segments.py); bounded below by 1 - the index's similarity bounds
     (:func:`tangleidx.search.similarity_bounds`: the class bound per pair, the block bound
     per block of rows)."""
 
@@ -99,13 +162,31 @@ class TopologyMeasure:
                              f"{getattr(query, 'n_frames', type(query).__name__)}")
         self.index, self.swap, self.mirror = index, bool(swap), bool(mirror)
         self.frames = [query.take([i]) for i in range(query.n_frames)]
+        self.variants = query_variants(query, self.swap, self.mirror)
         self.n_query = query.n_frames
         self.block = int(MASS_BLOCK)
 
     def distances(self, qi, rows):
-        table = self.index.table
-        return _by_query_frame(qi, rows, self.n_query, lambda i, r: 1.0 - similarities(
-            self.frames[i], table, rows=r, swap=self.swap, mirror=self.mirror)[0])
+        qi = np.ascontiguousarray(qi, dtype=np.int64)
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        t = self.index.table
+        longest = int(max(np.diff(t.offsets).max(initial=0), 1)) + 1
+        best = np.full(len(qi), -np.inf)
+        for v in self.variants:
+            d, mc = np.empty(len(qi)), np.empty(len(qi))
+            _pair_distance_kernel(v.offsets, v.path_pair, _labels(v), v.gli, t.offsets, t.path_pair,
+                                  self._index_labels(), t.gli, qi, rows, np.empty(longest), np.empty(longest),
+                                  d, mc)
+            mq = np.bincount(v.element_frame(), weights=np.abs(v.gli), minlength=v.n_frames)[qi]
+            s = similarity_from_distance(d, mq, mc)
+            best = np.where(s > best, s, best)
+        return 1.0 - best
+
+    def _index_labels(self) -> np.ndarray:
+        cached = getattr(self.index, "_segments_labels", None)
+        if cached is None:
+            cached = self.index._segments_labels = _labels(self.index.table)
+        return cached
 
     def lower_bounds(self, qi, rows):
         return _by_query_frame(qi, rows, self.n_query, lambda i, r: 1.0 - similarity_bounds(
@@ -167,7 +248,7 @@ def band_limits(q: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, nogil=True)
-def _dtw_start(dm, lo, hi, width, out):
+def _dtw_start(dm, lo, hi, width, work, out):
     """Subsequence DTW of the Q query frames against the ``width`` columns from one start.
 
     dm (Q, >= width): the frame distances, read only inside the band lo[i] <= t <= hi[i].
@@ -175,22 +256,18 @@ def _dtw_start(dm, lo, hi, width, out):
     row; the first cell weighs 2. For every end t (segment length t + 1 >= ceil(Q / 2)) the
     cost is the least weighted sum over those paths, over Q + t + 1. out = (best normalised
     cost, its t (the smallest on ties), the path's cell count) or (inf, -1, 0) when no end
-    fits. Ties between predecessors go diagonal, then (0, 1), then (1, 0)."""
+    fits. Ties between predecessors go diagonal, then (0, 1), then (1, 0). work: float (6, >=
+    width) and int (6, >= width) scratch rows, as a tuple."""
     q = dm.shape[0]
     inf = np.inf
-    # per column t: cost and length of the path arriving diagonally (g), by (0, 1) (h), by (1, 0) (v)
-    pg = np.full(width, inf)
-    ph = np.full(width, inf)
-    pv = np.full(width, inf)
-    lg = np.zeros(width, np.int64)
-    lh = np.zeros(width, np.int64)
-    lv = np.zeros(width, np.int64)
-    cg = np.full(width, inf)
-    ch = np.full(width, inf)
-    cv = np.full(width, inf)
-    mg = np.zeros(width, np.int64)
-    mh = np.zeros(width, np.int64)
-    mv = np.zeros(width, np.int64)
+    # per column t: cost and cell count of the path arriving diagonally (g), by (0, 1) (h),
+    # by (1, 0) (v); p*: the previous row, c*: this one
+    fw, iw = work
+    pg, ph, pv, cg, ch, cv = fw[0], fw[1], fw[2], fw[3], fw[4], fw[5]
+    lg, lh, lv, mg, mh, mv = iw[0], iw[1], iw[2], iw[3], iw[4], iw[5]
+    pg[:width] = inf
+    ph[:width] = inf
+    pv[:width] = inf
     for i in range(q):
         t0 = lo[i]
         t1 = min(hi[i], width - 1)
@@ -270,9 +347,10 @@ def _dtw_starts(dm, col0, starts, widths, lo, hi, out):
     """_dtw_start for each start: its columns are dm[:, starts[s] - col0 :]."""
     q = dm.shape[0]
     tmp = np.empty(3)
+    work = (np.empty((6, 2 * q)), np.zeros((6, 2 * q), np.int64))
     for s in range(starts.shape[0]):
         c = starts[s] - col0
-        _dtw_start(dm[:, c:c + 2 * q], lo, hi, widths[s], tmp)
+        _dtw_start(dm[:, c:c + widths[s]], lo, hi, widths[s], work, tmp)
         out[s, 0] = tmp[0]
         out[s, 1] = tmp[1]
         out[s, 2] = tmp[2]
@@ -386,71 +464,75 @@ def _check_clips(clips, n: int) -> list[tuple[int, int]]:
 
 
 class _Cells:
-    """Values of (query frame, row) cells computed once, in chunks of rows (NaN: not yet)."""
+    """Values of (query frame, row) cells computed once, kept in chunks of rows (NaN: not
+    yet computed), read and filled as dense (Q, rows) windows."""
 
     def __init__(self, q: int, fn):
         self.q, self.fn = q, fn
         self.chunks: dict[int, np.ndarray] = {}
         self.computed = 0
 
-    def window(self, r0: int, r1: int, qi: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """(Q, r1 - r0) of rows r0..r1 - 1 with at least the cells (qi, rows) filled."""
-        need = self.get_missing(qi, rows)
-        if len(need[0]):
-            vals = self.fn(*need)
-            self.computed += len(vals)
-            self._put(need[0], need[1], vals)
+    def gather(self, r0: int, r1: int) -> np.ndarray:
         out = np.full((self.q, r1 - r0), np.nan)
         for c in range(r0 // _CHUNK, (r1 - 1) // _CHUNK + 1):
             arr = self.chunks.get(c)
-            if arr is None:
-                continue
-            a, b = max(r0, c * _CHUNK), min(r1, (c + 1) * _CHUNK)
-            out[:, a - r0:b - r0] = arr[:, a - c * _CHUNK:b - c * _CHUNK]
+            if arr is not None:
+                a, b = max(r0, c * _CHUNK), min(r1, (c + 1) * _CHUNK)
+                out[:, a - r0:b - r0] = arr[:, a - c * _CHUNK:b - c * _CHUNK]
         return out
 
-    def get_missing(self, qi, rows):
-        chunk = rows // _CHUNK
-        have = np.zeros(len(rows), dtype=bool)
-        for c in np.unique(chunk):
-            arr = self.chunks.get(int(c))
+    def keep(self, r0: int, dm: np.ndarray) -> None:
+        r1 = r0 + dm.shape[1]
+        for c in range(r0 // _CHUNK, (r1 - 1) // _CHUNK + 1):
+            arr = self.chunks.get(c)
             if arr is None:
-                self.chunks[int(c)] = np.full((self.q, _CHUNK), np.nan)
-                continue
-            sel = np.flatnonzero(chunk == c)
-            have[sel] = ~np.isnan(arr[qi[sel], rows[sel] - c * _CHUNK])
-        return qi[~have], rows[~have]
-
-    def _put(self, qi, rows, vals):
-        chunk = rows // _CHUNK
-        for c in np.unique(chunk):
-            sel = np.flatnonzero(chunk == c)
-            self.chunks[int(c)][qi[sel], rows[sel] - c * _CHUNK] = vals[sel]
+                arr = self.chunks[c] = np.full((self.q, _CHUNK), np.nan)
+            a, b = max(r0, c * _CHUNK), min(r1, (c + 1) * _CHUNK)
+            arr[:, a - c * _CHUNK:b - c * _CHUNK] = dm[:, a - r0:b - r0]
 
 
-def _band_cells(q, lo, hi, starts, stops):
-    """The (query frame, row) cells in the band of any of ``starts`` (unique)."""
-    qi, rows = [], []
-    for i in range(q):
-        a = starts + lo[i]
-        b = np.minimum(starts + hi[i], stops - 1)
-        cnt = np.maximum(b - a + 1, 0)
-        r = np.repeat(a, cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
-        r = np.unique(r)
-        qi.append(np.full(len(r), i, dtype=np.int64))
-        rows.append(r)
-    return np.concatenate(qi), np.concatenate(rows)
+@njit(cache=True, nogil=True)
+def _band_mask(lo, hi, starts, stops, r0, mask):
+    """mask[i, r - r0] = True for every cell (i, r) in the band of one of ``starts``."""
+    q = mask.shape[0]
+    for s in range(starts.shape[0]):
+        a = starts[s]
+        for i in range(q):
+            for r in range(a + lo[i], min(a + hi[i], stops[s] - 1) + 1):
+                mask[i, r - r0] = True
 
 
 def _run_dtw(cells: _Cells, q, lo, hi, starts, stops):
-    """(Q, 3) DTW results (cost, end offset, length) of ``starts`` on the values of ``cells``."""
-    qi, rows = _band_cells(q, lo, hi, starts, stops)
-    r0, r1 = int(starts.min()), int(min(stops.max(), starts.max() + 2 * q))
-    dm = cells.window(r0, r1 + 2 * q, qi, rows)
-    dm = np.where(np.isnan(dm), 1.0, dm)       # outside the band: never read
-    widths = np.minimum(2 * q, stops - starts)
+    """(len(starts), 3) DTW results (cost, end offset, cells) of sorted ``starts`` on the
+    values of ``cells``, computing the missing band cells in one call of the measure.
+
+    Starts closer than 2Q rows share one window of rows (and the cells of their bands)."""
+    cut = np.flatnonzero((np.diff(starts) > 2 * q) | (np.diff(stops) != 0)) + 1
+    groups = np.split(np.arange(len(starts)), cut)
+    windows, need_q, need_r = [], [], []
+    for g in groups:
+        s, e = starts[g], stops[g]
+        r0, r1 = int(s[0]), int(min(e[-1], s[-1] + 2 * q))
+        mask = np.zeros((q, r1 - r0), dtype=bool)
+        _band_mask(lo, hi, s, e, r0, mask)
+        dm = cells.gather(r0, r1)
+        qi, col = np.nonzero(mask & np.isnan(dm))
+        windows.append((g, r0, dm, qi, col))
+        need_q.append(qi)
+        need_r.append(col + r0)
+    need_q, need_r = np.concatenate(need_q), np.concatenate(need_r)
+    vals = cells.fn(need_q, need_r) if len(need_q) else np.zeros(0)
+    cells.computed += len(vals)
     out = np.empty((len(starts), 3))
-    _dtw_starts(np.ascontiguousarray(dm), r0, starts, widths, lo, hi, out)
+    at = 0
+    for g, r0, dm, qi, col in windows:
+        dm[qi, col] = vals[at:at + len(qi)]
+        at += len(qi)
+        cells.keep(r0, dm)
+        widths = np.minimum(2 * q, stops[g] - starts[g])
+        res = np.empty((len(g), 3))
+        _dtw_starts(np.where(np.isnan(dm), 1.0, dm), r0, starts[g], widths, lo, hi, res)  # NaN: off the band
+        out[g] = res
     return out
 
 
