@@ -55,7 +55,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import ROOT, Table, log, machine_info  # noqa: E402
 
-BENCHMARKS = ("descriptor", "build", "query")
+BENCHMARKS = ("descriptor", "build", "query", "segments")
 
 
 def main(argv=None) -> int:

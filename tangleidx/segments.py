@@ -572,96 +572,81 @@ def top_rows(measure: FrameMeasure, clips: Sequence[tuple[int, int]], k: int = 1
     """The same result as :func:`brute_force_rows`, computing few exact distances.
 
     Best first over three levels of lower bounds on a start's cost (docs/ALGORITHM.md):
-    blocks of starts (from the measure's block bounds), single starts (the DTW itself run on
-    the per-pair lower bounds, never above the exact DTW since the DP is monotone in its
-    cell costs), and exact starts. It stops when nothing left unevaluated can rank before the
-    k-th result (cost, start row): such a candidate cannot change greedy NMS's first k picks.
+    blocks of starts by the envelope of the measure's block bounds, single starts by the DTW
+    on the per-pair lower bounds (never above the exact DTW: the DP is monotone in its cell
+    costs), and exact starts. It stops when nothing
+    left unevaluated can rank before the k-th result (cost, start row): such a candidate
+    cannot change greedy NMS's first k picks.
     """
+    import heapq
+
     q = int(measure.n_query)
     k = int(k)
     n = n_rows if n_rows is not None else max([r1 for _, r1 in clips] + [0])
     clips = _check_clips(clips, n)
     lo, hi = band_limits(q)
     starts, stops = _candidate_starts(q, clips, excluded)
-    empty = SegmentRows(*(np.zeros(0, t) for t in (np.int64, np.int64, float, np.int64)))
     if not len(starts):
-        return empty
+        return SegmentRows(*(np.zeros(0, t) for t in (np.int64, np.int64, float, np.int64)))
     block = int(measure.block)
-    blb = np.asarray(measure.block_lower_bounds(), dtype=np.float64)
+    blb = np.ascontiguousarray(measure.block_lower_bounds(), dtype=np.float64)
     nb = blb.shape[1]
-    # First and last candidate start of each block (first > last: none).
     blk_of = starts // block
     first = np.full(nb, np.iinfo(np.int64).max, np.int64)
     last = np.full(nb, -1, np.int64)
     np.minimum.at(first, blk_of, starts)
     np.maximum.at(last, blk_of, starts)
     bb = np.empty(nb)
-    _block_bounds_kernel(np.ascontiguousarray(blb), block, lo, hi, first, last, blb.min(axis=0), bb)
-    live = np.flatnonzero(np.isfinite(bb))
-    blk_order = live[np.lexsort((live, bb[live]))]
-    blk_pos = 0
+    _block_bounds_kernel(blb, block, lo, hi, first, last, blb.min(axis=0), bb)
     start_pos = np.searchsorted(starts, np.arange(nb + 1) * block)
 
+    # The queue: (bound, first start row, level, id). Level 1: a block by its envelope bound,
+    # 2: a start by its DTW on per-pair bounds.
+    live = np.flatnonzero(np.isfinite(bb))
+    heap = list(zip(bb[live].tolist(), first[live].tolist(), [1] * len(live), live.tolist()))
+    heapq.heapify(heap)
     lb_cells = _Cells(q, measure.lower_bounds)
     ex_cells = _Cells(q, measure.distances)
-    pool_lb = np.zeros(0)
-    pool_start = np.zeros(0, np.int64)
-    pool_stop = np.zeros(0, np.int64)
-    ev_cost, ev_start, ev_end, ev_len = (np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
-                                         np.zeros(0, np.int64))
+    ev_cost, ev_start, ev_end, ev_len = [], [], [], []
+    cost = np.zeros(0)
+    start_rows = np.zeros(0, np.int64)
     picked = np.zeros(0, np.int64)
-
-    def ranks_after_kth(bound: float, row: int) -> bool:
-        if len(picked) < k:
-            return False
-        c_k, a_k = ev_cost[picked[-1]], ev_start[picked[-1]]
-        return bound > c_k or (bound == c_k and row > a_k)
-
-    while True:
-        next_blk = (bb[blk_order[blk_pos]], int(first[blk_order[blk_pos]])) if blk_pos < len(blk_order) \
-            else (np.inf, 0)
-        if len(pool_lb):
-            j = np.lexsort((pool_start, pool_lb))
-            pool_lb, pool_start, pool_stop = pool_lb[j], pool_start[j], pool_stop[j]
-        best_pool = (pool_lb[0], int(pool_start[0])) if len(pool_lb) else (np.inf, 0)
-        frontier = min(next_blk, best_pool)
-        if frontier[0] == np.inf or ranks_after_kth(*frontier):
-            break
-        if best_pool <= next_blk:
-            # Exact DTW of the pool's best starts that still rank before the next block.
-            take = 1
-            while (take < min(_START_BATCH, len(pool_lb))
-                   and (pool_lb[take], int(pool_start[take])) <= next_blk):
-                take += 1
-            s, e = pool_start[:take], pool_stop[:take]
-            pool_lb, pool_start, pool_stop = pool_lb[take:], pool_start[take:], pool_stop[take:]
-            o = np.argsort(s)
-            s, e = s[o], e[o]
-            res = _run_dtw(ex_cells, q, lo, hi, s, e)
-            ok = res[:, 1] >= 0
-            ev_cost = np.concatenate([ev_cost, res[ok, 0]])
-            ev_start = np.concatenate([ev_start, s[ok]])
-            ev_end = np.concatenate([ev_end, s[ok] + res[ok, 1].astype(np.int64)])
-            ev_len = np.concatenate([ev_len, res[ok, 2].astype(np.int64)])
-            picked = _select(ev_cost, ev_start, ev_end, k, max_overlap)
+    batch = {1: _BLOCK_BATCH, 2: _START_BATCH}
+    while heap:
+        top = heap[0]
+        if len(picked) == k:
+            c_k, a_k = cost[picked[-1]], start_rows[picked[-1]]
+            if top[0] > c_k or (top[0] == c_k and top[1] > a_k):
+                break
+        level = top[2]
+        items = []
+        while heap and heap[0][2] == level and len(items) < batch[level]:
+            items.append(heapq.heappop(heap))
+        ids = np.array(sorted(it[3] for it in items), dtype=np.int64)
+        bound = dict((it[3], it[0]) for it in items)
+        if level == 1:
+            sel = np.concatenate([np.arange(start_pos[b], start_pos[b + 1]) for b in ids])
+            res = _run_dtw(lb_cells, q, lo, hi, starts[sel], stops[sel])
+            floor = np.repeat([bound[b] for b in ids.tolist()], start_pos[ids + 1] - start_pos[ids])
+            for j in np.flatnonzero(res[:, 1] >= 0).tolist():
+                heapq.heappush(heap, (max(float(res[j, 0]), float(floor[j])), int(starts[sel[j]]), 2,
+                                      int(sel[j])))
         else:
-            # Bound the starts of the next blocks by the DTW on the per-pair lower bounds.
-            blks = blk_order[blk_pos:blk_pos + _BLOCK_BATCH]
-            blks = blks[[not ranks_after_kth(bb[b], int(first[b])) for b in blks]] if len(picked) == k else blks
-            blk_pos += _BLOCK_BATCH
-            if not len(blks):
-                continue
-            sel = np.concatenate([np.arange(start_pos[b], start_pos[b + 1]) for b in np.sort(blks)])
-            s, e = starts[sel], stops[sel]
-            res = _run_dtw(lb_cells, q, lo, hi, s, e)
-            ok = res[:, 1] >= 0
-            lb = np.maximum(res[ok, 0], np.repeat(bb, np.diff(start_pos))[sel][ok])
-            pool_lb = np.concatenate([pool_lb, lb])
-            pool_start = np.concatenate([pool_start, s[ok]])
-            pool_stop = np.concatenate([pool_stop, e[ok]])
-    return SegmentRows(ev_start[picked], ev_end[picked], ev_cost[picked], ev_len[picked],
+            res = _run_dtw(ex_cells, q, lo, hi, starts[ids], stops[ids])
+            ok = np.flatnonzero(res[:, 1] >= 0)
+            ev_cost.append(res[ok, 0])
+            ev_start.append(starts[ids[ok]])
+            ev_end.append(starts[ids[ok]] + res[ok, 1].astype(np.int64))
+            ev_len.append(res[ok, 2].astype(np.int64))
+            cost, start_rows = np.concatenate(ev_cost), np.concatenate(ev_start)
+            picked = _select(cost, start_rows, np.concatenate(ev_end), k, max_overlap)
+    if not ev_cost:
+        return SegmentRows(*(np.zeros(0, t) for t in (np.int64, np.int64, float, np.int64)),
+                           n_bounded_cells=lb_cells.computed)
+    ends, lengths = np.concatenate(ev_end), np.concatenate(ev_len)
+    return SegmentRows(start_rows[picked], ends[picked], cost[picked], lengths[picked],
                        n_exact_cells=ex_cells.computed, n_bounded_cells=lb_cells.computed,
-                       n_exact_starts=len(ev_cost))
+                       n_exact_starts=len(cost))
 
 
 # ---------------------------------------------------------------------------------------
