@@ -21,7 +21,7 @@ from numba import njit
 from .distance import query_variants, similarity_from_distance
 from .errors import InputError
 from .index import Index
-from .search import MASS_BLOCK, similarity_bounds
+from .search import KEY_SPACE, MASS_BLOCK, N_CLASSES, SLACK_ABS, SLACK_REL, similarity_bounds
 from .tanglelist import TangleTable
 
 MAX_OVERLAP = 0.5     # results overlap by at most this share of the shorter one
@@ -145,6 +145,64 @@ def _pair_distance_kernel(q_off, q_pp, q_lab, q_gli, c_off, c_pp, c_lab, c_gli, 
         out_mc[p] = mc
 
 
+@njit(cache=True, nogil=True)
+def _pair_class_bound_kernel(qmass, qtotal, lut, c_off, c_key, c_gli, c_total, qi, rows, acc, touched,
+                             slack_abs, slack_rel, out):
+    """out[p] = the class bound on the similarity of query frame qi[p] and row rows[p] (best
+    over the variants): the search's per-class bound (:func:`tangleidx.search.similarity_bounds`,
+    kind "class"), for many query frames at once. lut (KEY_SPACE + 1,): the slot of each class
+    key among the classes any query frame has, S (no slot) for the others; qmass (V, Q, S):
+    the variants' class masses. Pairs sorted by row, so each row's class masses (acc, by
+    slot; touched: the slots) are summed once for all the query frames paired with it; the
+    classes no query frame has add min(C, 0) = 0 and are skipped."""
+    n_var = qmass.shape[0]
+    cur = -1
+    n_t = 0
+    for p in range(qi.shape[0]):
+        r = rows[p]
+        if r != cur:
+            for t in range(n_t):
+                acc[touched[t]] = 0.0
+            n_t = 0
+            for e in range(c_off[r], c_off[r + 1]):
+                k = lut[c_key[e]]
+                if k == acc.shape[0]:
+                    continue
+                if acc[k] == 0.0:
+                    touched[n_t] = k
+                    n_t += 1
+                acc[k] += abs(c_gli[e])
+            cur = r
+        i = qi[p]
+        mc = c_total[r]
+        best = 0.0
+        for v in range(n_var):
+            inter = 0.0
+            for t in range(n_t):
+                k = touched[t]
+                a = acc[k]
+                b = qmass[v, i, k]
+                inter += a if a < b else b
+            denom = qtotal[v, i] + mc
+            x = 1.0
+            if denom > 0.0:
+                x = (2.0 * inter + slack_abs) / denom + slack_rel
+                if x > 1.0:
+                    x = 1.0
+            if x > best:
+                best = x
+        out[p] = best
+
+
+def _class_keys(t: TangleTable) -> np.ndarray:
+    """int64 (E,): the class key of every element, as the search's class bound uses them
+    (path pair x 24 + kind x 6 + twist x 2 + (gli < 0)); KEY_SPACE for a damaged element."""
+    key = (t.path_pair.astype(np.int64) * N_CLASSES + t.kind.astype(np.int64) * 6
+           + t.twist.astype(np.int64) * 2 + (t.gli < 0))
+    bad = (t.path_pair >= 100) | (t.kind >= 4) | (t.twist >= 3)
+    return np.where(bad, KEY_SPACE, key)
+
+
 def _labels(t: TangleTable) -> np.ndarray:
     return t.kind.astype(np.int64) * 3 + t.twist.astype(np.int64)
 
@@ -165,12 +223,13 @@ class TopologyMeasure:
         self.variants = query_variants(query, self.swap, self.mirror)
         self.n_query = query.n_frames
         self.block = int(MASS_BLOCK)
+        self._qmass = None
 
     def distances(self, qi, rows):
         qi = np.ascontiguousarray(qi, dtype=np.int64)
         rows = np.ascontiguousarray(rows, dtype=np.int64)
         t = self.index.table
-        longest = int(max(np.diff(t.offsets).max(initial=0), 1)) + 1
+        longest = self._longest() + 1
         best = np.full(len(qi), -np.inf)
         for v in self.variants:
             d, mc = np.empty(len(qi)), np.empty(len(qi))
@@ -182,6 +241,13 @@ class TopologyMeasure:
             best = np.where(s > best, s, best)
         return 1.0 - best
 
+    def _longest(self) -> int:
+        """The most elements of an indexed frame (at least 1)."""
+        cached = getattr(self.index, "_segments_longest", None)
+        if cached is None:
+            cached = self.index._segments_longest = int(max(np.diff(self.index.table.offsets).max(initial=0), 1))
+        return cached
+
     def _index_labels(self) -> np.ndarray:
         cached = getattr(self.index, "_segments_labels", None)
         if cached is None:
@@ -189,8 +255,33 @@ class TopologyMeasure:
         return cached
 
     def lower_bounds(self, qi, rows):
-        return _by_query_frame(qi, rows, self.n_query, lambda i, r: 1.0 - similarity_bounds(
-            self.index, self.frames[i], swap=self.swap, mirror=self.mirror, rows=r, kind="class"))
+        qi = np.asarray(qi, dtype=np.int64)
+        rows = np.asarray(rows, dtype=np.int64)
+        if self._qmass is None:
+            keys = [_class_keys(var) for var in self.variants]
+            used = np.unique(np.concatenate(keys))
+            used = used[used < KEY_SPACE]                # a damaged element matches nothing
+            self._lut = np.full(KEY_SPACE + 1, len(used), dtype=np.int64)
+            self._lut[used] = np.arange(len(used))
+            self._qmass = np.zeros((len(self.variants), self.n_query, len(used) + 1))
+            self._qtotal = np.zeros((len(self.variants), self.n_query))
+            for v, var in enumerate(self.variants):
+                np.add.at(self._qmass[v], (var.element_frame(), self._lut[keys[v]]), np.abs(var.gli))
+                np.add.at(self._qtotal[v], var.element_frame(), np.abs(var.gli))
+            self._qmass = np.ascontiguousarray(self._qmass[:, :, :-1])
+        keys = getattr(self.index, "_segments_class_keys", None)
+        if keys is None:
+            keys = self.index._segments_class_keys = _class_keys(self.index.table)
+        order = np.argsort(rows, kind="stable") if np.any(np.diff(rows) < 0) else np.arange(len(rows))
+        t = self.index.table
+        ub = np.empty(len(rows))
+        _pair_class_bound_kernel(self._qmass, self._qtotal, self._lut, t.offsets, keys, t.gli, self.index.total_mass,
+                                 qi[order], rows[order], np.zeros(self._qmass.shape[2]),
+                                 np.zeros(self._longest(), np.int64),
+                                 SLACK_ABS, SLACK_REL, ub)
+        out = np.empty(len(rows))
+        out[order] = 1.0 - ub
+        return out
 
     def block_lower_bounds(self):
         n = self.index.n_frames
@@ -502,9 +593,49 @@ def _band_mask(lo, hi, starts, stops, r0, mask):
                 mask[i, r - r0] = True
 
 
-def _run_dtw(cells: _Cells, q, lo, hi, starts, stops):
+@njit(cache=True, nogil=True)
+def _envelope_starts(dm, col0, starts, widths, lo, hi, out):
+    """out[s] = the envelope bound of start s on the cell values dm (NaN: not computed):
+    (R + the least sum of column minima over an admissible length) / (Q + M), R the sum over
+    query frames of their least cell in the band (each is entered once with weight 1), the
+    column minimum over the computed cells of a column (each segment frame is entered once
+    with weight 1; the rows it can be aligned with are among those). inf: no length fits."""
+    q = dm.shape[0]
+    ncol = dm.shape[1]
+    cmin = np.empty(ncol)
+    for j in range(ncol):
+        m = np.inf
+        for i in range(q):
+            x = dm[i, j]
+            if x == x and x < m:
+                m = x
+        cmin[j] = m if m < np.inf else 0.0
+    m_lo = (q + 1) // 2
+    for s in range(starts.shape[0]):
+        c = starts[s] - col0
+        w = widths[s]
+        r = 0.0
+        for i in range(q):
+            m = np.inf
+            for t in range(lo[i], min(hi[i], w - 1) + 1):
+                if dm[i, c + t] < m:
+                    m = dm[i, c + t]
+            r += m if m < np.inf else 0.0
+        best = np.inf
+        acc = 0.0
+        for t in range(w):
+            acc += cmin[c + t]
+            if t + 1 >= m_lo:
+                x = (r + acc) / (q + t + 1)
+                if x < best:
+                    best = x
+        out[s] = best
+
+
+def _run_dtw(cells: _Cells, q, lo, hi, starts, stops, envelope: bool = False):
     """(len(starts), 3) DTW results (cost, end offset, cells) of sorted ``starts`` on the
-    values of ``cells``, computing the missing band cells in one call of the measure.
+    values of ``cells``, computing the missing band cells in one call of the measure; with
+    ``envelope``, (len(starts),) envelope bounds instead (_envelope_starts).
 
     Starts closer than 2Q rows share one window of rows (and the cells of their bands)."""
     cut = np.flatnonzero((np.diff(starts) > 2 * q) | (np.diff(stops) != 0)) + 1
@@ -516,20 +647,25 @@ def _run_dtw(cells: _Cells, q, lo, hi, starts, stops):
         mask = np.zeros((q, r1 - r0), dtype=bool)
         _band_mask(lo, hi, s, e, r0, mask)
         dm = cells.gather(r0, r1)
-        qi, col = np.nonzero(mask & np.isnan(dm))
+        col, qi = np.nonzero((mask & np.isnan(dm)).T)     # by row: measures reuse a row's data
         windows.append((g, r0, dm, qi, col))
         need_q.append(qi)
         need_r.append(col + r0)
     need_q, need_r = np.concatenate(need_q), np.concatenate(need_r)
     vals = cells.fn(need_q, need_r) if len(need_q) else np.zeros(0)
     cells.computed += len(vals)
-    out = np.empty((len(starts), 3))
+    out = np.empty(len(starts)) if envelope else np.empty((len(starts), 3))
     at = 0
     for g, r0, dm, qi, col in windows:
         dm[qi, col] = vals[at:at + len(qi)]
         at += len(qi)
         cells.keep(r0, dm)
         widths = np.minimum(2 * q, stops[g] - starts[g])
+        if envelope:
+            res = np.empty(len(g))
+            _envelope_starts(dm, r0, starts[g], widths, lo, hi, res)
+            out[g] = res
+            continue
         res = np.empty((len(g), 3))
         _dtw_starts(np.where(np.isnan(dm), 1.0, dm), r0, starts[g], widths, lo, hi, res)  # NaN: off the band
         out[g] = res
@@ -600,8 +736,9 @@ def top_rows(measure: FrameMeasure, clips: Sequence[tuple[int, int]], k: int = 1
     _block_bounds_kernel(blb, block, lo, hi, first, last, blb.min(axis=0), bb)
     start_pos = np.searchsorted(starts, np.arange(nb + 1) * block)
 
-    # The queue: (bound, first start row, level, id). Level 1: a block by its envelope bound,
-    # 2: a start by its DTW on per-pair bounds.
+    # The queue: (bound, first start row, level, id). Level 1: a block by its envelope bound
+    # on block bounds; 2: a start by its envelope bound on per-pair bounds; 3: a start by its
+    # DTW on per-pair bounds; popping a level-3 start evaluates it exactly.
     live = np.flatnonzero(np.isfinite(bb))
     heap = list(zip(bb[live].tolist(), first[live].tolist(), [1] * len(live), live.tolist()))
     heapq.heapify(heap)
@@ -611,7 +748,7 @@ def top_rows(measure: FrameMeasure, clips: Sequence[tuple[int, int]], k: int = 1
     cost = np.zeros(0)
     start_rows = np.zeros(0, np.int64)
     picked = np.zeros(0, np.int64)
-    batch = {1: _BLOCK_BATCH, 2: _START_BATCH}
+    batch = {1: _BLOCK_BATCH, 2: _BLOCK_BATCH, 3: _START_BATCH}
     while heap:
         top = heap[0]
         if len(picked) == k:
@@ -626,11 +763,15 @@ def top_rows(measure: FrameMeasure, clips: Sequence[tuple[int, int]], k: int = 1
         bound = dict((it[3], it[0]) for it in items)
         if level == 1:
             sel = np.concatenate([np.arange(start_pos[b], start_pos[b + 1]) for b in ids])
-            res = _run_dtw(lb_cells, q, lo, hi, starts[sel], stops[sel])
+            env = _run_dtw(lb_cells, q, lo, hi, starts[sel], stops[sel], envelope=True)
             floor = np.repeat([bound[b] for b in ids.tolist()], start_pos[ids + 1] - start_pos[ids])
+            for j in np.flatnonzero(env < np.inf).tolist():
+                heapq.heappush(heap, (max(float(env[j]), float(floor[j])), int(starts[sel[j]]), 2, int(sel[j])))
+        elif level == 2:
+            res = _run_dtw(lb_cells, q, lo, hi, starts[ids], stops[ids])
             for j in np.flatnonzero(res[:, 1] >= 0).tolist():
-                heapq.heappush(heap, (max(float(res[j, 0]), float(floor[j])), int(starts[sel[j]]), 2,
-                                      int(sel[j])))
+                heapq.heappush(heap, (max(float(res[j, 0]), bound[int(ids[j])]), int(starts[ids[j]]), 3,
+                                      int(ids[j])))
         else:
             res = _run_dtw(ex_cells, q, lo, hi, starts[ids], stops[ids])
             ok = np.flatnonzero(res[:, 1] >= 0)
