@@ -102,7 +102,7 @@ def run(quick: bool, results: dict) -> list[Table]:
             table.add(f"{n:,}", f"{med:.3f}", f"{max(warm):.3f}", f"{np.median(cold):.2f}", brute_label,
                       f"{brute / med:.0f}x", f"{exact:.0f} ({exact / (brute_cells_per_frame * n):.2%})",
                       f"{np.median([w[1] for w in work]):.0f}", f"{np.median([w[2] for w in work]):.0f}",
-                      "yes" if same else "NO" if brute_t else "(not run)", verdict(med, TARGET_S, False))
+                      ("yes" if same else "NO") if brute_t else "(not run)", verdict(med, TARGET_S, False))
             res_all[str(n)] = {"warm_s": warm, "cold_s": cold, "brute_s": brute, "brute_measured": bool(brute_t),
                                "work": work, "same": same if brute_t else None, "query_rows": starts}
             index.close()

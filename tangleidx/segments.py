@@ -632,10 +632,11 @@ def _envelope_starts(dm, col0, starts, widths, lo, hi, out):
         out[s] = best
 
 
-def _run_dtw(cells: _Cells, q, lo, hi, starts, stops, envelope: bool = False):
+def _run_dtw(cells: _Cells, q, lo, hi, starts, stops, envelope: bool = False, complete: bool = False):
     """(len(starts), 3) DTW results (cost, end offset, cells) of sorted ``starts`` on the
     values of ``cells``, computing the missing band cells in one call of the measure; with
-    ``envelope``, (len(starts),) envelope bounds instead (_envelope_starts).
+    ``envelope``, (len(starts),) envelope bounds instead (_envelope_starts). ``complete``:
+    the band cells are known to be computed already.
 
     Starts closer than 2Q rows share one window of rows (and the cells of their bands)."""
     cut = np.flatnonzero((np.diff(starts) > 2 * q) | (np.diff(stops) != 0)) + 1
@@ -644,30 +645,33 @@ def _run_dtw(cells: _Cells, q, lo, hi, starts, stops, envelope: bool = False):
     for g in groups:
         s, e = starts[g], stops[g]
         r0, r1 = int(s[0]), int(min(e[-1], s[-1] + 2 * q))
+        dm = cells.gather(r0, r1)
+        if complete:
+            windows.append((g, r0, dm, None, None))
+            continue
         mask = np.zeros((q, r1 - r0), dtype=bool)
         _band_mask(lo, hi, s, e, r0, mask)
-        dm = cells.gather(r0, r1)
         col, qi = np.nonzero((mask & np.isnan(dm)).T)     # by row: measures reuse a row's data
         windows.append((g, r0, dm, qi, col))
         need_q.append(qi)
         need_r.append(col + r0)
-    need_q, need_r = np.concatenate(need_q), np.concatenate(need_r)
-    vals = cells.fn(need_q, need_r) if len(need_q) else np.zeros(0)
-    cells.computed += len(vals)
+    if need_q:
+        need_q, need_r = np.concatenate(need_q), np.concatenate(need_r)
+        vals = cells.fn(need_q, need_r) if len(need_q) else np.zeros(0)
+        cells.computed += len(vals)
     out = np.empty(len(starts)) if envelope else np.empty((len(starts), 3))
     at = 0
     for g, r0, dm, qi, col in windows:
-        dm[qi, col] = vals[at:at + len(qi)]
-        at += len(qi)
-        cells.keep(r0, dm)
+        if qi is not None and len(qi):
+            dm[qi, col] = vals[at:at + len(qi)]
+            at += len(qi)
+            cells.keep(r0, dm)
         widths = np.minimum(2 * q, stops[g] - starts[g])
+        res = np.empty(len(g)) if envelope else np.empty((len(g), 3))
         if envelope:
-            res = np.empty(len(g))
             _envelope_starts(dm, r0, starts[g], widths, lo, hi, res)
-            out[g] = res
-            continue
-        res = np.empty((len(g), 3))
-        _dtw_starts(np.where(np.isnan(dm), 1.0, dm), r0, starts[g], widths, lo, hi, res)  # NaN: off the band
+        else:
+            _dtw_starts(dm, r0, starts[g], widths, lo, hi, res)     # reads band cells only: no NaN
         out[g] = res
     return out
 
@@ -768,7 +772,7 @@ def top_rows(measure: FrameMeasure, clips: Sequence[tuple[int, int]], k: int = 1
             for j in np.flatnonzero(env < np.inf).tolist():
                 heapq.heappush(heap, (max(float(env[j]), float(floor[j])), int(starts[sel[j]]), 2, int(sel[j])))
         elif level == 2:
-            res = _run_dtw(lb_cells, q, lo, hi, starts[ids], stops[ids])
+            res = _run_dtw(lb_cells, q, lo, hi, starts[ids], stops[ids], complete=True)   # cells from level 1
             for j in np.flatnonzero(res[:, 1] >= 0).tolist():
                 heapq.heappush(heap, (max(float(res[j, 0]), bound[int(ids[j])]), int(starts[ids[j]]), 3,
                                       int(ids[j])))
