@@ -190,3 +190,64 @@ def resolve_ref(index, text: str, skeleton_map: dict[str, str] | str | Path | No
     if isinstance(parsed.target, tuple):
         return _files_query(index, parsed, skeleton_map)
     return _indexed_query(index, parsed)
+
+
+# --------------------------------------------------------------------------------- spans
+
+SPAN_FORMS = "expected CLIP:START-END (frames) or CLIP@T0-T1 (seconds), e.g. hug:10-70, hug@0.5-2"
+_NUMBER = r"(\d+(?:\.\d*)?|\.\d+)"     # no sign, no exponent: the '-' between them stays unambiguous
+_SPAN_TAIL = re.compile(rf"^\s*{_NUMBER}\s*-\s*{_NUMBER}\s*$")
+
+
+@dataclass(frozen=True)
+class ParsedSpan:
+    """The syntax of a SPAN: ``clip``, then frames ``start``..``end`` (both included, 0-based) for
+    ``CLIP:START-END``, or ``t0``..``t1`` seconds for ``CLIP@T0-T1`` (the other pair is None)."""
+
+    text: str
+    clip: str
+    start: int | None = None
+    end: int | None = None
+    t0: float | None = None
+    t1: float | None = None
+
+
+def parse_span(text: str) -> ParsedSpan:
+    """Parse a SPAN, ``CLIP:START-END`` or ``CLIP@T0-T1`` (split at the last ``:`` or ``@``, so
+    clip names may hold both; the range is two numbers joined by ``-``).
+
+    Only the syntax: START <= END, both whole (frames), or T0 <= T1 (seconds); numbers carry no
+    sign or exponent. Whether the clip exists and the range lies in it is for the caller, who
+    knows the index. Raises :class:`~tangleidx.errors.ReferenceError_` with one line that quotes
+    the text and shows the forms.
+    """
+    text = str(text).strip()
+    cut = max(text.rfind(":"), text.rfind("@"))
+    if not text or cut < 0:
+        raise ReferenceError_(f"SPAN {text!r}: {SPAN_FORMS}")
+    clip, sep, tail = text[:cut].strip(), text[cut], text[cut + 1:]
+    if not clip:
+        raise ReferenceError_(f"SPAN {text!r}: no clip name before {sep!r}; {SPAN_FORMS}")
+    m = _SPAN_TAIL.match(tail)
+    if m is None:
+        raise ReferenceError_(f"SPAN {text!r}: {tail.strip()!r} is not a range FIRST-LAST; {SPAN_FORMS}")
+    lo, hi = m.group(1), m.group(2)
+    if sep == ":":
+        if not (_WHOLE.match(lo) and _WHOLE.match(hi)):
+            raise ReferenceError_(f"SPAN {text!r}: frames {lo!r} and {hi!r} must be whole numbers "
+                                  f"(for seconds write {clip}@T0-T1); {SPAN_FORMS}")
+        start, end = int(lo), int(hi)
+        if start > end:
+            raise ReferenceError_(f"SPAN {text!r}: the first frame {start} comes after the last {end}")
+        return ParsedSpan(text, clip, start=start, end=end)
+    t0, t1 = float(lo), float(hi)
+    if t0 > t1:
+        raise ReferenceError_(f"SPAN {text!r}: the start {t0:g} s comes after the end {t1:g} s")
+    return ParsedSpan(text, clip, t0=t0, t1=t1)
+
+
+def is_span(text: str) -> bool:
+    """Whether ``text`` is written as a SPAN (a range after its last ``:`` or ``@``), not a REF."""
+    text = str(text)
+    cut = max(text.rfind(":"), text.rfind("@"))
+    return cut > 0 and _SPAN_TAIL.match(text[cut + 1:]) is not None
