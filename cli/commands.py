@@ -192,6 +192,7 @@ def _stdin_refs():
     "  tangleidx query samples.h5 headlock:40 -k 5 --render pictures/",
     "  printf 'hug:10\\npiggyback:30\\n' | tangleidx query samples.h5 - --format tsv",
     "  tangleidx query samples.h5 - --format json < refs.txt | jq -r '.clip'",
+    "  tangleidx query samples.h5 headlock:36-89 -k 5 --exclude-clip",
     "",
     "REF forms (split at the LAST ':' or '@', so clip names may contain both):",
     "  CLIP:FRAME        frame number as in the clip's file (0 = first frame);",
@@ -201,6 +202,14 @@ def _stdin_refs():
     "                    (A.bvh,B.bvh@SECONDS works too)",
     "  -                 read one REF per line from stdin ('#' lines and blank lines",
     "                    are skipped); a bad line is reported and the rest answered",
+    "",
+    "SPAN forms (answered with the k best segments, by subsequence DTW):",
+    "  CLIP:START-END    frames START..END (inclusive) of an indexed clip",
+    "  CLIP@T0-T1        the indexed frames from T0 to T1 seconds",
+    "  A.bvh,B.bvh:START-END  frames of a pair of files outside the index",
+    "  Segment columns: rank, clip, start, end, start/end time, score (1 - the DTW cost",
+    "  per unit of path length, docs/ALGORITHM.md 'Segment queries'), length (aligned",
+    "  frame pairs); JSON and TSV add the frame fields of the segment's first frame.",
     "",
     "Output columns: query, rank, clip, frame, time (seconds), similarity",
     "(1 - D/(M1+M2): 1 = same tangles), distance D (TangleList edit distance).",
@@ -231,7 +240,7 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     first (ties by index order).
     """
     from tangleidx.errors import TangleIdxError
-    from tangleidx.refs import resolve_ref
+    from tangleidx.refs import is_span, resolve_ref
     from tangleidx.search import search
 
     if render_dir is not None:
@@ -247,6 +256,11 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     for line_no, text in refs:
         seen += 1
         try:
+            if is_span(text):       # CLIP:START-END etc.: segments (tangleidx.segments)
+                status = max(status, _query_span(index, text, k, fmt, swap, mirror, min_similarity,
+                                                 exclude_clip, skeleton_map, tables, render_dir))
+                tables += 1
+                continue
             q = resolve_ref(index, text, skeleton_map=skeleton_map)
             hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
                           exclude_clip=q.clip if exclude_clip else None)
@@ -292,6 +306,36 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     if batch and seen == 0:
         raise CLIError("no REF on stdin (expected one REF per line)")
     ctx.exit(status)
+
+
+def _query_span(index, text, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, tables,
+                render_dir) -> int:
+    """Answer one SPAN with segments; the exit status it calls for."""
+    from tangleidx.segments import resolve_span, search_segments
+
+    sq = resolve_span(index, text, skeleton_map=skeleton_map)
+    if render_dir is not None:
+        note_line(f"{sq.label}: --render draws frame queries only; not drawing segments into {render_dir}")
+    segs = search_segments(index, sq.table, k=k, swap=swap, mirror=mirror,
+                           exclude_clip=sq.clip if exclude_clip else None)
+    records = [output.segment_record(sq.label, rank, s)
+               for rank, s in enumerate([s for s in segs if s.score >= min_similarity], start=1)]
+    if fmt == "json":
+        for r in records:
+            click.echo(output.json_line(r))
+    elif fmt == "tsv":
+        if not tables:
+            click.echo(output.segment_tsv_header())
+        for r in records:
+            click.echo(output.segment_tsv_row(r))
+    elif records:
+        if tables:
+            click.echo()
+        click.echo(output.segments_table(sq.label, records))
+    if not records:
+        note_line(f"{sq.label}: no segment with score >= {min_similarity:g}")
+        return EXIT_NOTHING
+    return EXIT_OK
 
 
 # ------------------------------------------------------------------------------------------ show

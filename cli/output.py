@@ -80,6 +80,41 @@ def hits_table(label: str, records: list[dict]) -> str:
                                   right=(True, False, True, True, True, True))
 
 
+SEGMENT_FIELDS = ("query", "rank", "clip", "start", "end", "start_time", "end_time", "score", "length",
+                  "frame", "time", "similarity", "distance")
+
+
+def segment_record(label: str, rank: int, seg) -> dict:
+    """One segment result as a JSON-ready dict: ``SEGMENT_FIELDS`` (the frame fields are its
+    first frame's: ``frame`` = start, ``time`` = start_time, ``similarity`` = score) plus rows."""
+    start_time = _json_number(round(seg.start_time, TIME_DECIMALS))
+    return {
+        "query": label, "rank": rank, "clip": seg.clip, "start": int(seg.start), "end": int(seg.end),
+        "start_time": start_time, "end_time": _json_number(round(seg.end_time, TIME_DECIMALS)),
+        "score": _json_number(seg.score), "length": int(seg.length), "frame": int(seg.start), "time": start_time,
+        "similarity": _json_number(seg.score), "distance": _json_number(seg.distance),
+        "start_row": int(seg.start_row), "end_row": int(seg.end_row),
+    }
+
+
+def segment_tsv_header() -> str:
+    return "\t".join(SEGMENT_FIELDS)
+
+
+def segment_tsv_row(record: dict) -> str:
+    return "\t".join(tsv_escape(repr(record[f]) if isinstance(record[f], float) else record[f])
+                     for f in SEGMENT_FIELDS)
+
+
+def segments_table(label: str, records: list[dict]) -> str:
+    """Human table of one span query's segments."""
+    rows = [(r["rank"], r["clip"], r["start"], r["end"], f"{r['start_time']:.3f}", f"{r['end_time']:.3f}",
+             f"{r['score']:.4f}", r["length"]) for r in records]
+    title = f"query {label}: {len(records)} segment{'s' if len(records) != 1 else ''}"
+    return title + "\n" + aligned(("rank", "clip", "start", "end", "start_s", "end_s", "score", "length"), rows,
+                                  right=(True, False, True, True, True, True, True, True))
+
+
 # ------------------------------------------------------------------------------------ build
 
 def build_summary(report) -> str:

@@ -268,3 +268,32 @@ def test_bad_input(samples):
         search_segments(samples, "headlock:0-5")
     with pytest.raises(Exception, match="nope"):
         search_segments(samples, q, exclude_clip="nope")
+
+
+# ---------------------------------------------------------------------------------------
+# The command
+# ---------------------------------------------------------------------------------------
+
+def test_cli_span_query(sample_index):
+    import json
+
+    from clitools import one_line_error, run
+
+    r = run(["query", sample_index, "headlock:36-89", "-k", "2", "--exclude-clip", "--format", "json"])
+    assert r.exit_code == 0, r.stderr
+    lines = [json.loads(x) for x in r.stdout.splitlines()]
+    assert [x["rank"] for x in lines] == [1, 2] and lines[0]["clip"] == "headlock_b"
+    for x in lines:
+        assert x["frame"] == x["start"] <= x["end"] and x["similarity"] == x["score"]
+        assert x["end_time"] >= x["start_time"] and 0.0 <= x["score"] <= 1.0
+    # seconds and stdin give the same answer for the same frames (1.2 s = frame 36 at 30 fps)
+    t = run(["query", sample_index, "-", "-k", "2", "--exclude-clip", "--format", "tsv"],
+            input="# spans\nheadlock@1.2-2.9667\n")
+    assert t.exit_code == 0, t.stderr
+    header, *rows = t.stdout.splitlines()
+    assert header.split("\t")[:5] == ["query", "rank", "clip", "start", "end"]
+    assert rows[0].split("\t")[2:5] == ["headlock_b", str(lines[0]["start"]), str(lines[0]["end"])]
+    table = run(["query", sample_index, "headlock:36-89", "-k", "1"])
+    assert "segment" in table.stdout and "headlock" in table.stdout
+    one_line_error(run(["query", sample_index, "headlock:36-900"]), "frame 900 is out of range")
+    one_line_error(run(["query", sample_index, "headlock:50-40"]), "comes after")
