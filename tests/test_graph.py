@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from tangleidx import graph as G
 from tangleidx.distance import similarities
 from tangleidx.errors import InputError
-from tangleidx_cli.graph_commands import GRAPH_DEFAULTS
+from tangleidx_cli.graph_commands import graph_defaults
 
 REPO = Path(__file__).resolve().parents[1]
 N_SAMPLE_CLIPS = 9
@@ -54,7 +54,7 @@ def names_of(index, transitions):
 # ------------------------------------------------------------------------------ grids
 
 def test_cli_defaults_are_the_library_defaults():
-    assert GRAPH_DEFAULTS == {"min_similarity": G.DEFAULT_MIN_SIMILARITY,
+    assert graph_defaults() == {"min_similarity": G.DEFAULT_MIN_SIMILARITY,
                               "max_pose_distance": G.DEFAULT_MAX_POSE_DISTANCE,
                               "min_clip_gap": G.DEFAULT_MIN_CLIP_GAP, "blend": G.DEFAULT_WINDOW}
 
@@ -469,3 +469,20 @@ def test_cli_synth_bad_graph_file(sample_index, sample_graph, tmp_path):
         assert what in line and "bad.json" in line
     line = one_line_error(run(["synth", sample_index, tmp_path / "none.json", "--seconds", "2", "-o", tmp_path / "o"]))
     assert "no such graph file" in line
+
+
+def test_graph_paths_are_checked_before_any_work(tmp_path):
+    assert G.graph_paths(tmp_path / "g.json") == (tmp_path / "g.json", tmp_path / "g.graphml")
+    assert G.graph_paths(tmp_path / "g", tmp_path / "x.xml") == (tmp_path / "g", tmp_path / "x.xml")
+    with pytest.raises(InputError, match="the GraphML would overwrite the JSON graph"):
+        G.graph_paths(tmp_path / "g.graphml")
+    with pytest.raises(InputError, match="the GraphML would overwrite the JSON graph"):
+        G.graph_paths(tmp_path / "g.json", tmp_path / "." / "g.json")
+    with pytest.raises(InputError, match="folder .* does not exist"):
+        G.graph_paths(tmp_path / "no" / "g.json")
+
+
+def test_cli_graph_refuses_to_overwrite_the_json_with_the_graphml(sample_index, tmp_path):
+    line = one_line_error(run(["graph", sample_index, "-o", tmp_path / "g.json", "--graphml", tmp_path / "g.json"]))
+    assert "the GraphML would overwrite the JSON graph" in line
+    assert not (tmp_path / "g.json").exists()
