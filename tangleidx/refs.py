@@ -215,31 +215,31 @@ def parse_span(text: str) -> ParsedSpan:
 
     Only the syntax: START <= END, both whole (frames), or T0 <= T1 (seconds); numbers carry no
     sign or exponent. Whether the clip exists and the range lies in it is for the caller, who
-    knows the index. Raises :class:`~tangleidx.errors.ReferenceError_` with one line that quotes
+    knows the index. Raises :class:`~tangleidx.errors.RefError` with one line that quotes
     the text and shows the forms.
     """
     text = str(text).strip()
     cut = max(text.rfind(":"), text.rfind("@"))
     if not text or cut < 0:
-        raise ReferenceError_(f"SPAN {text!r}: {SPAN_FORMS}")
+        raise RefError(f"SPAN {text!r}: {SPAN_FORMS}")
     clip, sep, tail = text[:cut].strip(), text[cut], text[cut + 1:]
     if not clip:
-        raise ReferenceError_(f"SPAN {text!r}: no clip name before {sep!r}; {SPAN_FORMS}")
+        raise RefError(f"SPAN {text!r}: no clip name before {sep!r}; {SPAN_FORMS}")
     m = _SPAN_TAIL.match(tail)
     if m is None:
-        raise ReferenceError_(f"SPAN {text!r}: {tail.strip()!r} is not a range FIRST-LAST; {SPAN_FORMS}")
+        raise RefError(f"SPAN {text!r}: {tail.strip()!r} is not a range FIRST-LAST; {SPAN_FORMS}")
     lo, hi = m.group(1), m.group(2)
     if sep == ":":
         if not (_WHOLE.match(lo) and _WHOLE.match(hi)):
-            raise ReferenceError_(f"SPAN {text!r}: frames {lo!r} and {hi!r} must be whole numbers "
+            raise RefError(f"SPAN {text!r}: frames {lo!r} and {hi!r} must be whole numbers "
                                   f"(for seconds write {clip}@T0-T1); {SPAN_FORMS}")
         start, end = int(lo), int(hi)
         if start > end:
-            raise ReferenceError_(f"SPAN {text!r}: the first frame {start} comes after the last {end}")
+            raise RefError(f"SPAN {text!r}: the first frame {start} comes after the last {end}")
         return ParsedSpan(text, clip, start=start, end=end)
     t0, t1 = float(lo), float(hi)
     if t0 > t1:
-        raise ReferenceError_(f"SPAN {text!r}: the start {t0:g} s comes after the end {t1:g} s")
+        raise RefError(f"SPAN {text!r}: the start {t0:g} s comes after the end {t1:g} s")
     return ParsedSpan(text, clip, t0=t0, t1=t1)
 
 

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from .distance import query_variants, similarity_from_distance
-from .errors import InputError, PairingError, ReferenceError_
+from .errors import InputError, RefError
 from .index import Index
 from .search import KEY_SPACE, MASS_BLOCK, N_CLASSES, SLACK_ABS, SLACK_REL, similarity_bounds
 from .tanglelist import TangleTable
@@ -880,7 +880,7 @@ def resolve_span(index: Index, text: str, skeleton_map=None) -> SpanQuery:
     """The :class:`SpanQuery` of SPAN ``text`` (:func:`tangleidx.refs.parse_span`'s forms
     ``CLIP:START-END``, ``CLIP@T0-T1``, and ``A.bvh,B.bvh:START-END`` for files outside the
     index): for an indexed clip its indexed frames in the range, for files the range
-    described with the index's threshold. ReferenceError_ (one line) when it does not fit."""
+    described with the index's threshold. RefError (one line) when it does not fit."""
     from .refs import _split_pair, parse_span
 
     parsed = parse_span(text)
@@ -894,14 +894,14 @@ def resolve_span(index: Index, text: str, skeleton_map=None) -> SpanQuery:
     if parsed.start is not None:
         lo, hi = parsed.start, parsed.end
         if hi > c.n_frames - 1:
-            raise ReferenceError_(f"SPAN {text!r}: frame {hi} is out of range: clip {c.name!r} has frames "
+            raise RefError(f"SPAN {text!r}: frame {hi} is out of range: clip {c.name!r} has frames "
                                   f"0..{c.n_frames - 1}")
         inside = rows[(frames >= lo) & (frames <= hi)]
     else:
         r0, r1 = index.row_at_seconds(c.name, parsed.t0), index.row_at_seconds(c.name, parsed.t1)
         inside = np.arange(r0, r1 + 1)
     if not len(inside):
-        raise ReferenceError_(f"SPAN {text!r}: no indexed frame of clip {c.name!r} in the range "
+        raise RefError(f"SPAN {text!r}: no indexed frame of clip {c.name!r} in the range "
                               f"(stride {index.params.stride})")
     seconds = index.frame_seconds
     return SpanQuery(index.table.take(inside), str(text).strip(), c.name, int(index.frame_number[inside[0]]),
@@ -913,25 +913,20 @@ def _files_span(index: Index, parsed, pair, skeleton_map) -> SpanQuery:
     from pathlib import Path
 
     from .descriptor import describe
-    from .refs import FRAME_TIME_RTOL
-    from .skeleton import load_character
+    from .sources import load_pair
 
     text = parsed.text
     paths = [Path(p).expanduser() for p in pair]
     for p in paths:
         if not p.is_file():
-            raise ReferenceError_(f"SPAN {text!r}: file {str(p)!r} not found")
-    a, b = (load_character(p, skeleton_map) for p in paths)
-    if not math.isclose(a.frame_time, b.frame_time, rel_tol=FRAME_TIME_RTOL):
-        raise PairingError(f"frame times differ: {a.frame_time:g} s in {paths[0]} and "
-                           f"{b.frame_time:g} s in {paths[1]}", paths[1])
-    n = min(len(a.positions), len(b.positions))
-    ft = a.frame_time
+            raise RefError(f"SPAN {text!r}: file {str(p)!r} not found")
+    clip = load_pair(paths[0], paths[1], skeleton_map)
+    n, ft = clip.n_frames, clip.frame_time
     if parsed.start is not None:
         f0, f1 = parsed.start, parsed.end
     else:
         f0, f1 = (int(math.floor(t / ft + 0.5 - 1e-9)) for t in (parsed.t0, parsed.t1))
     if not 0 <= f0 <= f1 < n:
-        raise ReferenceError_(f"SPAN {text!r}: frames {f0}..{f1} are out of range: the pair has frames 0..{n - 1}")
-    table = describe(a.positions[f0:f1 + 1], b.positions[f0:f1 + 1], threshold=index.params.threshold)
+        raise RefError(f"SPAN {text!r}: frames {f0}..{f1} are out of range: the pair has frames 0..{n - 1}")
+    table = describe(clip.pos_a[f0:f1 + 1], clip.pos_b[f0:f1 + 1], threshold=index.params.threshold)
     return SpanQuery(table, str(text).strip(), None, f0, f1, f0 * ft, f1 * ft)

@@ -297,3 +297,17 @@ def test_cli_span_query(sample_index):
     assert "segment" in table.stdout and "headlock" in table.stdout
     one_line_error(run(["query", sample_index, "headlock:36-900"]), "frame 900 is out of range")
     one_line_error(run(["query", sample_index, "headlock:50-40"]), "comes after")
+
+
+def test_span_of_files_equals_the_indexed_span(samples, samples_dir):
+    from tangleidx.segments import resolve_span
+
+    files = resolve_span(samples, f"{samples_dir / 'headlock_A.bvh'},{samples_dir / 'headlock_B.bvh'}:20-59")
+    indexed = resolve_span(samples, "headlock:20-59")
+    assert files.clip is None and indexed.clip == "headlock"
+    assert (files.start, files.end, indexed.start, indexed.end) == (20, 59, 20, 59)
+    # the same frames described from the same files: the same segments come back, scores equal
+    # but for the index's float32 GLI (relative 6e-8 per element; 1e-6 leaves room)
+    a, b = search_segments(samples, files.table, k=2), search_segments(samples, indexed.table, k=2)
+    assert [(s.clip, s.start, s.end, s.length) for s in a] == [(s.clip, s.start, s.end, s.length) for s in b]
+    np.testing.assert_allclose([s.score for s in a], [s.score for s in b], rtol=0, atol=1e-6)
