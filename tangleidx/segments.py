@@ -73,20 +73,6 @@ class FrameMeasure(Protocol):
     def block_lower_bounds(self) -> np.ndarray: ...
 
 
-def _by_query_frame(qi: np.ndarray, rows: np.ndarray, n_query: int, fn) -> np.ndarray:
-    """out[p] = fn(i, rows of the pairs with qi == i)[...] for each query frame i."""
-    qi = np.asarray(qi, dtype=np.int64)
-    rows = np.asarray(rows, dtype=np.int64)
-    out = np.empty(len(qi))
-    order = np.argsort(qi, kind="stable")
-    bounds = np.searchsorted(qi[order], np.arange(n_query + 1))
-    for i in range(n_query):
-        sel = order[bounds[i]:bounds[i + 1]]
-        if len(sel):
-            out[sel] = fn(i, rows[sel])
-    return out
-
-
 @njit(cache=True, nogil=True)
 def _pair_distance_kernel(q_off, q_pp, q_lab, q_gli, c_off, c_pp, c_lab, c_gli, qi, rows, prev, cur,
                           out_d, out_mc):

@@ -192,6 +192,32 @@ def jittered_index(samples, tmp_path_factory):
     return open_index(path).load()
 
 
+@pytest.mark.parametrize("sym", [False, True])
+def test_topology_measure_equals_the_frame_similarity(jittered_index, samples, sym):
+    # the compiled pair distance and class bound against distance.similarities and the
+    # search's own class bound, on random pairs (tangled and not) of real descriptors
+    from tangleidx.distance import similarities
+    from tangleidx.search import similarity_bounds
+    from tangleidx.segments import TopologyMeasure
+
+    idx = jittered_index
+    c = samples.clip("headlock")
+    query = samples.table.take(np.arange(c.first_row + 15, c.first_row + 45))
+    m = TopologyMeasure(idx, query, swap=sym, mirror=sym)
+    rng = np.random.default_rng(5)
+    qi, rows = rng.integers(0, query.n_frames, 300), rng.integers(0, idx.n_frames, 300)
+    d, lb = m.distances(qi, rows), m.lower_bounds(qi, rows)
+    want = np.array([1.0 - similarities(query.take([i]), idx.table, rows=[r], swap=sym, mirror=sym)[0][0]
+                     for i, r in zip(qi, rows)])
+    bound = np.array([1.0 - similarity_bounds(idx, query.take([i]), swap=sym, mirror=sym, rows=[r], kind="class")[0]
+                      for i, r in zip(qi, rows)])
+    np.testing.assert_allclose(d, want, rtol=0, atol=1e-12)     # same sums in another order
+    np.testing.assert_allclose(lb, bound, rtol=0, atol=1e-12)
+    assert np.all(lb <= d + 1e-12) and 0 < np.mean(d) < 1
+    blb = m.block_lower_bounds()
+    assert np.all(blb[qi, rows // m.block] <= lb + 1e-12)
+
+
 def test_search_equals_brute_force_on_thousands_of_frames(jittered_index, samples):
     idx = jittered_index
     assert idx.n_frames > 2500
