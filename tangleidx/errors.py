@@ -41,6 +41,11 @@ class InputError(TangleIdxError):
     """Array input to the library has the wrong shape or non-finite values."""
 
 
+class DescriptorError(TangleIdxError):
+    """A frame's tangle is beyond what the descriptor handles (more minimal subtangles than
+    ``tanglelist.MAX_SUBTANGLES``)."""
+
+
 # The names before 0.2 (they needed an underscore not to shadow the built-ins); kept for a release.
 IndexError_ = IndexFileError
 ReferenceError_ = RefError

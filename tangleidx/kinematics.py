@@ -1,9 +1,10 @@
-"""Forward kinematics of BVH skeletons, and Euler angles <-> rotation matrices.
+"""Forward kinematics of BVH skeletons, Euler angles <-> rotation matrices, and quaternions.
 
 In: a :class:`~tangleidx.bvh_io.Skeleton` and its frame matrix ``(F, C)`` (degrees for
 rotation channels, file units for position channels). Out: world joint positions
 ``(F, J, 3)`` in file units (End Sites included), local rotation matrices ``(F, J, 3, 3)``,
-and the inverse map from rotation matrices to the Euler angles of a channel order.
+the inverse map from rotation matrices to the Euler angles of a channel order, and unit
+quaternions (w, x, y, z) with their slerp, for blending rotations.
 
 Conventions (the usual BVH ones):
 - Rotations are active, right-handed, acting on column vectors: ``Rx(a) = [[1,0,0],
@@ -18,8 +19,8 @@ Conventions (the usual BVH ones):
   channels stand among the rotation channels.
 - World transform: ``G_j = G_parent @ R_j`` and ``p_j = p_parent + G_parent @ t_j``.
 Everything is float64. :func:`forward_kinematics` (the build's path) is one compiled loop
-over frames and joints (numba, ~6x the numpy version); :func:`global_transforms` is numpy,
-vectorised over frames with a Python loop over joints, and the tests hold the two together.
+over frames and joints; :func:`global_transforms` is numpy, vectorised over frames with a
+Python loop over joints, and the tests hold the two together (docs/PERFORMANCE.md compares them).
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ from .bvh_io import Skeleton
 from .errors import InputError
 
 __all__ = ["forward_kinematics", "global_transforms", "local_rotations", "local_translations",
-           "axis_rotation", "matrices_from_euler", "euler_from_matrices", "frames_from_local"]
+           "axis_rotation", "matrices_from_euler", "euler_from_matrices", "frames_from_local",
+           "quaternions_from_matrices", "matrices_from_quaternions", "slerp", "slerp_rotations"]
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
@@ -60,10 +62,16 @@ def _check_order(order: str) -> str:
 def axis_rotation(axis: str, degrees) -> np.ndarray:
     """Rotation matrices about one axis.
 
-    Args:
-        axis: ``"X"``, ``"Y"`` or ``"Z"``.
-        degrees: array ``(...)`` of angles in degrees.
-    Returns:
+    Parameters
+    ----------
+    axis
+        ``"X"``, ``"Y"`` or ``"Z"``.
+    degrees
+        array ``(...)`` of angles in degrees.
+
+    Returns
+    -------
+    numpy.ndarray
         ``(..., 3, 3)`` float64 active right-handed rotation matrices.
     """
     a = np.radians(np.asarray(degrees, dtype=np.float64))
@@ -82,10 +90,16 @@ def axis_rotation(axis: str, degrees) -> np.ndarray:
 def matrices_from_euler(angles, order: str) -> np.ndarray:
     """Compose Euler angles into rotation matrices.
 
-    Args:
-        angles: ``(..., 3)`` degrees, ``angles[..., k]`` about axis ``order[k]``.
-        order: a permutation of ``"XYZ"`` such as ``"ZYX"`` (the file's channel order).
-    Returns:
+    Parameters
+    ----------
+    angles
+        ``(..., 3)`` degrees, ``angles[..., k]`` about axis ``order[k]``.
+    order
+        a permutation of ``"XYZ"`` such as ``"ZYX"`` (the file's channel order).
+
+    Returns
+    -------
+    numpy.ndarray
         ``(..., 3, 3)``: ``R_order[0](a0) @ R_order[1](a1) @ R_order[2](a2)``.
     """
     o = _check_order(order)
@@ -100,15 +114,23 @@ def matrices_from_euler(angles, order: str) -> np.ndarray:
 def euler_from_matrices(R, order: str) -> np.ndarray:
     """Euler angles of rotation matrices, the inverse of :func:`matrices_from_euler`.
 
-    Args:
-        R: ``(..., 3, 3)`` rotation matrices.
-        order: a permutation of ``"XYZ"``; the result is in that (channel) order.
-    Returns:
+    Parameters
+    ----------
+    R
+        ``(..., 3, 3)`` rotation matrices.
+    order
+        a permutation of ``"XYZ"``; the result is in that (channel) order.
+
+    Returns
+    -------
+    numpy.ndarray
         ``(..., 3)`` degrees ``(a0, a1, a2)`` with ``R = R_o0(a0) @ R_o1(a1) @ R_o2(a2)``,
         ``a0, a2`` in (-180, 180] and ``a1`` in [-90, 90]. At gimbal lock (``|a1| = 90``)
         the split between ``a0`` and ``a2`` is arbitrary but the matrix is reproduced.
 
-    Method: ``a0`` from the two entries of R that do not involve ``a2``, then ``a1, a2``
+    Notes
+    -----
+    ``a0`` from the two entries of R that do not involve ``a2``, then ``a1, a2``
     from ``R_o0(-a0) @ R``, which is exactly ``R_o1(a1) @ R_o2(a2)`` (stable everywhere,
     including near gimbal lock).
     """
@@ -156,10 +178,16 @@ def _joint_rotations(skeleton: Skeleton, fr: np.ndarray, base: np.ndarray, j: in
 def local_rotations(skeleton: Skeleton, frames) -> np.ndarray:
     """Local rotation matrices of every joint.
 
-    Args:
-        skeleton: the joint tree.
-        frames: ``(F, C)`` channel values (degrees for rotations); ``(C,)`` means one frame.
-    Returns:
+    Parameters
+    ----------
+    skeleton
+        the joint tree.
+    frames
+        ``(F, C)`` channel values (degrees for rotations); ``(C,)`` means one frame.
+
+    Returns
+    -------
+    numpy.ndarray
         ``(F, J, 3, 3)``: each joint's rotation channels composed in file order; identity
         for joints without rotation channels (End Sites).
     """
@@ -260,7 +288,7 @@ def _channel_tables(skeleton: Skeleton) -> tuple[np.ndarray, ...]:
 
 # sin and cos of angles in degrees, for the compiled kinematics. libm's sin and cos cannot be
 # vectorised, and they were about half of forward kinematics' time; this loop has no
-# branches and runs eight at a time (AVX-512), ~0.6 us for a 96-channel frame. The reduction
+# branches and runs eight at a time (AVX-512). The reduction
 # is exact: q = the nearest multiple of 90 degrees, r = d - 90 q, where 90 q is an exact double
 # and the subtraction is exact (Sterbenz: 90 q and d are within a factor of 2 of each other)
 # for any |d| up to ~2^53 degrees; so multiples of 90 degrees give exactly 0 and +-1. On
@@ -344,13 +372,22 @@ def _positions_kernel(fr, parents, offsets, pos_axis, pos_column, rot_column, ro
 def forward_kinematics(skeleton: Skeleton, frames) -> np.ndarray:
     """World positions of every joint (End Sites included).
 
-    Args:
-        skeleton: the joint tree.
-        frames: ``(F, C)`` channel values; ``(C,)`` means one frame.
-    Returns:
+    Parameters
+    ----------
+    skeleton
+        the joint tree.
+    frames
+        ``(F, C)`` channel values; ``(C,)`` means one frame.
+
+    Returns
+    -------
+    numpy.ndarray
         ``(F, J, 3)`` float64, file units, in ``skeleton.names`` order.
-    Raises:
-        InputError: ``frames`` has the wrong shape or non-finite values.
+
+    Raises
+    ------
+    InputError
+        ``frames`` has the wrong shape or non-finite values.
     """
     fr = _check_frames(skeleton, frames)
     tables = _channel_tables(skeleton)
@@ -367,18 +404,28 @@ def forward_kinematics(skeleton: Skeleton, frames) -> np.ndarray:
 def frames_from_local(skeleton: Skeleton, rotations, translations=None) -> np.ndarray:
     """Channel values that reproduce given local rotations (and translations).
 
-    Args:
-        skeleton: the joint tree.
-        rotations: ``(F, J, 3, 3)`` local rotation matrices; joints whose channels hold no
-            rotation ignore theirs.
-        translations: ``(F, J, 3)`` local translations used for the position channels, or
-            ``None`` for the OFFSETs.
-    Returns:
+    Parameters
+    ----------
+    skeleton
+        the joint tree.
+    rotations
+        ``(F, J, 3, 3)`` local rotation matrices; joints whose channels hold no
+        rotation ignore theirs.
+    translations
+        ``(F, J, 3)`` local translations used for the position channels, or
+        ``None`` for the OFFSETs.
+
+    Returns
+    -------
+    numpy.ndarray
         ``(F, C)`` frames such that ``local_rotations(skeleton, frames)`` equals
         ``rotations`` for every joint with three rotation channels.
-    Raises:
-        InputError: shapes disagree, or a joint has one or two rotation channels (its
-            rotation cannot in general be written in them).
+
+    Raises
+    ------
+    InputError
+        shapes disagree, or a joint has one or two rotation channels (its
+        rotation cannot in general be written in them).
     """
     R = np.asarray(rotations, dtype=np.float64)
     if R.ndim != 4 or R.shape[1:] != (skeleton.n_joints, 3, 3):
@@ -406,3 +453,126 @@ def frames_from_local(skeleton: Skeleton, rotations, translations=None) -> np.nd
             if name.endswith("position"):
                 out[:, start + c] = T[:, j, _AXIS[name[0]]]
     return out
+
+
+# ----------------------------------------------------------------------------------------
+# Quaternions (w, x, y, z)
+# ----------------------------------------------------------------------------------------
+
+def quaternions_from_matrices(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions of rotation matrices.
+
+    Parameters
+    ----------
+    R : numpy.ndarray
+        Rotation matrices (..., 3, 3).
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (..., 4), (w, x, y, z), unit length.
+
+    Notes
+    -----
+    Shepperd's method: the largest of 1 + trace, 1 + 2 R_kk - trace picks a well-conditioned
+    formula per matrix.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    tr = m00 + m11 + m22
+    cand = np.stack([1 + tr, 1 + 2 * m00 - tr, 1 + 2 * m11 - tr, 1 + 2 * m22 - tr], axis=-1)
+    k = np.argmax(cand, axis=-1)
+    s = np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], axis=-1)[..., 0], 1e-300))
+    zy, yz = R[..., 2, 1], R[..., 1, 2]
+    xz, zx = R[..., 0, 2], R[..., 2, 0]
+    yx, xy = R[..., 1, 0], R[..., 0, 1]
+    q = np.empty(R.shape[:-2] + (4,))
+    options = [
+        np.stack([s * s, zy - yz, xz - zx, yx - xy], axis=-1),
+        np.stack([zy - yz, s * s, xy + yx, xz + zx], axis=-1),
+        np.stack([xz - zx, xy + yx, s * s, yz + zy], axis=-1),
+        np.stack([yx - xy, xz + zx, yz + zy, s * s], axis=-1),
+    ]
+    for c in range(4):
+        sel = k == c
+        q[sel] = options[c][sel] / (2 * s[sel][..., None])
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def matrices_from_quaternions(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices of quaternions.
+
+    Parameters
+    ----------
+    q : numpy.ndarray
+        Quaternions (..., 4), (w, x, y, z); normalised first.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (..., 3, 3).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    out[..., 0, 1] = 2 * (x * y - w * z)
+    out[..., 0, 2] = 2 * (x * z + w * y)
+    out[..., 1, 0] = 2 * (x * y + w * z)
+    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    out[..., 1, 2] = 2 * (y * z - w * x)
+    out[..., 2, 0] = 2 * (x * z - w * y)
+    out[..., 2, 1] = 2 * (y * z + w * x)
+    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return out
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Spherical interpolation of unit quaternions along the shorter arc.
+
+    Parameters
+    ----------
+    q0, q1 : numpy.ndarray
+        Unit quaternions (..., 4), (w, x, y, z).
+    w : numpy.ndarray or float
+        Weight (...) on ``q1``: 0 gives ``q0``, 1 gives ``q1`` (up to sign).
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (..., 4), unit length; normalised linear interpolation where the two
+        (nearly) coincide.
+    """
+    q0 = np.asarray(q0, dtype=np.float64)
+    q1 = np.asarray(q1, dtype=np.float64)
+    w = np.asarray(w, dtype=np.float64)[..., None]
+    d = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(d < 0, -q1, q1)
+    d = np.clip(np.abs(d), 0.0, 1.0)
+    theta = np.arccos(d)
+    s = np.sin(theta)
+    small = s < 1e-9
+    safe = np.where(small, 1.0, s)
+    a = np.where(small, 1.0 - w, np.sin((1.0 - w) * theta) / safe)
+    b = np.where(small, w, np.sin(w * theta) / safe)
+    q = a * q0 + b * q1
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def slerp_rotations(R0: np.ndarray, R1: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Spherical blend of rotation matrices, through their quaternions.
+
+    Parameters
+    ----------
+    R0, R1 : numpy.ndarray
+        Rotation matrices (..., 3, 3).
+    w : numpy.ndarray or float
+        Weight (...) on ``R1``.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (..., 3, 3): :func:`slerp` of the two rotations' quaternions.
+    """
+    return matrices_from_quaternions(slerp(quaternions_from_matrices(R0), quaternions_from_matrices(R1), w))

@@ -1,49 +1,16 @@
 """Untangling a path pair's tangle into its TangleList (paper §3.4), and the TangleTable.
 
 In: the minimal subtangles of one path pair (from :mod:`tangleidx.subtangles`) and its GLI
-matrix, with the lengths and joint positions along both strands. Out: the TangleList, a sequence of elements
-(type, GLI, twist); and :class:`TangleTable`, the TangleLists of many frames in ragged arrays.
-
-The procedure (the decisions where the paper's text stops are argued in docs/ALGORITHM.md):
-
-* Overlapping minimal subtangles are successive twists of the same two sub-strands (a tight
-  twist or a loop gives a band of them, each just over 0.5): they are merged into one *twist
-  region*, their bounding box: one continued-fraction term, whose GLI counts its half-twists.
-* The tangle T is the window rows r0..r1 x columns c0..c1 of the GLI matrix (at first the
-  whole matrix); G is the set of twist regions inside the window. Strand a has ends
-  a-start (row r0) and a-end (row r1), strand b has b-start and b-end.
-* A pair of ends can be twisted to remove S from G when S is the closest subtangle to both
-  ends: S reaches furthest towards each of them (smallest i0 for a-start, largest i1 for
-  a-end, smallest j0 for b-start, largest j1 for b-end), so no other subtangle lies between
-  S and those ends (condition 1), and the closest subtangle from e1 and from e2 is the same
-  one (condition 2). The six pairs and their types: (a-start, b-start) and (a-end, b-end) are
-  AB, (a-start, b-end) and (a-end, b-start) are BA, (a-start, a-end) is AA (the two ends of a
-  close around a middle part of b), (b-start, b-end) is BB.
-* Among all valid (S, pair) the twist taken is the one with the least free strand between
-  the two twisted ends and where S's linking begins (the point along each strand where 10 %
-  of S's |GLI| mass is reached, so the measure moves continuously with the posture), as
-  fractions of each strand's length; then the strongest (largest |GLI|); then the one whose
-  two ends are closest in space. All are invariant to rigid motion, scale and reflection and
-  follow exchanging the characters or reversing a strand, so the TangleList transforms
-  exactly under each.
-* The element (type, GLI, twist) is recorded, where the GLI is what the twist releases: the
-  window's GLI before the twist minus after it (so the elements of a TangleList add up to
-  the path pair's GLI, less what is left untangled, and move continuously with the
-  posture); the twisted ends move past S (a corner
-  twist shortens both strands past S; AA/BB consume the wrapping strand); regions no longer
-  inside the window are gone. The first twist is H; the letter flips each time the pair of
-  twisted ends changes and repeats when the same pair is twisted again, where twisting the
-  two starts and twisting the two ends count as the same pair (a horizontal twist may be
-  applied at either side of a rational tangle, the flype), and likewise for the two BA
-  pairs: the letter flips exactly when the type changes.
-* When regions remain but none can be twisted (a non-rational remainder, e.g. a pinwheel of
-  four), the one of largest |GLI| is recorded with twist N (type from its nearest pair of
-  ends), it is removed, and the process goes on.
+matrix, with the lengths and joint positions along both strands (:class:`Strands`). Out: the
+TangleList, a sequence of elements (type, GLI, twist); and :class:`TangleTable`, the
+TangleLists of many frames in ragged arrays. The procedure, and the decisions where the
+paper's text stops: docs/ALGORITHM.md, section 4.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -56,6 +23,27 @@ KIND_NAMES: tuple[str, ...] = ("AB", "BA", "AA", "BB")
 TWIST_NAMES: tuple[str, ...] = ("H", "V", "N")
 AB, BA, AA, BB = 0, 1, 2, 3
 H, V, N = 0, 1, 2
+
+class Strands(NamedTuple):
+    """The two strands of one path pair in one frame, as :func:`untangle_into` reads them.
+
+    Strand a is path ``pa`` of ``m`` segments: its cumulative lengths ``cum_a[pa, :m + 1]``,
+    its joint v at ``pos_a[f, joint_a[pa, v]]``; likewise strand b (``cum_b``, ``pb``, ``n``,
+    ``pos_b``, ``joint_b``). numba compiles code that reads it by name.
+    """
+
+    cum_a: np.ndarray
+    pa: int
+    m: int
+    cum_b: np.ndarray
+    pb: int
+    n: int
+    pos_a: np.ndarray
+    pos_b: np.ndarray
+    f: int
+    joint_a: np.ndarray
+    joint_b: np.ndarray
+
 
 # The six pairs of ends: 0 (a-start, b-start), 1 (a-end, b-end), 2 (a-start, b-end),
 # 3 (a-end, b-start), 4 (a-start, a-end), 5 (b-start, b-end).
@@ -131,9 +119,8 @@ def _distance(pos_p, f, joint_p, p, v, pos_q, joint_q, q, w):
 @njit(cache=True, nogil=True)
 def _free_fractions(extents, s, r0, r1, c0, c1, strands):
     """Free strand between each window end and where region s's GLI begins, as fractions of
-    the strand's length: (a-start, a-end, b-start, b-end). ``strands`` is (cum_a, pa, m,
-    cum_b, pb, n, pos_a, pos_b, f, joint_a, joint_b): see :func:`untangle_into`."""
-    cum_a, pa, m, cum_b, pb, n = strands[0], strands[1], strands[2], strands[3], strands[4], strands[5]
+    the strand's length: (a-start, a-end, b-start, b-end). ``strands``: :class:`Strands`."""
+    cum_a, pa, m, cum_b, pb, n = strands.cum_a, strands.pa, strands.m, strands.cum_b, strands.pb, strands.n
     len_a = cum_a[pa, m] if cum_a[pa, m] > 0 else 1.0
     len_b = cum_b[pb, n] if cum_b[pb, n] > 0 else 1.0
     return ((extents[s, 0] - cum_a[pa, r0]) / len_a, (cum_a[pa, r1 + 1] - extents[s, 1]) / len_a,
@@ -159,8 +146,8 @@ def _pair_cost(pair, free):
 @njit(cache=True, nogil=True)
 def _pair_distance(pair, r0, r1, c0, c1, strands):
     """Distance in space between the two ends of ``pair`` of the window (r0..r1, c0..c1)."""
-    pa, pb, pos_a, pos_b, f, joint_a, joint_b = (strands[1], strands[4], strands[6], strands[7],
-                                                 strands[8], strands[9], strands[10])
+    pa, pb, pos_a, pos_b, f = strands.pa, strands.pb, strands.pos_a, strands.pos_b, strands.f
+    joint_a, joint_b = strands.joint_a, strands.joint_b
     if pair == 0:
         return _distance(pos_a, f, joint_a, pa, r0, pos_b, joint_b, pb, c0)
     if pair == 1:
@@ -257,9 +244,9 @@ def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b,
     """
     prefix = np.zeros((m + 1, n + 1))
     fill_prefix(matrix, m, n, prefix, np.zeros(m + 1), np.zeros(m + 1))
-    strands = (cum_a.reshape(1, m + 1), 0, m, cum_b.reshape(1, n + 1), 0, n,
-               joints_a.reshape(1, m + 1, 3), joints_b.reshape(1, n + 1, 3), 0,
-               np.arange(m + 1).reshape(1, m + 1), np.arange(n + 1).reshape(1, n + 1))
+    strands = Strands(cum_a.reshape(1, m + 1), 0, m, cum_b.reshape(1, n + 1), 0, n,
+                      joints_a.reshape(1, m + 1, 3), joints_b.reshape(1, n + 1, 3), 0,
+                      np.arange(m + 1).reshape(1, m + 1), np.arange(n + 1).reshape(1, n + 1))
     return untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, 0,
                          new_untangle_workspace(max(count, 1), max(m, n)))
 
@@ -268,15 +255,14 @@ def untangle_kernel(subs, count, matrix, m, n, cum_a, cum_b, joints_a, joints_b,
 def untangle_into(subs, count, prefix, matrix, strands, kinds, twists, glis, offset, workspace):
     """:func:`untangle_kernel` without allocation or slicing.
 
-    ``prefix`` holds the matrix's 2-D prefix sums. ``strands`` = (cum_a, pa, m, cum_b, pb, n,
-    pos_a, pos_b, f, joint_a, joint_b): strand a is path pa of m segments, its cumulative
-    lengths ``cum_a[pa, :m + 1]``, its joint v at ``pos_a[f, joint_a[pa, v]]``; likewise b.
+    ``prefix`` holds the matrix's 2-D prefix sums; ``strands`` (:class:`Strands`) the two
+    strands' lengths and joints.
     Elements go to kinds/twists/glis from ``offset``; returns how many (-1 if they do not
     fit). ``workspace`` comes from :func:`new_untangle_workspace`.
     """
-    m, n = strands[2], strands[5]
+    m, n = strands.m, strands.n
     extents, alive, rows, cols = workspace
-    region_extents(subs, count, matrix, strands[0], strands[1], strands[3], strands[4], extents, rows, cols)
+    region_extents(subs, count, matrix, strands.cum_a, strands.pa, strands.cum_b, strands.pb, extents, rows, cols)
     for s in range(count):
         alive[s] = True
     n_alive = count
