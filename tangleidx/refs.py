@@ -80,6 +80,12 @@ def _split_pair(target: str) -> tuple[str, str] | None:
     return None
 
 
+def pair_of_files(target: str) -> tuple[str, str] | None:
+    """``A.bvh,B.bvh`` -> (A.bvh, B.bvh); None when ``target`` is not written as two .bvh paths
+    (the test a REF's or a SPAN's text before its separator goes through)."""
+    return _split_pair(target)
+
+
 def parse_ref(text: str, clip_names=()) -> ParsedRef:
     """Parse REF syntax. ``clip_names``: known clips, which win over the pair form."""
     text = str(text).strip()

@@ -867,11 +867,11 @@ def resolve_span(index: Index, text: str, skeleton_map=None) -> SpanQuery:
     ``CLIP:START-END``, ``CLIP@T0-T1``, and ``A.bvh,B.bvh:START-END`` for files outside the
     index): for an indexed clip its indexed frames in the range, for files the range
     described with the index's threshold. RefError (one line) when it does not fit."""
-    from .refs import _split_pair, parse_span
+    from .refs import pair_of_files, parse_span
 
     parsed = parse_span(text)
     names = {c.name for c in index.clips}
-    pair = None if parsed.clip in names else _split_pair(parsed.clip)
+    pair = None if parsed.clip in names else pair_of_files(parsed.clip)
     if pair is not None:
         return _files_span(index, parsed, pair, skeleton_map)
     c = index.clip(parsed.clip)
