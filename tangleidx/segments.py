@@ -133,14 +133,16 @@ def _pair_distance_kernel(q_off, q_pp, q_lab, q_gli, c_off, c_pp, c_lab, c_gli, 
 
 @njit(cache=True, nogil=True)
 def _pair_class_bound_kernel(qmass, qtotal, lut, c_off, c_key, c_gli, c_total, qi, rows, acc, touched,
-                             slack_abs, slack_rel, out):
+                             slack_abs, slack_rel, offset, pose_weight, out):
     """out[p] = the class bound on the similarity of query frame qi[p] and row rows[p] (best
     over the variants): the search's per-class bound (:func:`tangleidx.search.similarity_bounds`,
     kind "class"), for many query frames at once. lut (KEY_SPACE + 1,): the slot of each class
     key among the classes any query frame has, S (no slot) for the others; qmass (V, Q, S):
     the variants' class masses. Pairs sorted by row, so each row's class masses (acc, by
     slot; touched: the slots) are summed once for all the query frames paired with it; the
-    classes no query frame has add min(C, 0) = 0 and are skipped."""
+    classes no query frame has add min(C, 0) = 0 and are skipped. From D >= Mq + Mc - 2 I,
+    lowered by the slack: s <= (1 - w) (1 - D_lb / (Mq + Mc + offset)) + w (offset 0, w 0:
+    the paper's similarity)."""
     n_var = qmass.shape[0]
     cur = -1
     n_t = 0
@@ -169,12 +171,16 @@ def _pair_class_bound_kernel(qmass, qtotal, lut, c_off, c_key, c_gli, c_total, q
                 a = acc[k]
                 b = qmass[v, i, k]
                 inter += a if a < b else b
-            denom = qtotal[v, i] + mc
+            tot = qtotal[v, i] + mc
+            lb = tot - 2.0 * inter - slack_abs - slack_rel * tot
+            if lb < 0.0:
+                lb = 0.0
             x = 1.0
-            if denom > 0.0:
-                x = (2.0 * inter + slack_abs) / denom + slack_rel
+            if tot + offset > 0.0:
+                x = 1.0 - lb / (tot + offset)
                 if x > 1.0:
                     x = 1.0
+            x = (1.0 - pose_weight) * x + pose_weight
             if x > best:
                 best = x
         out[p] = best
@@ -264,7 +270,7 @@ class TopologyMeasure:
         _pair_class_bound_kernel(self._qmass, self._qtotal, self._lut, t.offsets, keys, t.gli, self.index.total_mass,
                                  qi[order], rows[order], np.zeros(self._qmass.shape[2]),
                                  np.zeros(self._longest(), np.int64),
-                                 SLACK_ABS, SLACK_REL, ub)
+                                 SLACK_ABS, SLACK_REL, 0.0, 0.0, ub)
         out = np.empty(len(rows))
         out[order] = 1.0 - ub
         return out
