@@ -337,3 +337,16 @@ def test_span_of_files_equals_the_indexed_span(samples, samples_dir):
     a, b = search_segments(samples, files.table, k=2), search_segments(samples, indexed.table, k=2)
     assert [(s.clip, s.start, s.end, s.length) for s in a] == [(s.clip, s.start, s.end, s.length) for s in b]
     np.testing.assert_allclose([s.score for s in a], [s.score for s in b], rtol=0, atol=1e-6)
+
+
+def test_untangled_walk_finds_untangled_spans(samples):
+    # 'apart' (A walks across the room, B 2.6 m away) is never tangled: its span must find
+    # spans where nobody is tangled either, in other clips
+    c = samples.clip("apart")
+    query = samples.table.take(np.arange(c.first_row + 10, c.first_row + 50))
+    assert query.n_elements == 0
+    found = search_segments(samples, query, k=3, exclude_clip="apart")
+    assert len(found) == 3
+    counts = np.diff(samples.table.offsets)
+    for s in found:
+        assert s.clip != "apart" and counts[s.start_row:s.end_row + 1].sum() == 0, s
