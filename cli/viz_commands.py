@@ -13,6 +13,14 @@ from pathlib import Path
 import click
 
 from .common import epilog, index_argument, note_line, open_index, progress_bar, skeleton_map_option
+from .exit_codes import EXIT_BAD, EXIT_INTERRUPTED, EXIT_OK
+
+# The picture commands print nothing on stdout (the note naming the file goes to stderr): no 141.
+PICTURE_EXITS = {EXIT_OK: "the picture is written",
+                 EXIT_BAD: "bad usage or bad input: bad REF or clip, no matplotlib (the viz extra), "
+                           "FILE's folder missing or its extension not .png/.svg/.pdf, the clip's BVH "
+                           "files moved or changed since the build",
+                 EXIT_INTERRUPTED: None}
 
 REF_TEXT = "REF is CLIP:FRAME, CLIP@SECONDS or A.bvh,B.bvh:FRAME (see 'tangleidx query --help')."
 FORMAT_TEXT = "The picture is PNG, SVG or PDF by the extension of FILE (PNG when it has none)."
@@ -57,6 +65,7 @@ def _check_span_output(path: Path) -> None:
     "--view auto looks along the direction (front, side, or a grid of azimuths",
     "at elevations 10-45 degrees) in which A's and B's marked bones and their",
     "heads overlap least on screen; see docs/VIZ.md.",
+    exits=PICTURE_EXITS,
 ))
 @index_argument
 @click.argument("ref", metavar="REF|SPAN")
@@ -111,6 +120,7 @@ def render(index_path, ref, out, view, size, skeleton_map):
     "columns: the clip's indexed frames, by time. Colour: the path pair's |GLI|",
     "mass (sum over its TangleList); grey below the threshold, yellow to red",
     "above it, white where the path pair has no element.",
+    exits=PICTURE_EXITS,
 ))
 @index_argument
 @click.argument("clip", metavar="CLIP")
@@ -140,6 +150,7 @@ def timeline(index_path, clip, out, size):
     "from --seconds before each match to --seconds after); the bones that carry the",
     "tangle in vermilion; the result table beside. URL parameters: #elev=20&azim=120",
     "&zoom=1.5&t=0.3 (see docs/VIZ.md).",
+    exits=PICTURE_EXITS,
 ))
 @index_argument
 @click.argument("ref", metavar="REF")
