@@ -38,7 +38,8 @@ def _staged_batch(g, pos_a, pos_b, candidates, paths, threshold, stage, n_subs, 
     3 untangle); returns the number of elements when stage == 3."""
     workspace = new_batch_workspace(paths.length.shape[0], paths.segment.shape[1])
     matrix, subs, search_ws, untangle_ws, cum_a, cum_b = workspace
-    out = ElementBuffers(np.zeros(MAX_ELEMENTS, np.uint8), np.zeros(MAX_ELEMENTS, np.uint8), np.zeros(MAX_ELEMENTS))
+    out = ElementBuffers(np.zeros(MAX_ELEMENTS, np.uint8), np.zeros(MAX_ELEMENTS, np.uint8), np.zeros(MAX_ELEMENTS),
+                         np.zeros(MAX_ELEMENTS))
     frame, path_a, path_b = candidates.frame, candidates.path_a, candidates.path_b
     total = 0
     current = -1
@@ -67,7 +68,8 @@ def _staged_batch(g, pos_a, pos_b, candidates, paths, threshold, stage, n_subs, 
             n_regions[k] = c
             continue
         strands = Strands(cum_a, pa, m, cum_b, pb, n, pos_a, pos_b, f, paths.joint, paths.joint)
-        total += untangle_into(subs, c, prefix, matrix, strands, out.kind, out.twist, out.gli, 0, untangle_ws)
+        total += untangle_into(subs, c, prefix, matrix, strands, out.kind, out.twist, out.gli, out.strength, 0,
+                               untangle_ws)
     return total
 
 

@@ -157,6 +157,9 @@ def _stdin_refs():
               help="Leave out results with similarity below S.")
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip (for A.bvh,B.bvh: "
                    "the indexed clip with the same two files, by content).")
+@click.option("--similarity", type=click.Choice(["graded", "paper"]), default="graded", show_default=True,
+              help="graded: weighted elements and the pair's relative pose (docs/ALGORITHM.md §6-7); "
+                   "paper: Ho & Komura's s = 1 - D / (M1 + M2).")
 @skeleton_map_option()
 @click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
               help="Also draw each REF and its results (needs matplotlib): a contact sheet "
@@ -166,8 +169,8 @@ def _stdin_refs():
               help="With --render: also DIR/query-<ref>-<rank>.gif, each result's clip from 0.5 s "
                    "before the match to 0.5 s after.")
 @click.pass_context
-def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, render_dir,
-          animate):
+def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, similarity, skeleton_map,
+          render_dir, animate):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -200,14 +203,14 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
                 continue
             q = resolve_ref(index, text, skeleton_map=skeleton_map)
             hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
-                          exclude_clip=q.own_clip if exclude_clip else None)
+                          exclude_clip=q.own_clip if exclude_clip else None, similarity=similarity)
         except TangleIdxError as exc:
             if not batch:
                 raise
             click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
             status = EXIT_BAD
             continue
-        if q.table.n_elements == 0:
+        if q.table.n_elements == 0 and similarity == "paper":     # graded: ordered by pose
             untangled.append(q.label)
         records = [output.hit_record(q.label, rank, h, index.clip(h.clip).frame_time)
                    for rank, h in enumerate(hits, start=1)]

@@ -106,10 +106,14 @@ def stats_text(stats: dict, params: dict, json_path: Path | None, graphml_path: 
 @click.option("--blend", type=click.FloatRange(min=0, min_open=True), default=_graph_default("window"),
               cls=LibraryDefault, show_default=True, metavar="SECONDS",
               help="The blend window the transitions are checked over (synth may blend less, not more).")
+@click.option("--similarity", type=click.Choice(["graded", "paper"]), default=_graph_default("similarity"),
+              cls=LibraryDefault, show_default=True,
+              help="The TangleList similarity of the transition test (see tangleidx query --similarity).")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
               help="How to print the statistics.")
 @click.pass_context
-def graph(ctx, index_path, graph_path, graphml_path, min_similarity, max_pose_distance, min_clip_gap, blend, fmt):
+def graph(ctx, index_path, graph_path, graphml_path, min_similarity, max_pose_distance, min_clip_gap, blend, similarity,
+          fmt):
     """Build the motion graph of INDEX and write it to GRAPH (JSON) and GraphML.
 
     The clips' BVH files are read again from where the index found them (they must be unchanged).
@@ -118,7 +122,7 @@ def graph(ctx, index_path, graph_path, graphml_path, min_similarity, max_pose_di
 
     graph_path, graphml_path = G.graph_paths(graph_path, graphml_path)    # before any work
     params = G.GraphParams(min_similarity=min_similarity, max_pose_distance=max_pose_distance,
-                           min_clip_gap=min_clip_gap, window=blend)
+                           min_clip_gap=min_clip_gap, window=blend, similarity=similarity)
     index = open_index(index_path)
     try:
         with progress_bar("clip pairs", unit="pair", leave=False) as progress:

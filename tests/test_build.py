@@ -144,7 +144,7 @@ def test_changed_file_is_reindexed(tmp_path, capture, motions):
         for name in ("apart", "headlock"):       # the others are byte for byte the same
             c = idx.clip(name)
             rows = slice(c.first_row, c.first_row + c.n_indexed)
-            assert np.array_equal(f["frames/mass"][rows], old["frames/mass"][rows])
+            assert np.array_equal(f["frames/pose"][rows], old["frames/pose"][rows])
     assert verify(path) == []
 
 
@@ -490,8 +490,12 @@ def test_cmu_pair_builds_and_queries(tmp_path, capture):
             assert hits[0].row == row and all(counts[h.row] > 0 for h in hits)
             if capture == "cmu-salsa":
                 assert 190 <= row <= 220                # in the under-arm turn (frames ~201-214)
-        else:                                          # nothing tangled: every frame ties at s = 1
-            assert [h.row for h in hits] == [0, 1, 2, 3, 4]
+        else:
+            # Nothing tangled: under the paper's measure every frame ties at s = 1 (index order);
+            # the graded one orders them by the pair's relative pose, the frame itself first.
+            paper = search(idx, idx.table.take([row]), k=5, swap=True, mirror=True, similarity="paper")
+            assert [h.row for h in paper] == [0, 1, 2, 3, 4]
+            assert hits[0].row == row and all(h.similarity < 1.0 for h in hits[1:])
 
 
 @pytest.mark.parametrize("at_close", [1, 3])

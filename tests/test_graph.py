@@ -8,6 +8,7 @@ imports these fixtures.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -18,7 +19,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tangleidx import graph as G
-from tangleidx.distance import similarities
+from tangleidx.distance import graded_table, measure_constants, similarities
+from tangleidx.tanglelist import total_from_elements
 from tangleidx.errors import InputError
 from tangleidx_cli.graph_commands import graph_defaults
 
@@ -185,12 +187,16 @@ def test_mass_bound_is_an_upper_bound(sample_graph, found):
     for a, b in [("headlock", "headlock_b"), ("headlock", "walk_assist"), ("piggyback", "piggyback")]:
         p, q = by_name[a], by_name[b]
         n_i, n_j = len(p.rows) - w + 1, len(q.rows) - w + 1
-        ub = G.mass_bound_grid(index.table.mass[p.rows], index.total_mass[p.rows], index.table.mass[q.rows],
-                               index.total_mass[q.rows], n_i, n_j, w)
-        exact = np.stack([similarities(index.table.take([int(r)]), index.table, rows=q.rows)[0] for r in p.rows])
-        windowed = np.min([exact[m:m + n_i, m:m + n_j] for m in range(w)], axis=0)
-        assert (ub >= windowed - 1e-12).all()      # a bound, up to the rounding of the exact s
-        assert (ub <= 1.0).all()
+        for measure in ("paper", "graded"):
+            table = index.table if measure == "paper" else graded_table(index.table)
+            total = total_from_elements(table.offsets, table.gli)
+            ub = G.mass_bound_grid(table.mass[p.rows], total[p.rows], table.mass[q.rows], total[q.rows],
+                                   n_i, n_j, w, *measure_constants(measure))
+            exact = np.stack([similarities(index.table.take([int(r)]), index.table, rows=q.rows,
+                                           similarity=measure)[0] for r in p.rows])
+            windowed = np.min([exact[m:m + n_i, m:m + n_j] for m in range(w)], axis=0)
+            assert (ub >= windowed - 1e-12).all()      # a bound, up to the rounding of the exact s
+            assert (ub <= 1.0).all()
 
 
 # ------------------------------------------------------------------------------ the samples' graph
@@ -263,8 +269,8 @@ def test_roles_must_match_where_the_poses_would_allow_a_blend(holds_both_ways, m
     # (which compare path pairs with roles kept) replaced by the trivial bound 1.
     real = G.similarities
     monkeypatch.setattr(G, "similarities", lambda q, t, rows=None, **kw: real(q, t, rows=rows, swap=True))
-    monkeypatch.setattr(G, "pair_bound", lambda mass, total, a, b: np.ones(len(a)))
-    monkeypatch.setattr(G, "mass_bound_grid", lambda mp, tp, mq, tq, n_i, n_j, w: np.ones((n_i, n_j)))
+    monkeypatch.setattr(G, "pair_bound", lambda mass, total, a, b, *measure: np.ones(len(a)))
+    monkeypatch.setattr(G, "mass_bound_grid", lambda mp, tp, mq, tq, n_i, n_j, w, *measure: np.ones((n_i, n_j)))
     joined = held_joins(G.find_transitions(index, clips, params))
     assert len(joined) >= 4                # measured 8, both directions, held frames 40-81
     for t in joined:                       # ... and they are held frames on both sides
@@ -421,7 +427,8 @@ def test_cli_graph(sample_index, sample_graph, tmp_path):
     assert (tmp_path / "g.graphml").is_file()
     c = g.stats["component"]
     assert f"kept component  {c['nodes']} nodes, {c['edges']} edges" in result.stdout
-    assert "headlock        headlock_b" in result.stdout
+    # (the column is as wide as its longest clip name: which clips have transitions depends on the measure)
+    assert re.search(r"^headlock +headlock_b ", result.stdout, re.M)
     js = run(["graph", sample_index, "-o", tmp_path / "h.json", "--format", "json", "--min-similarity", "0.9"])
     assert js.exit_code == 0
     rec = json.loads(js.stdout)

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tangleidx import parallel, search as S
-from tangleidx.distance import similarities
+from tangleidx.distance import MASS_OFFSET, similarities
 from tangleidx.errors import InputError, ReferenceError_
 from tangleidx.index import ClipRecord, IndexParams, open_index, write_index
 from tangleidx.search import Hit, brute_force, search, similarity_bounds
@@ -23,21 +23,31 @@ PAIRS = (0, 1, 10, 23, 45, 99)
 GLIS = (-1.5, -1.0, -0.6, 0.6, 1.0, 1.5)   # few values: many exact ties between frames
 
 
-def table_of(frames: list[list[tuple[int, int, int, float]]]) -> TangleTable:
-    """A TangleTable of frames given as lists of (path pair, kind, twist, gli)."""
+def table_of(frames: list[list[tuple[int, int, int, float]]], graded: bool = False) -> TangleTable:
+    """A TangleTable of frames given as lists of (path pair, kind, twist, gli). ``graded``:
+    with element weights (multiples of 0.2, from the element) and relative poses (from the
+    frame's elements), so that equal frames stay equal and the graded measure's weights and
+    pose term vary."""
     fr, pp, kind, twist, gli = [], [], [], [], []
+    pose = np.zeros((len(frames), 36), np.uint8)
     for f, elems in enumerate(frames):
         for p, k, t, g in sorted(elems, key=lambda e: e[0]):   # stable: list order within a pair
             fr.append(f); pp.append(p); kind.append(k); twist.append(t); gli.append(g)
+        v = sum(13 * p + 7 * k + 3 * t + int(4 * g) for p, k, t, g in elems) % 40
+        pose[f] = (v + 3 * np.arange(36)) % 256
+    weight = None
+    if graded:
+        weight = ((np.array(pp, dtype=np.int64) * 3 + np.array(kind, dtype=np.int64)) % 4 + 1) * 51 / 255
     return TangleTable.from_elements(len(frames), np.array(fr, dtype=np.int64), np.array(pp), np.array(kind),
-                                     np.array(twist), np.array(gli))
+                                     np.array(twist), np.array(gli), weight=weight,
+                                     pose=pose if graded else None)
 
 
 def make_index(folder: Path, frames: list[list[tuple[int, int, int, float]]], n_clips: int = 3,
-               stride: int = 2):
+               stride: int = 2, graded: bool = False):
     """An index of the given frames, in n_clips clips."""
     n = len(frames)
-    table = table_of(frames)
+    table = table_of(frames, graded)
     sizes = [len(a) for a in np.array_split(np.arange(n), n_clips)]
     clips = [ClipRecord(name=f"clip{i}", file_a="a.bvh", file_b="b.bvh", sha256_a="0" * 64, sha256_b="1" * 64,
                         frame_time=0.25, n_frames_a=m * stride, n_frames_b=m * stride, n_frames=m * stride,
@@ -46,9 +56,10 @@ def make_index(folder: Path, frames: list[list[tuple[int, int, int, float]]], n_
     return open_index(path).load()
 
 
-def reference(idx, query, k, swap=False, mirror=False, min_similarity=None, exclude_clip=None):
+def reference(idx, query, k, swap=False, mirror=False, min_similarity=None, exclude_clip=None,
+              similarity="graded"):
     """Written independently of tangleidx.search: every frame, then Python's sort."""
-    s, d = similarities(query, idx.table, swap=swap, mirror=mirror)
+    s, d = similarities(query, idx.table, swap=swap, mirror=mirror, similarity=similarity)
     rows = range(idx.n_frames)
     if exclude_clip is not None:
         c = idx.clip(exclude_clip)
@@ -78,15 +89,15 @@ def scenario(draw):
        exclude=st.sampled_from([None, "clip0", "clip2"]),
        first_level=st.sampled_from([1, 3, 2048]), block=st.sampled_from([1, 2, 256]),
        first_block=st.sampled_from([1, 64]), class_batch=st.sampled_from([1, 5, 1024]),
-       mass_block=st.sampled_from([1, 3, 32]))
+       mass_block=st.sampled_from([1, 3, 32]), measure=st.sampled_from(["graded", "paper"]))
 def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_level, block, first_block,
-                                   class_batch, mass_block):
+                                   class_batch, mass_block, measure):
     frames, q_elems = sc
     with tempfile.TemporaryDirectory() as tmp:
-        idx = make_index(Path(tmp), frames)
-        query = table_of([q_elems])
+        idx = make_index(Path(tmp), frames, graded=True)
+        query = table_of([q_elems], graded=True)
         if floor == "exact":   # a similarity that occurs: the inclusive bound matters
-            s, _ = similarities(query, idx.table, swap=swap, mirror=mirror)
+            s, _ = similarities(query, idx.table, swap=swap, mirror=mirror, similarity=measure)
             floor = float(np.sort(s)[len(s) // 2])
         knobs = ("FIRST_LEVEL", "BLOCK", "FIRST_BLOCK", "CLASS_BATCH", "MASS_BLOCK")
         old = [getattr(S, name) for name in knobs]
@@ -95,14 +106,15 @@ def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_le
         for name, value in zip(knobs, (first_level, block, first_block, class_batch, mass_block)):
             setattr(S, name, value)
         try:
-            hits = search(idx, query, k=k, swap=swap, mirror=mirror, min_similarity=floor, exclude_clip=exclude)
+            hits = search(idx, query, k=k, swap=swap, mirror=mirror, min_similarity=floor, exclude_clip=exclude,
+                          similarity=measure)
         finally:
             for name, value in zip(knobs, old):
                 setattr(S, name, value)
-        want = reference(idx, query, k, swap, mirror, floor, exclude)
+        want = reference(idx, query, k, swap, mirror, floor, exclude, similarity=measure)
         assert [(h.row, h.similarity, h.distance) for h in hits] == want
         assert hits == brute_force(idx, query, k=k, swap=swap, mirror=mirror, min_similarity=floor,
-                                   exclude_clip=exclude)
+                                   exclude_clip=exclude, similarity=measure)
         idx.close()
 
 
@@ -111,7 +123,7 @@ def test_search_equals_brute_force(sc, k, swap, mirror, floor, exclude, first_le
 def test_bounds_never_below_similarity(sc, swap, mirror, mass_block):
     frames, q_elems = sc
     with tempfile.TemporaryDirectory() as tmp:
-        idx = make_index(Path(tmp), frames)
+        idx = make_index(Path(tmp), frames, graded=True)
         query = idx.table.take([0])
         s, _ = similarities(query, idx.table, swap=swap, mirror=mirror)
         old, S.MASS_BLOCK = S.MASS_BLOCK, mass_block
@@ -197,15 +209,21 @@ def test_k_larger_than_index(tmp_path):
     idx = make_index(tmp_path, [[(1, 0, 0, 0.6)], [], [(1, 0, 0, -1.0)], [(23, 2, 1, 1.5), (45, 1, 0, 0.6)]],
                      n_clips=2)
     q = idx.table.take([0])
-    hits = search(idx, q, k=100)
+    hits = search(idx, q, k=100, similarity="paper")
     assert len(hits) == 4
-    assert [h.row for h in hits] == [r for r, _, _ in reference(idx, q, 100)]
+    assert [h.row for h in hits] == [r for r, _, _ in reference(idx, q, 100, similarity="paper")]
     # Frame 0 against itself, then the untangled one and the rest at 0 (nothing in common).
     assert hits[0] == Hit(row=0, clip="clip0", frame=0, time=0.0, similarity=1.0, distance=0.0)
     assert [h.similarity for h in hits[1:]] == [0.0, 0.0, 0.0]
     assert [h.row for h in hits[1:]] == [1, 2, 3]
-    assert search(idx, q, k=100, min_similarity=0.5) == hits[:1]
+    assert search(idx, q, k=100, min_similarity=0.5, similarity="paper") == hits[:1]
     assert search(idx, q, k=3, min_similarity=1.01) == []
+    graded = search(idx, q, k=100)
+    assert [(h.row, h.similarity, h.distance) for h in graded] == reference(idx, q, 100)
+    # Graded: the untangled frame (mass 0) scores 0.9 c / (0.6 + c) + 0.1 (equal poses);
+    # rel 1e-6: the stored GLI is float32.
+    c = MASS_OFFSET
+    assert graded[1].row == 1 and graded[1].similarity == pytest.approx(0.9 * c / (0.6 + c) + 0.1, rel=1e-6)
 
 
 def test_hit_frame_and_time_follow_the_stride(tmp_path):
@@ -223,7 +241,7 @@ def test_similarity_values(tmp_path):
     # untangled -> D = 1, s = 0; the same -> s = 1.
     idx = make_index(tmp_path, [[(23, 0, 0, 0.75)], [(23, 0, 1, 1.0)], [], [(23, 0, 0, 1.0)]], n_clips=1)
     q = table_of([[(23, 0, 0, 1.0)]])
-    hits = search(idx, q, k=4)
+    hits = search(idx, q, k=4, similarity="paper")
     assert [(h.row, h.similarity, h.distance) for h in hits] == [
         (3, 1.0, 0.0), (0, pytest.approx(6 / 7, rel=1e-15), 0.25), (1, 0.0, 2.0), (2, 0.0, 1.0)]
 
@@ -287,24 +305,25 @@ def test_one_pass_mass_bound_equals_per_variant_maximum(tmp_path, mass_block):
     no tolerance), at least the float32 path-pair bound and at most what rounding the masses
     up to the summary's unit can add."""
     idx = index_of(tmp_path, wide_table(np.random.default_rng(5), 700))
-    summary = S._mass_summary(idx, mass_block)
+    summary = S.Searcher(idx, "paper").mass_summary(mass_block)
     blocks = np.arange(len(summary.mass_lo))
+    paper = (0.0, 0.0)              # (offset, pose weight) of the paper's measure
     mass, total = idx.mass_columns.astype(np.float64), idx.total_mass
     for row in (3, 250, 699):
         variants = S.query_variants(idx.table.take([row]), True, True)
-        _, joint = S._mass_bounds(S._MassQuery(variants, summary), blocks)
-        _, joint_blocks = S._mass_bounds(S._MassQuery(variants, summary), blocks[::-1].copy())
-        each = [S._mass_bounds(S._MassQuery([v], summary), blocks)[1] for v in variants]
+        _, joint = S._mass_bounds(S._MassQuery(variants, summary, paper), blocks)
+        _, joint_blocks = S._mass_bounds(S._MassQuery(variants, summary, paper), blocks[::-1].copy())
+        each = [S._mass_bounds(S._MassQuery([v], summary, paper), blocks)[1] for v in variants]
         assert np.array_equal(joint, np.max(each, axis=0))
         assert np.array_equal(np.sort(joint), np.sort(joint_blocks))     # block order does not matter
-        block_bound = np.repeat(S._block_bounds(S._MassQuery(variants, summary)), mass_block)[: idx.n_frames]
+        block_bound = np.repeat(S._block_bounds(S._MassQuery(variants, summary, paper)), mass_block)[: idx.n_frames]
         # 1e-12: float64 rounding of formulas that compare exactly in real arithmetic.
         assert np.all(joint <= block_bound + 1e-12)
         for v, got in zip(variants, each):
             q = np.bincount(v.path_pair.astype(np.int64), weights=np.abs(v.gli), minlength=100)
             mq = q.sum()
             inter = np.minimum(q[:, None], mass).sum(axis=0)        # float64, from the float32 masses
-            plain = np.minimum(1.0, (2 * inter + S.SLACK_ABS) / (mq + total) + S.SLACK_REL)
+            plain = S.similarity_bound(mq + total - 2 * inter, mq + total, 0.0, 0.0)
             assert np.all(got >= plain)
             # Each of the variant's path pairs rounds up by less than one unit (float64
             # rounding of the sums aside: 1e-12).
@@ -317,7 +336,7 @@ def test_search_exact_whatever_the_mass_scale(tmp_path, scale):
     """The quantisation unit follows the largest column mass (down to 2^-shift with shift < 0
     for very large masses): the search stays exact."""
     idx = index_of(tmp_path, wide_table(np.random.default_rng(8), 900, scale=scale))
-    assert (S._mass_summary(idx, S.MASS_BLOCK).shift < 0) == (scale > 1e4)
+    assert (S.Searcher(idx, "paper").mass_summary(S.MASS_BLOCK).shift < 0) == (scale > 1e4)
     for row, sym in ((11, False), (400, True), (888, True)):
         q = idx.table.take([row])
         hits = search(idx, q, k=7, swap=sym, mirror=sym)
@@ -329,17 +348,17 @@ def test_variants_are_evaluated_only_where_they_can_win(medium, monkeypatch):
     class bound for that variant can still beat the k-th best; the hits stay those of the
     full comparison (variant order and the first variant on ties included)."""
     log = []
-    real_similarities, real_evaluate = S.similarities, S._evaluate
+    real_similarities, real_evaluate = S.variant_similarities, S._evaluate
 
-    def similarities_(query, table, rows=None, **kw):
+    def similarities_(variant, table, rows, similarity):
         log[-1].append(len(rows))
-        return real_similarities(query, table, rows=rows, **kw)
+        return real_similarities(variant, table, rows, similarity)
 
-    def evaluate_(variants, table, top, rows, per_variant):
+    def evaluate_(searcher, variants, top, rows, per_variant):
         log.append([len(rows)])
-        return real_evaluate(variants, table, top, rows, per_variant)
+        return real_evaluate(searcher, variants, top, rows, per_variant)
 
-    monkeypatch.setattr(S, "similarities", similarities_)
+    monkeypatch.setattr(S, "variant_similarities", similarities_)
     monkeypatch.setattr(S, "_evaluate", evaluate_)
     monkeypatch.setattr(S, "FIRST_BLOCK", 4)
     monkeypatch.setattr(S, "BLOCK", 16)
@@ -362,7 +381,7 @@ def test_element_class_keys_and_the_key_of_a_damaged_element():
                             kind=np.array([0, 0, 3, 1, 0, 4, 1], dtype=np.uint8),
                             twist=np.array([0, 0, 2, 1, 0, 0, 3], dtype=np.uint8),
                             gli=np.array([0.7, -0.7, -2.0, 0.0, 1.0, 1.0, 1.0]))
-    keys = S._element_classes(SimpleNamespace(table=table))
+    keys = S._element_classes(table)
     assert keys.dtype == np.uint16
     assert keys.tolist() == [0, 1, 99 * 24 + 18 + 4 + 1, 5 * 24 + 6 + 2, 2400, 2400, 2400]
 
@@ -416,7 +435,7 @@ def test_summary_from_elements_equals_the_one_from_dense_columns(damaged):
         pp[rng.choice(len(pp), 3, replace=False)] = [100, 200, 255]
     table = TangleTable(table.offsets, pp, table.kind, table.twist, gli)
     cols, total = mass_from_elements(table.offsets, pp, gli)
-    got = S._MassSummary(SimpleNamespace(table=table, total_mass=total, n_frames=table.n_frames), S.MASS_BLOCK)
+    got = S._MassSummary(table, total, S.MASS_BLOCK)
     want = summary_from_columns(cols, total, S.MASS_BLOCK)
     assert got.shift == int(want["shift"]) and got.tiles.shape[0] > 100
     for name in ("block_max", "tile_pp", "tile_start", "tiles", "mass_lo", "mass_hi"):
@@ -438,14 +457,29 @@ def test_summary_and_class_keys_on_ranges_in_threads(monkeypatch):
 
     def summary_and_classes(cpus):
         monkeypatch.setattr(parallel, "usable_cpus", lambda: cpus)
-        index = SimpleNamespace(total_mass=total, n_frames=table.n_frames, table=table)
-        return S._MassSummary(index, S.MASS_BLOCK), S._element_classes(index)
+        return S._MassSummary(table, total, S.MASS_BLOCK), S._element_classes(table)
 
     (one, one_keys), (three, three_keys) = summary_and_classes(1), summary_and_classes(3)
     assert table.n_elements > 2 * (1 << 20) and one.tiles.shape[0] > 0
     for name in ("tiles", "tile_pp", "tile_start", "block_max", "mass_lo", "mass_hi"):
         assert np.array_equal(getattr(one, name), getattr(three, name)), name
     assert np.array_equal(one_keys, three_keys)
+
+
+def test_search_state_lives_in_the_searcher(medium):
+    """Issue 17: the mass summary and class tables belong to a Searcher, not to attributes
+    hung on the Index; one Searcher per measure, and an unknown measure is a one-line error."""
+    row = int(np.flatnonzero(np.diff(medium.table.offsets) > 0)[10])
+    q = medium.table.take([row])
+    for measure in ("graded", "paper"):
+        hits = search(medium, q, k=5, similarity=measure)
+        assert S.Searcher(medium, measure).search(q, k=5) == hits
+        assert hits == brute_force(medium, q, k=5, similarity=measure)
+    assert not [name for name in vars(medium) if name.startswith("_search")]
+    assert S.searcher_for(medium, "paper") is S.searcher_for(medium, "paper")
+    assert S.searcher_for(medium, "paper") is not S.searcher_for(medium, "graded")
+    with pytest.raises(InputError, match=r"^unknown similarity 'joints' \(graded or paper\)$"):
+        search(medium, q, similarity="joints")
 
 
 # --- large indexes against the plain-Python oracle (tests/oracle.py) -------------------------
@@ -514,8 +548,9 @@ def test_search_on_large_indexes_equals_the_plain_python_oracle(seed, n, k, swap
             # a little too tight or the tie rule turned round changes the hits.
             for name, value in zip(knobs, (first_level, block, first_block, class_batch, mass_block)):
                 setattr(S, name, value)
+            # The oracle computes the paper's measure.
             hits = search(idx, idx.table.take([row]), k=k, swap=swap, mirror=mirror,
-                          exclude_clip="c0" if exclude else None)
+                          exclude_clip="c0" if exclude else None, similarity="paper")
             want = oracle.top_k(frames[row], frames, k, swap, mirror, skip=skip)
             assert [h.row for h in hits] == [r for r, _, _ in want]
             # Exact sums of sixteenths on both sides, one division each: the same doubles
@@ -537,24 +572,24 @@ def test_the_large_indexes_are_pruned_and_full_of_ties(tmp_path):
     idx = index_of(tmp_path, table)
     frames = oracle.frames_of(idx.table)
     evaluated = []
-    real = S.similarities
+    real = S.variant_similarities
 
-    def counting(query, tbl, rows=None, **kw):
+    def counting(variant, tbl, rows, similarity):
         evaluated.append(len(rows))
-        return real(query, tbl, rows=rows, **kw)
+        return real(variant, tbl, rows, similarity)
 
-    S.similarities = counting
+    S.variant_similarities = counting
     try:
         ties = pruned = 0
         for row in np.flatnonzero(np.diff(idx.table.offsets) > 0)[::100]:
             evaluated.clear()
-            hits = search(idx, idx.table.take([int(row)]), k=k)
+            hits = search(idx, idx.table.take([int(row)]), k=k, similarity="paper")   # the oracle's measure
             pruned += sum(evaluated) < n / 4
             everything = oracle.top_k(frames[int(row)], frames, n)
             s_k = hits[-1].similarity
             ties += sum(s == s_k for _, s, _ in everything) > sum(h.similarity == s_k for h in hits)
     finally:
-        S.similarities = real
+        S.variant_similarities = real
         idx.close()
     # Of 18 queries: every one evaluated at most 65 of the 2,000 frames exactly (measured), and
     # in every one the k-th best tied with a frame left out of the top k (the tie rule decided).
