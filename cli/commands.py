@@ -198,7 +198,7 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
         try:
             if is_span(text):       # CLIP:START-END etc.: segments (tangleidx.segments)
                 status = max(status, _query_span(index, text, k, fmt, swap, mirror, min_similarity,
-                                                 exclude_clip, skeleton_map, tables, render_dir))
+                                                 exclude_clip, skeleton_map, tables, render_dir, similarity))
                 tables += 1
                 continue
             q = resolve_ref(index, text, skeleton_map=skeleton_map)
@@ -254,7 +254,7 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
 
 
 def _query_span(index, text, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, tables,
-                render_dir) -> int:
+                render_dir, similarity) -> int:
     """Answer one SPAN with segments; the exit status it calls for."""
     from tangleidx.segments import resolve_span, search_segments
 
@@ -262,7 +262,7 @@ def _query_span(index, text, k, fmt, swap, mirror, min_similarity, exclude_clip,
     if render_dir is not None:
         note_line(f"{sq.label}: --render draws frame queries only; not drawing segments into {render_dir}")
     segs = search_segments(index, sq.table, k=k, swap=swap, mirror=mirror,
-                           exclude_clip=sq.clip if exclude_clip else None)
+                           exclude_clip=sq.clip if exclude_clip else None, similarity=similarity)
     records = [output.segment_record(sq.label, rank, s)
                for rank, s in enumerate([s for s in segs if s.score >= min_similarity], start=1)]
     if fmt == "json":

@@ -18,10 +18,10 @@ from typing import Protocol, Sequence
 import numpy as np
 from numba import njit
 
-from .distance import query_variants, similarity_from_distance
+from .distance import (check_similarity, graded_similarity, similarity_bound, similarity_from_distance)
 from .errors import InputError, RefError
 from .index import Index
-from .search import KEY_SPACE, MASS_BLOCK, N_CLASSES, SLACK_ABS, SLACK_REL, similarity_bounds
+from .search import KEY_SPACE, MASS_BLOCK, N_CLASSES, searcher_for, similarity_bounds
 from .tanglelist import TangleTable
 
 MAX_OVERLAP = 0.5     # results overlap by at most this share of the shorter one
@@ -133,7 +133,7 @@ def _pair_distance_kernel(q_off, q_pp, q_lab, q_gli, c_off, c_pp, c_lab, c_gli, 
 
 @njit(cache=True, nogil=True)
 def _pair_class_bound_kernel(qmass, qtotal, lut, c_off, c_key, c_gli, c_total, qi, rows, acc, touched,
-                             slack_abs, slack_rel, offset, pose_weight, out):
+                             offset, pose_weight, out):
     """out[p] = the class bound on the similarity of query frame qi[p] and row rows[p] (best
     over the variants): the search's per-class bound (:func:`tangleidx.search.similarity_bounds`,
     kind "class"), for many query frames at once. lut (KEY_SPACE + 1,): the slot of each class
@@ -141,8 +141,8 @@ def _pair_class_bound_kernel(qmass, qtotal, lut, c_off, c_key, c_gli, c_total, q
     the variants' class masses. Pairs sorted by row, so each row's class masses (acc, by
     slot; touched: the slots) are summed once for all the query frames paired with it; the
     classes no query frame has add min(C, 0) = 0 and are skipped. From D >= Mq + Mc - 2 I,
-    lowered by the slack: s <= (1 - w) (1 - D_lb / (Mq + Mc + offset)) + w (offset 0, w 0:
-    the paper's similarity)."""
+    through :func:`tangleidx.distance.similarity_bound` with the measure's (offset, pose
+    weight) (0, 0: the paper's similarity; the graded one's pose term bounded by 1)."""
     n_var = qmass.shape[0]
     cur = -1
     n_t = 0
@@ -172,15 +172,7 @@ def _pair_class_bound_kernel(qmass, qtotal, lut, c_off, c_key, c_gli, c_total, q
                 b = qmass[v, i, k]
                 inter += a if a < b else b
             tot = qtotal[v, i] + mc
-            lb = tot - 2.0 * inter - slack_abs - slack_rel * tot
-            if lb < 0.0:
-                lb = 0.0
-            x = 1.0
-            if tot + offset > 0.0:
-                x = 1.0 - lb / (tot + offset)
-                if x > 1.0:
-                    x = 1.0
-            x = (1.0 - pose_weight) * x + pose_weight
+            x = similarity_bound(tot - 2.0 * inter, tot, offset, pose_weight)
             if x > best:
                 best = x
         out[p] = best
@@ -200,19 +192,24 @@ def _labels(t: TangleTable) -> np.ndarray:
 
 
 class TopologyMeasure:
-    """d = 1 - s, s the similarity of :func:`tangleidx.distance.similarities` (best over the
-    allowed symmetries, the first on ties), computed by a compiled kernel (equal within
-    1e-12, tests/test_segments.py); bounded below by 1 - the index's similarity bounds
-    (:func:`tangleidx.search.similarity_bounds`: the class bound per pair, the block bound
-    per block of rows)."""
+    """d = 1 - s, s the frame similarity of :func:`tangleidx.distance.similarities` with
+    ``similarity`` ("graded", the default, or "paper"; best over the allowed symmetries, the
+    first on ties), computed by a compiled kernel on the table the search compares
+    (:class:`tangleidx.search.Searcher`: the weighted elements for "graded"), equal within
+    1e-12 (tests/test_segments.py); bounded below by 1 - the index's similarity bounds: the
+    class bound per pair (the search's, for all the query frames of a row at once), the block
+    bound per block of rows (:func:`tangleidx.search.similarity_bounds`)."""
 
-    def __init__(self, index: Index, query: TangleTable, swap: bool = False, mirror: bool = False):
+    def __init__(self, index: Index, query: TangleTable, swap: bool = False, mirror: bool = False,
+                 similarity: str = "graded"):
         if not isinstance(query, TangleTable) or query.n_frames < 1:
             raise InputError(f"the query must be a TangleTable of at least 1 frame, got "
                              f"{getattr(query, 'n_frames', type(query).__name__)}")
         self.index, self.swap, self.mirror = index, bool(swap), bool(mirror)
+        self.similarity = check_similarity(similarity)
+        self.searcher = searcher_for(index, self.similarity)
         self.frames = [query.take([i]) for i in range(query.n_frames)]
-        self.variants = query_variants(query, self.swap, self.mirror)
+        self.variants = self.searcher.variants(query, self.swap, self.mirror)
         self.n_query = query.n_frames
         self.block = int(MASS_BLOCK)
         self._qmass = None
@@ -220,31 +217,35 @@ class TopologyMeasure:
     def distances(self, qi, rows):
         qi = np.ascontiguousarray(qi, dtype=np.int64)
         rows = np.ascontiguousarray(rows, dtype=np.int64)
-        t = self.index.table
+        t = self.searcher.table
         longest = self._longest() + 1
         best = np.full(len(qi), -np.inf)
         for v in self.variants:
             d, mc = np.empty(len(qi)), np.empty(len(qi))
             _pair_distance_kernel(v.offsets, v.path_pair, _labels(v), v.gli, t.offsets, t.path_pair,
-                                  self._index_labels(), t.gli, qi, rows, np.empty(longest), np.empty(longest),
-                                  d, mc)
+                                  self._cached("labels", _labels), t.gli, qi, rows, np.empty(longest),
+                                  np.empty(longest), d, mc)
             mq = np.bincount(v.element_frame(), weights=np.abs(v.gli), minlength=v.n_frames)[qi]
-            s = similarity_from_distance(d, mq, mc)
+            if self.similarity == "paper":
+                s = similarity_from_distance(d, mq, mc)
+            else:
+                pose = np.abs(t.pose[rows].astype(np.int16) - v.pose[qi].astype(np.int16)).sum(axis=1, dtype=np.int64)
+                s = graded_similarity(d, mq, mc, pose)
             best = np.where(s > best, s, best)
         return 1.0 - best
 
-    def _longest(self) -> int:
-        """The most elements of an indexed frame (at least 1)."""
-        cached = getattr(self.index, "_segments_longest", None)
-        if cached is None:
-            cached = self.index._segments_longest = int(max(np.diff(self.index.table.offsets).max(initial=0), 1))
-        return cached
+    def _cached(self, name: str, make):
+        """A per-table array (of the searcher's table), made once and kept on the searcher."""
+        key = f"_segments_{name}"
+        value = getattr(self.searcher, key, None)
+        if value is None:
+            value = make(self.searcher.table)
+            setattr(self.searcher, key, value)
+        return value
 
-    def _index_labels(self) -> np.ndarray:
-        cached = getattr(self.index, "_segments_labels", None)
-        if cached is None:
-            cached = self.index._segments_labels = _labels(self.index.table)
-        return cached
+    def _longest(self) -> int:
+        """The most elements of a frame of the compared table (at least 1)."""
+        return int(self._cached("longest", lambda t: np.array(max(np.diff(t.offsets).max(initial=0), 1))))
 
     def lower_bounds(self, qi, rows):
         qi = np.asarray(qi, dtype=np.int64)
@@ -261,16 +262,13 @@ class TopologyMeasure:
                 np.add.at(self._qmass[v], (var.element_frame(), self._lut[keys[v]]), np.abs(var.gli))
                 np.add.at(self._qtotal[v], var.element_frame(), np.abs(var.gli))
             self._qmass = np.ascontiguousarray(self._qmass[:, :, :-1])
-        keys = getattr(self.index, "_segments_class_keys", None)
-        if keys is None:
-            keys = self.index._segments_class_keys = _class_keys(self.index.table)
+        keys = self._cached("class_keys", _class_keys)
         order = np.argsort(rows, kind="stable") if np.any(np.diff(rows) < 0) else np.arange(len(rows))
-        t = self.index.table
+        t = self.searcher.table
         ub = np.empty(len(rows))
-        _pair_class_bound_kernel(self._qmass, self._qtotal, self._lut, t.offsets, keys, t.gli, self.index.total_mass,
+        _pair_class_bound_kernel(self._qmass, self._qtotal, self._lut, t.offsets, keys, t.gli, self.searcher.total,
                                  qi[order], rows[order], np.zeros(self._qmass.shape[2]),
-                                 np.zeros(self._longest(), np.int64),
-                                 SLACK_ABS, SLACK_REL, 0.0, 0.0, ub)
+                                 np.zeros(self._longest(), np.int64), *self.searcher.constants, ub)
         out = np.empty(len(rows))
         out[order] = 1.0 - ub
         return out
@@ -279,7 +277,8 @@ class TopologyMeasure:
         n = self.index.n_frames
         out = np.empty((self.n_query, -(-n // self.block)))
         for i, q in enumerate(self.frames):
-            per_row = similarity_bounds(self.index, q, swap=self.swap, mirror=self.mirror, kind="block")
+            per_row = similarity_bounds(self.index, q, swap=self.swap, mirror=self.mirror, kind="block",
+                                        similarity=self.similarity)
             out[i] = 1.0 - per_row[:: self.block]
         return np.maximum(out, 0.0)
 
@@ -825,25 +824,27 @@ def _check_k(k) -> int:
 
 def search_segments(index: Index, query: TangleTable | None = None, k: int = 10, swap: bool = False,
                     mirror: bool = False, exclude_clip: str | int | None = None,
-                    measure: FrameMeasure | None = None, max_overlap: float = MAX_OVERLAP) -> list[Segment]:
+                    measure: FrameMeasure | None = None, max_overlap: float = MAX_OVERLAP,
+                    similarity: str = "graded") -> list[Segment]:
     """The k segments of ``index`` most like the Q frames of ``query``, best first.
 
-    ``measure`` replaces the topology measure of ``query`` (then ``query``, ``swap`` and
-    ``mirror`` are not used). Exact: the segments and values of :func:`brute_force_segments`.
+    ``measure`` replaces the topology measure of ``query`` (then ``query``, ``swap``,
+    ``mirror`` and ``similarity`` are not used); ``similarity``: the frame measure's, as for
+    :func:`tangleidx.search.search`. Exact: the segments and values of :func:`brute_force_segments`.
     """
     k = _check_k(k)
-    measure = measure if measure is not None else TopologyMeasure(index, query, swap, mirror)
+    measure = measure if measure is not None else TopologyMeasure(index, query, swap, mirror, similarity)
     r = top_rows(measure, _clip_ranges(index), k, _excluded(index, exclude_clip), max_overlap, index.n_frames)
     return _segments(index, r)
 
 
 def brute_force_segments(index: Index, query: TangleTable | None = None, k: int = 10, swap: bool = False,
                          mirror: bool = False, exclude_clip: str | int | None = None,
-                         measure: FrameMeasure | None = None,
-                         max_overlap: float = MAX_OVERLAP) -> list[Segment]:
+                         measure: FrameMeasure | None = None, max_overlap: float = MAX_OVERLAP,
+                         similarity: str = "graded") -> list[Segment]:
     """The reference for :func:`search_segments`: the DTW of every start on exact distances."""
     k = _check_k(k)
-    measure = measure if measure is not None else TopologyMeasure(index, query, swap, mirror)
+    measure = measure if measure is not None else TopologyMeasure(index, query, swap, mirror, similarity)
     r = brute_force_rows(measure, _clip_ranges(index), k, _excluded(index, exclude_clip), max_overlap,
                          index.n_frames)
     return _segments(index, r)

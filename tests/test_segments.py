@@ -187,13 +187,14 @@ def jittered_index(samples, tmp_path_factory):
                                 n_indexed=m))
     big = t.take(np.concatenate(rows))
     gli = big.gli * np.exp(rng.normal(0, 0.05, len(big.gli)))
-    table = TangleTable(big.offsets, big.path_pair, big.kind, big.twist, gli)
+    table = TangleTable(big.offsets, big.path_pair, big.kind, big.twist, gli, weight=big.weight, pose=big.pose)
     path = write_index(tmp_path_factory.mktemp("seg") / "j.h5", clips, table, IndexParams(0.5, 1, "0.1.0"))
     return open_index(path).load()
 
 
 @pytest.mark.parametrize("sym", [False, True])
-def test_topology_measure_equals_the_frame_similarity(jittered_index, samples, sym):
+@pytest.mark.parametrize("similarity", ["graded", "paper"])
+def test_topology_measure_equals_the_frame_similarity(jittered_index, samples, sym, similarity):
     # the compiled pair distance and class bound against distance.similarities and the
     # search's own class bound, on random pairs (tangled and not) of real descriptors
     from tangleidx.distance import similarities
@@ -203,14 +204,14 @@ def test_topology_measure_equals_the_frame_similarity(jittered_index, samples, s
     idx = jittered_index
     c = samples.clip("headlock")
     query = samples.table.take(np.arange(c.first_row + 15, c.first_row + 45))
-    m = TopologyMeasure(idx, query, swap=sym, mirror=sym)
+    m = TopologyMeasure(idx, query, swap=sym, mirror=sym, similarity=similarity)
     rng = np.random.default_rng(5)
     qi, rows = rng.integers(0, query.n_frames, 300), rng.integers(0, idx.n_frames, 300)
     d, lb = m.distances(qi, rows), m.lower_bounds(qi, rows)
-    want = np.array([1.0 - similarities(query.take([i]), idx.table, rows=[r], swap=sym, mirror=sym)[0][0]
-                     for i, r in zip(qi, rows)])
-    bound = np.array([1.0 - similarity_bounds(idx, query.take([i]), swap=sym, mirror=sym, rows=[r], kind="class")[0]
-                      for i, r in zip(qi, rows)])
+    want = np.array([1.0 - similarities(query.take([i]), idx.table, rows=[r], swap=sym, mirror=sym,
+                                        similarity=similarity)[0][0] for i, r in zip(qi, rows)])
+    bound = np.array([1.0 - similarity_bounds(idx, query.take([i]), swap=sym, mirror=sym, rows=[r], kind="class",
+                                              similarity=similarity)[0] for i, r in zip(qi, rows)])
     np.testing.assert_allclose(d, want, rtol=0, atol=1e-12)     # same sums in another order
     np.testing.assert_allclose(lb, bound, rtol=0, atol=1e-12)
     assert np.all(lb <= d + 1e-12) and 0 < np.mean(d) < 1
@@ -223,9 +224,9 @@ def test_search_equals_brute_force_on_thousands_of_frames(jittered_index, sample
     assert idx.n_frames > 2500
     c = samples.clip("headlock")
     query = samples.table.take(np.arange(c.first_row + 30, c.first_row + 50))   # into the hold
-    for exclude in (None, "c0"):
-        fast = search_segments(idx, query, k=5, exclude_clip=exclude)
-        slow = brute_force_segments(idx, query, k=5, exclude_clip=exclude)
+    for exclude, similarity in ((None, "graded"), ("c0", "graded"), (None, "paper")):
+        fast = search_segments(idx, query, k=5, exclude_clip=exclude, similarity=similarity)
+        slow = brute_force_segments(idx, query, k=5, exclude_clip=exclude, similarity=similarity)
         assert len(fast) == 5
         assert fast == slow       # same arithmetic on the same distances: equal, not close
 
