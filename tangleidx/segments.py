@@ -18,7 +18,8 @@ from typing import Protocol, Sequence
 import numpy as np
 from numba import njit
 
-from .distance import (check_similarity, graded_similarity, similarity_bound, similarity_from_distance)
+from .distance import (check_similarity, graded_similarity, pose_similarity, similarity_bound,
+                       similarity_from_distance)
 from .errors import InputError, RefError
 from .index import Index
 from .search import KEY_SPACE, MASS_BLOCK, N_CLASSES, searcher_for, similarity_bounds
@@ -133,7 +134,7 @@ def _pair_distance_kernel(q_off, q_pp, q_lab, q_gli, c_off, c_pp, c_lab, c_gli, 
 
 @njit(cache=True, nogil=True)
 def _pair_class_bound_kernel(qmass, qtotal, lut, c_off, c_key, c_gli, c_total, qi, rows, acc, touched,
-                             offset, pose_weight, out):
+                             offset, out):
     """out[p] = the class bound on the similarity of query frame qi[p] and row rows[p] (best
     over the variants): the search's per-class bound (:func:`tangleidx.search.similarity_bounds`,
     kind "class"), for many query frames at once. lut (KEY_SPACE + 1,): the slot of each class
@@ -141,8 +142,8 @@ def _pair_class_bound_kernel(qmass, qtotal, lut, c_off, c_key, c_gli, c_total, q
     the variants' class masses. Pairs sorted by row, so each row's class masses (acc, by
     slot; touched: the slots) are summed once for all the query frames paired with it; the
     classes no query frame has add min(C, 0) = 0 and are skipped. From D >= Mq + Mc - 2 I,
-    through :func:`tangleidx.distance.similarity_bound` with the measure's (offset, pose
-    weight) (0, 0: the paper's similarity; the graded one's pose term bounded by 1)."""
+    through :func:`tangleidx.distance.similarity_bound` with the measure's offset and no pose
+    term: out (P, V), each variant's bound on the topology part of the similarity."""
     n_var = qmass.shape[0]
     cur = -1
     n_t = 0
@@ -163,7 +164,6 @@ def _pair_class_bound_kernel(qmass, qtotal, lut, c_off, c_key, c_gli, c_total, q
             cur = r
         i = qi[p]
         mc = c_total[r]
-        best = 0.0
         for v in range(n_var):
             inter = 0.0
             for t in range(n_t):
@@ -172,10 +172,7 @@ def _pair_class_bound_kernel(qmass, qtotal, lut, c_off, c_key, c_gli, c_total, q
                 b = qmass[v, i, k]
                 inter += a if a < b else b
             tot = qtotal[v, i] + mc
-            x = similarity_bound(tot - 2.0 * inter, tot, offset, pose_weight)
-            if x > best:
-                best = x
-        out[p] = best
+            out[p, v] = similarity_bound(tot - 2.0 * inter, tot, offset, 0.0)
 
 
 def _class_keys(t: TangleTable) -> np.ndarray:
@@ -229,8 +226,7 @@ class TopologyMeasure:
             if self.similarity == "paper":
                 s = similarity_from_distance(d, mq, mc)
             else:
-                pose = np.abs(t.pose[rows].astype(np.int16) - v.pose[qi].astype(np.int16)).sum(axis=1, dtype=np.int64)
-                s = graded_similarity(d, mq, mc, pose)
+                s = graded_similarity(d, mq, mc, self._pose_distances(v, qi, rows))
             best = np.where(s > best, s, best)
         return 1.0 - best
 
@@ -264,14 +260,26 @@ class TopologyMeasure:
             self._qmass = np.ascontiguousarray(self._qmass[:, :, :-1])
         keys = self._cached("class_keys", _class_keys)
         order = np.argsort(rows, kind="stable") if np.any(np.diff(rows) < 0) else np.arange(len(rows))
+        qi, rows = qi[order], rows[order]
         t = self.searcher.table
-        ub = np.empty(len(rows))
+        topo = np.empty((len(rows), len(self.variants)))
+        offset, weight = self.searcher.constants
         _pair_class_bound_kernel(self._qmass, self._qtotal, self._lut, t.offsets, keys, t.gli, self.searcher.total,
-                                 qi[order], rows[order], np.zeros(self._qmass.shape[2]),
-                                 np.zeros(self._longest(), np.int64), *self.searcher.constants, ub)
+                                 qi, rows, np.zeros(self._qmass.shape[2]), np.zeros(self._longest(), np.int64),
+                                 offset, topo)
+        ub = np.zeros(len(rows))
+        for v, var in enumerate(self.variants):
+            x = topo[:, v]
+            if weight > 0.0:       # the graded measure's pose term, exact: 36 numbers a pair
+                x = (1.0 - weight) * x + weight * pose_similarity(self._pose_distances(var, qi, rows))
+            ub = np.maximum(ub, x)
         out = np.empty(len(rows))
         out[order] = 1.0 - ub
         return out
+
+    def _pose_distances(self, variant: TangleTable, qi, rows) -> np.ndarray:
+        t = self.searcher.table
+        return np.abs(t.pose[rows].astype(np.int16) - variant.pose[qi].astype(np.int16)).sum(axis=1, dtype=np.int64)
 
     def block_lower_bounds(self):
         n = self.index.n_frames

@@ -213,7 +213,10 @@ def test_topology_measure_equals_the_frame_similarity(jittered_index, samples, s
     bound = np.array([1.0 - similarity_bounds(idx, query.take([i]), swap=sym, mirror=sym, rows=[r], kind="class",
                                               similarity=similarity)[0] for i, r in zip(qi, rows)])
     np.testing.assert_allclose(d, want, rtol=0, atol=1e-12)     # same sums in another order
-    np.testing.assert_allclose(lb, bound, rtol=0, atol=1e-12)
+    # the per-pair bound is the search's class bound, tightened by the exact pose term (graded)
+    assert np.all(lb >= bound - 1e-12)
+    if similarity == "paper":
+        np.testing.assert_allclose(lb, bound, rtol=0, atol=1e-12)
     assert np.all(lb <= d + 1e-12) and 0 < np.mean(d) < 1
     blb = m.block_lower_bounds()
     assert np.all(blb[qi, rows // m.block] <= lb + 1e-12)
