@@ -153,6 +153,12 @@ def _stdin_refs():
               help="table: aligned columns for people; json: one object per line; tsv: header + rows.")
 @click.option("--swap", is_flag=True, help="Also match the frame with characters A and B exchanged.")
 @click.option("--mirror", is_flag=True, help="Also match the left/right mirror image of the frame.")
+@click.option("--method", type=click.Choice(["topology", "joints"]), default="topology", show_default=True,
+              help="topology: TangleList similarity (the index); joints: the joint-position baseline "
+                   "(both characters' joints after the best turn about the vertical and horizontal "
+                   "shift, mean distance in body heights; reads the clips' BVH files, see "
+                   "docs/RETRIEVAL.md). For joints, similarity = max(0, 1 - distance) and "
+                   "--similarity does not apply.")
 @click.option("--min-similarity", type=click.FloatRange(0, 1), default=0.0, show_default=True, metavar="S",
               help="Leave out results with similarity below S.")
 @click.option("--exclude-clip", is_flag=True, help="Leave out the frames of the query's own clip (for A.bvh,B.bvh: "
@@ -169,8 +175,8 @@ def _stdin_refs():
               help="With --render: also DIR/query-<ref>-<rank>.gif, each result's clip from 0.5 s "
                    "before the match to 0.5 s after.")
 @click.pass_context
-def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_clip, similarity, skeleton_map,
-          render_dir, animate):
+def query(ctx, index_path, ref, k, fmt, swap, mirror, method, min_similarity, exclude_clip, similarity,
+          skeleton_map, render_dir, animate):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -193,6 +199,10 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
     seen = 0
     tables = 0
     untangled: list[str] = []      # REFs whose frame has no tangles: one note at the end
+    poses = None
+    if method == "joints":
+        from tangleidx.posedistance import joint_search, load_pose_table, query_pose
+        poses = load_pose_table(index)
     for line_no, text in refs:
         seen += 1
         try:
@@ -202,15 +212,21 @@ def query(ctx, index_path, ref, k, fmt, swap, mirror, min_similarity, exclude_cl
                 tables += 1
                 continue
             q = resolve_ref(index, text, skeleton_map=skeleton_map)
-            hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
-                          exclude_clip=q.own_clip if exclude_clip else None, similarity=similarity)
+            if poses is None:
+                hits = search(index, q.table, k=k, swap=swap, mirror=mirror, min_similarity=min_similarity,
+                              exclude_clip=q.own_clip if exclude_clip else None, similarity=similarity)
+            else:
+                hits = [h for h in joint_search(index, poses, query_pose(index, poses, q, skeleton_map), k=k,
+                                                swap=swap, mirror=mirror,
+                                                exclude_clip=q.own_clip if exclude_clip else None)
+                        if h.similarity >= min_similarity]
         except TangleIdxError as exc:
             if not batch:
                 raise
             click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
             status = EXIT_BAD
             continue
-        if q.table.n_elements == 0 and similarity == "paper":     # graded: ordered by pose
+        if q.table.n_elements == 0 and similarity == "paper" and poses is None:   # graded: ordered by pose
             untangled.append(q.label)
         records = [output.hit_record(q.label, rank, h, index.clip(h.clip).frame_time)
                    for rank, h in enumerate(hits, start=1)]
