@@ -192,13 +192,17 @@ def test_auto_view_overlaps_no_more_than_the_named_views(angle, distance, seed):
     tangles = [(0, np.array([10, 11, 12]), np.array([2, 3, 4]), 1.0)]    # A's right arm, B's neck
     auto = render.choose_view(a, b, tangles, "auto")
     front = render.choose_view(a, b, tangles, "front")
-    assert auto.overlap <= front.overlap + 1e-12                 # front is a candidate, at no penalty
+
+    def cost(v):     # what auto minimises: bone overlap plus the penalty for heads in one place
+        return v.overlap + render.AUTO_HEAD_WEIGHT * v.heads
+
+    assert cost(auto) <= cost(front) + 1e-12                     # front is a candidate, at no tie penalty
     for name in ("side",):
         other = render.choose_view(a, b, tangles, name)
         angle_from_front = math.acos(np.clip(render.camera_direction(other.elev, other.azim)
                                              @ render.camera_direction(front.elev, front.azim), -1, 1))
         # a candidate too, but its tie-break penalty may let a slightly worse one nearer the front win
-        assert auto.overlap <= other.overlap + render.AUTO_TIE_WEIGHT * angle_from_front + 1e-12
+        assert cost(auto) <= cost(other) + render.AUTO_TIE_WEIGHT * angle_from_front + 1e-12
 
 
 def test_named_views_of_a_pair_side_by_side():
