@@ -57,7 +57,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import ROOT, Table, log, machine_info  # noqa: E402
 
-BENCHMARKS = ("descriptor", "build", "query", "cluster")
+BENCHMARKS = ("descriptor", "build", "query", "cluster", "segments")
 
 
 def main(argv=None) -> int:

@@ -136,6 +136,7 @@ def _stdin_refs():
     "  tangleidx query samples.h5 headlock:40 -k 5 --render pictures/",
     "  printf 'hug:10\\npiggyback:30\\n' | tangleidx query samples.h5 - --format tsv",
     "  tangleidx query samples.h5 - --format json < refs.txt | jq -r '.clip'",
+    "  tangleidx query samples.h5 headlock:36-89 -k 5 --exclude-clip",
     "",
     "REF forms (split at the LAST ':' or '@', so clip names may contain both):",
     "  CLIP:FRAME        frame number as in the clip's file (0 = first frame);",
@@ -145,6 +146,14 @@ def _stdin_refs():
     "                    (A.bvh,B.bvh@SECONDS works too)",
     "  -                 read one REF per line from stdin ('#' lines and blank lines",
     "                    are skipped); a bad line is reported and the rest answered",
+    "",
+    "SPAN forms (answered with the k best segments, by subsequence DTW):",
+    "  CLIP:START-END    frames START..END (inclusive) of an indexed clip",
+    "  CLIP@T0-T1        the indexed frames from T0 to T1 seconds",
+    "  A.bvh,B.bvh:START-END  frames of a pair of files outside the index",
+    "  Segment columns: rank, clip, start, end, start/end time, score (1 - the DTW cost",
+    "  per unit of path length, docs/ALGORITHM.md 'Segment queries'), length (aligned",
+    "  frame pairs); JSON and TSV add the frame fields of the segment's first frame.",
     "",
     "Output columns: query, rank, clip, frame, time (seconds), similarity",
     "(1 - D/(M1+M2): 1 = same tangles), distance D (TangleList edit distance).",
@@ -230,6 +239,25 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, method, min_s
             similarity=similarity))
     for line_no, q, hits in answers:
         seen += 1
+        if isinstance(q, _Span):       # CLIP:START-END etc.: segments (tangleidx.segments), one index
+            if len(archive) > 1:
+                if not batch:
+                    raise CLIError(f"{q.text}: segment queries search one index; give a single INDEX")
+                click.echo(f"tangleidx: error: stdin line {line_no}: {q.text}: segment queries search one "
+                           "index", err=True)
+                status = EXIT_BAD
+                continue
+            try:
+                status = max(status, _query_span(archive.index(0), q.text, k, fmt, swap, mirror, min_similarity,
+                                                 exclude_clip, skeleton_map, tables, render_dir, similarity))
+            except TangleIdxError as exc:
+                if not batch:
+                    raise
+                click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
+                status = EXIT_BAD
+                continue
+            tables += 1
+            continue
         if isinstance(q, TangleIdxError):
             if not batch:
                 raise q
@@ -286,10 +314,13 @@ def _joint_answers(index, refs, skeleton_map, k, swap, mirror, min_similarity, e
     """As :func:`_answers`, by the joint-position baseline (one index)."""
     from tangleidx.errors import TangleIdxError
     from tangleidx.posedistance import joint_search, load_pose_table, query_pose
-    from tangleidx.refs import resolve_ref
+    from tangleidx.refs import is_span, resolve_ref
 
     poses = load_pose_table(index)
     for line_no, text in refs:
+        if is_span(text):
+            yield line_no, _Span(text), None
+            continue
         try:
             q = resolve_ref(index, text, skeleton_map=skeleton_map)
             hits = [h for h in joint_search(index, poses, query_pose(index, poses, q, skeleton_map), k=k,
@@ -308,12 +339,55 @@ def _answers(archive, refs, skeleton_map, search_args):
     on a terminal answers line by line). Several: every REF read first, then each index loaded
     at most twice for all of them (:meth:`tangleidx.archive.Archive.query`)."""
     from tangleidx.errors import TangleIdxError
+    from tangleidx.refs import is_span
 
     groups = ([r] for r in refs) if len(archive) == 1 else [list(refs)]
     for group in groups:
-        answered = archive.query([text for _, text in group], skeleton_map=skeleton_map, **search_args)
-        for (line_no, _), (r, hits) in zip(group, answered):
+        frames = [(line_no, text) for line_no, text in group if not is_span(text)]
+        answered = iter(archive.query([text for _, text in frames], skeleton_map=skeleton_map, **search_args))
+        for line_no, text in group:
+            if is_span(text):
+                yield line_no, _Span(text), None
+                continue
+            r, hits = next(answered)
             yield (line_no, r, None) if isinstance(r, TangleIdxError) else (line_no, r.query, hits)
+
+
+class _Span:
+    """A SPAN REF (CLIP:START-END), answered by segments."""
+
+    def __init__(self, text: str):
+        self.text = text
+
+
+def _query_span(index, text, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, tables,
+                render_dir, similarity) -> int:
+    """Answer one SPAN with segments; the exit status it calls for."""
+    from tangleidx.segments import resolve_span, search_segments
+
+    sq = resolve_span(index, text, skeleton_map=skeleton_map)
+    if render_dir is not None:
+        note_line(f"{sq.label}: --render draws frame queries only; not drawing segments into {render_dir}")
+    segs = search_segments(index, sq.table, k=k, swap=swap, mirror=mirror,
+                           exclude_clip=sq.clip if exclude_clip else None, similarity=similarity)
+    records = [output.segment_record(sq.label, rank, s)
+               for rank, s in enumerate([s for s in segs if s.score >= min_similarity], start=1)]
+    if fmt == "json":
+        for r in records:
+            click.echo(output.json_line(r))
+    elif fmt == "tsv":
+        if not tables:
+            click.echo(output.segment_tsv_header())
+        for r in records:
+            click.echo(output.segment_tsv_row(r))
+    elif records:
+        if tables:
+            click.echo()
+        click.echo(output.segments_table(sq.label, records))
+    if not records:
+        note_line(f"{sq.label}: no segment with score >= {min_similarity:g}")
+        return EXIT_NOTHING
+    return EXIT_OK
 
 
 # ------------------------------------------------------------------------------------------ show
