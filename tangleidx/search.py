@@ -601,6 +601,9 @@ class Searcher:
         self._summary: _MassSummary | None = None
         self._classes: np.ndarray | None = None
         self._boxes = None
+        # Arrays that other searches over the same compared table (the segment search) derive
+        # from it once, by name; held here so they live and die with the searcher.
+        self.derived: dict[str, np.ndarray] = {}
 
     @property
     def table(self) -> TangleTable:

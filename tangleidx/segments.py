@@ -232,12 +232,10 @@ class TopologyMeasure:
 
     def _cached(self, name: str, make):
         """A per-table array (of the searcher's table), made once and kept on the searcher."""
-        key = f"_segments_{name}"
-        value = getattr(self.searcher, key, None)
-        if value is None:
-            value = make(self.searcher.table)
-            setattr(self.searcher, key, value)
-        return value
+        derived = self.searcher.derived
+        if name not in derived:
+            derived[name] = make(self.searcher.table)
+        return derived[name]
 
     def _longest(self) -> int:
         """The most elements of a frame of the compared table (at least 1)."""
