@@ -37,6 +37,7 @@ import numpy as np
 from .errors import IndexFileError, InputError, RefError, TangleIdxError
 from .index import ClipRecord, Index, IndexParams, open_index
 from .refs import Query, parse_ref, resolve_ref
+from .search import Hit
 from .tanglelist import TangleTable
 
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
@@ -159,16 +160,10 @@ class ArchiveQuery:
 
 
 @dataclass(frozen=True)
-class ArchiveHit:
+class ArchiveHit(Hit):
     """One result: the :class:`~tangleidx.search.Hit` fields (``clip`` as the archive names
     it, ``row`` in its own index) and the ``index`` file it comes from."""
 
-    row: int
-    clip: str
-    frame: int
-    time: float
-    similarity: float
-    distance: float
     index: str
     member: int
     frame_time: float | None = None

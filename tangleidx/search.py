@@ -443,7 +443,9 @@ def _check_query(query: TangleTable, k: int) -> None:
         raise InputError(f"k must be a positive integer, got {k!r}")
 
 
-def _excluded_rows(index: Index, exclude_clip) -> slice | None:
+def excluded_rows(index: Index, exclude_clip) -> slice | None:
+    """The rows of the clip ``exclude_clip`` (a name or a clip id) as a slice, or None for None;
+    an unknown clip is an :class:`InputError`. Shared by the frame and the segment search."""
     if exclude_clip is None:
         return None
     if isinstance(exclude_clip, (int, np.integer)) and not isinstance(exclude_clip, bool):
@@ -697,7 +699,7 @@ class Searcher:
         variants = self.variants(query, swap, mirror)
         tables = _class_tables(variants)
         mq = _MassQuery(variants, self.mass_summary(block), self.constants)
-        excluded = _excluded_rows(index, exclude_clip)
+        excluded = excluded_rows(index, exclude_clip)
         top = _TopK(k, floor)
 
         # Blocks still in the race: those with a row outside the excluded clip.
@@ -771,7 +773,7 @@ class Searcher:
                 better = s > sims[r]
                 sims[r[better]], dists[r[better]] = s[better], d[better]
         ok = np.ones(n, dtype=bool)
-        excl = _excluded_rows(index, exclude_clip)
+        excl = excluded_rows(index, exclude_clip)
         if excl is not None:
             ok[excl] = False
         if min_similarity is not None:

@@ -22,7 +22,7 @@ from .distance import (check_similarity, graded_similarity, pose_similarity, sim
                        similarity_from_distance)
 from .errors import InputError, RefError
 from .index import Index
-from .search import KEY_SPACE, MASS_BLOCK, N_CLASSES, searcher_for, similarity_bounds
+from .search import KEY_SPACE, MASS_BLOCK, N_CLASSES, excluded_rows, searcher_for, similarity_bounds
 from .tanglelist import TangleTable
 
 MAX_OVERLAP = 0.5     # results overlap by at most this share of the shorter one
@@ -800,15 +800,8 @@ def _clip_ranges(index: Index) -> list[tuple[int, int]]:
 
 
 def _excluded(index: Index, exclude_clip) -> tuple[int, int] | None:
-    if exclude_clip is None:
-        return None
-    if isinstance(exclude_clip, (int, np.integer)) and not isinstance(exclude_clip, bool):
-        if not 0 <= int(exclude_clip) < index.n_clips:
-            raise InputError(f"exclude_clip {exclude_clip} is not a clip id (0..{index.n_clips - 1})")
-        c = index.clips[int(exclude_clip)]
-    else:
-        c = index.clip(str(exclude_clip))
-    return c.first_row, c.first_row + c.n_indexed
+    rows = excluded_rows(index, exclude_clip)
+    return None if rows is None else (rows.start, rows.stop)
 
 
 def _segments(index: Index, r: SegmentRows) -> list[Segment]:
