@@ -109,51 +109,58 @@ def _name(tangles: list[dict]) -> str:
     return "; ".join(parts)
 
 
-def _dominant(t: TangleTable, rows_mask: np.ndarray, top: int = 2) -> list[dict]:
-    """The ``top`` (pair, kind, twist) of most weighted mass over the masked frames."""
-    em = rows_mask[t.element_frame()]
-    if not em.any():
-        return []
-    mass = np.bincount(_codes(t)[em], weights=np.abs(t.gli[em]), minlength=_N_CODES)
-    order = np.lexsort((np.arange(_N_CODES), -mass))[:top]
-    total = mass.sum()
+def _dominant(t: TangleTable, cat: np.ndarray, n_cat: int, top: int = 2) -> list[list[dict]]:
+    """Per category the ``top`` (pair, kind, twist, sign) of most weighted mass over its
+    frames (one bincount over (category, code) for all)."""
+    ecat = cat[t.element_frame()]
+    mass = np.bincount(ecat * _N_CODES + _codes(t), weights=np.abs(t.gli),
+                       minlength=n_cat * _N_CODES).reshape(n_cat, _N_CODES)
+    total = mass.sum(axis=1)
+    best = np.argsort(-mass, axis=1, kind="stable")[:, :top]
     out = []
-    for c in order:
-        if mass[c] <= 0 or (out and mass[c] < 0.1 * total):   # a minor tangle does not name it
-            continue
-        rest, positive = divmod(int(c), 2)
-        pp, rest = divmod(rest, len(KIND_NAMES) * len(TWIST_NAMES))
-        k, tw = divmod(rest, len(TWIST_NAMES))
-        out.append(dict(pair=body.PATH_PAIR_NAMES[pp], kind=KIND_NAMES[k], twist=TWIST_NAMES[tw],
-                        sign="+" if positive else "-",
-                        share=round(float(mass[c] / total), 4)))
+    for k in range(n_cat):
+        found = []
+        for c in best[k]:
+            if mass[k, c] <= 0 or (found and mass[k, c] < 0.1 * total[k]):   # a minor tangle does not name it
+                continue
+            rest, positive = divmod(int(c), 2)
+            pp, rest = divmod(rest, len(KIND_NAMES) * len(TWIST_NAMES))
+            kd, tw = divmod(rest, len(TWIST_NAMES))
+            found.append(dict(pair=body.PATH_PAIR_NAMES[pp], kind=KIND_NAMES[kd], twist=TWIST_NAMES[tw],
+                              sign="+" if positive else "-", share=round(float(mass[k, c] / total[k]), 4)))
+        out.append(found)
     return out
 
 
 def _merge(graded: TangleTable, medoid_rows: np.ndarray, sizes: np.ndarray, untangled: int | None,
            min_similarity: float) -> np.ndarray:
     """Category of each group: largest group first, each joins the category whose
-    representative (its first group's medoid) is most similar, if >= min_similarity, else
-    founds one. Returns (G,) category numbers in founding order."""
+    representative (its first group's medoid) is most similar (the earliest founded of
+    equals), if >= min_similarity, else founds one. Returns (G,) category numbers in founding
+    order.
+
+    The similarity is symmetric, so each new representative is compared with every group's
+    medoid at once (one vectorised call per category, not one per group) and each group
+    keeps its best representative so far.
+    """
     n = len(sizes)
     order = np.lexsort((np.arange(n), -sizes))
     med = graded.take(medoid_rows)
     category = np.full(n, -1, dtype=np.int64)
-    reps: list[int] = []                  # group of each category's representative
+    best = np.full(n, -np.inf)
+    best_cat = np.full(n, -1, dtype=np.int64)
+    rows = np.arange(n)
+    founded = 0
     for g in order:
-        if g == untangled:
-            category[g] = len(reps)
-            reps.append(g)
+        if g != untangled and best[g] >= min_similarity:
+            category[g] = best_cat[g]
             continue
-        cands = np.array([r for r in reps if r != untangled], dtype=np.intp)
-        if len(cands):
-            s, _ = variant_similarities(med.take([g]), med, cands, "graded")
-            best = int(np.argmax(s))
-            if s[best] >= min_similarity:
-                category[g] = category[cands[best]]
-                continue
-        category[g] = len(reps)
-        reps.append(g)
+        category[g] = founded
+        if g != untangled:                # no tangled group joins the untangled category
+            s, _ = variant_similarities(med.take([g]), med, rows, "graded")
+            better = s > best
+            best[better], best_cat[better] = s[better], founded
+        founded += 1
     return category
 
 
@@ -204,14 +211,15 @@ def build_catalog(index: Index, min_similarity: float = DEFAULT_MIN_SIMILARITY,
     per_clip = np.zeros((len(counts), len(names)), dtype=np.int64)
     np.add.at(per_clip, (cat, clip), 1)
     categories = []
+    dominant = _dominant(graded, cat, len(counts))
     for k in range(len(counts)):
-        mask = cat == k
-        tangles = _dominant(graded, mask)
+        tangles = dominant[k]
         row = int(medoid_rows[rep_group[k]])
         clips = {names[j]: int(per_clip[k, j]) for j in np.lexsort((np.arange(len(names)), -per_clip[k]))
                  if per_clip[k, j]}
-        categories.append(Category(id=k, name=_name(tangles), frames=int(mask.sum()),
-                                   share=round(float(mask.sum()) / n, 4), clips=clips,
+        size = int(per_clip[k].sum())
+        categories.append(Category(id=k, name=_name(tangles), frames=size,
+                                   share=round(size / n, 4), clips=clips,
                                    spans=sorted(spans[k], key=lambda sp: (-sp.frames, sp.clip, sp.start)),
                                    medoid=f"{names[clip[row]]}:{int(fnum[row])}", tangles=tangles))
     return Catalog(n_frames=n, min_similarity=min_similarity, min_frames=min_frames,
