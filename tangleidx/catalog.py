@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import body
-from .distance import graded_table, variant_similarities
+from .distance import graded_table, measure_constants, similarity_bound, variant_similarities
 from .index import Index
 from .tanglelist import KIND_NAMES, TWIST_NAMES, TangleTable
 
@@ -146,20 +146,29 @@ def _merge(graded: TangleTable, medoid_rows: np.ndarray, sizes: np.ndarray, unta
     n = len(sizes)
     order = np.lexsort((np.arange(n), -sizes))
     med = graded.take(medoid_rows)
+    mass = med.mass
+    total = mass.sum(axis=1, dtype=np.float64)
+    offset, pose_weight = measure_constants("graded")
     category = np.full(n, -1, dtype=np.int64)
     best = np.full(n, -np.inf)
     best_cat = np.full(n, -1, dtype=np.int64)
-    rows = np.arange(n)
     founded = 0
-    for g in order:
+    for pos, g in enumerate(order):
         if g != untangled and best[g] >= min_similarity:
             category[g] = best_cat[g]
             continue
         category[g] = founded
         if g != untangled:                # no tangled group joins the untangled category
-            s, _ = variant_similarities(med.take([g]), med, rows, "graded")
-            better = s > best
-            best[better], best_cat[better] = s[better], founded
+            rest = order[pos + 1:]
+            # D >= sum over path pairs of |mass difference|: groups that cannot reach both
+            # min_similarity and their best so far are not compared exactly
+            lower = np.abs(mass[rest] - mass[g]).sum(axis=1, dtype=np.float64)
+            bound = similarity_bound(lower, total[rest] + total[g], offset, pose_weight)
+            rest = rest[bound >= np.maximum(best[rest], min_similarity)]
+            if len(rest):
+                s, _ = variant_similarities(med.take([g]), med, rest, "graded")
+                better = s > best[rest]
+                best[rest[better]], best_cat[rest[better]] = s[better], founded
         founded += 1
     return category
 
