@@ -57,6 +57,12 @@ class Catalog:
     categories: list[Category]
     timelines: dict[str, list[tuple[int, int, int, int]]]   # clip -> [(category, start, end, frames)]
 
+    def row_categories(self) -> np.ndarray:
+        """int64 (N,): each index row's category (the timelines expanded, clips in row order)."""
+        runs = [r for clip_runs in self.timelines.values() for r in clip_runs]
+        return np.repeat(np.array([r[0] for r in runs], dtype=np.int64),
+                         np.array([r[3] for r in runs], dtype=np.int64))
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["timelines"] = {c: [dict(category=k, start=s, end=e, frames=n) for k, s, e, n in runs]

@@ -105,3 +105,42 @@ def test_command_is_deterministic_and_writes_the_json(sample_index, tmp_path):
 def test_bad_similarity_is_a_usage_error(sample_index):
     result = run(["catalog", sample_index, "--min-similarity", "1.5"])
     assert result.exit_code == 2
+
+
+def test_row_categories_agree_with_the_category_sizes(catalog):
+    rows = catalog.row_categories()
+    assert np.bincount(rows).tolist() == [c.frames for c in catalog.categories]
+
+
+@pytest.fixture(scope="module")
+def eval_index(tmp_path_factory):
+    from tangleidx import evalset
+
+    folder = tmp_path_factory.mktemp("catalog_evalset")
+    evalset.generate(folder, clips=4, n_frames=8)
+    result = run(["build", folder, "-o", folder / "eval.h5", "-q", "-j", "1"])
+    assert result.exit_code == 0, result.stderr
+    with open_index(folder / "eval.h5") as ix:
+        yield ix.load(), folder / "labels.csv"
+
+
+def test_tangled_categories_are_pure_on_the_labelled_set(eval_index):
+    from tangleidx.evaluate import read_labels
+
+    index, labels_path = eval_index
+    labels = read_labels(labels_path, index)
+    catalog = build_catalog(index)
+    rows = catalog.row_categories()
+    majority = total = 0
+    for c in catalog.categories:
+        if c.name == UNTANGLED:    # several kinds (handshake, hand on shoulder) have no tangle at all
+            continue
+        codes = labels.code[rows == c.id]
+        codes = codes[codes >= 0]
+        majority += int(np.bincount(codes).max()) if len(codes) else 0
+        total += len(codes)
+    purity = majority / total
+    # the bar: at least 0.9 of a category's frames from its majority label (measured
+    # 0.988 here, 57 categories for 11 labels; at S = 0.3 it falls to 0.76: the test can fail)
+    assert purity >= 0.9, (purity, len(catalog.categories), len(labels.names))
+    assert len(catalog.categories) >= len(labels.names) - 3   # the 4 untangled labels share one
