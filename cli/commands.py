@@ -201,9 +201,13 @@ def _stdin_refs():
 @click.option("--animate", is_flag=True,
               help="With --render: also DIR/query-<ref>-<rank>.gif, each result's clip from 0.5 s "
                    "before the match to 0.5 s after.")
+@click.option("--export", "export_dir", type=click.Path(path_type=Path), metavar="DIR",
+              help="For a SPAN: also cut each result segment out of its clip's BVH files into DIR "
+                   "(created if missing), as 'tangleidx export' does.")
+@click.option("--force", is_flag=True, help="With --export: overwrite files that exist already.")
 @click.pass_context
 def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, method, min_similarity, exclude_clip,
-          similarity, skeleton_map, render_dir, animate):
+          similarity, skeleton_map, render_dir, animate, export_dir, force):
     """Find the indexed frames whose tangles are most like the frame REF.
 
     Results are exact: the same top-k as comparing the query with every indexed frame, best
@@ -214,6 +218,8 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, method, min_s
 
     if animate and render_dir is None:
         raise click.UsageError("--animate needs --render DIR (the folder for the GIFs)")
+    if force and export_dir is None:
+        raise click.UsageError("--force goes with --export DIR")
     archive, (ref,) = open_archive(operands, indexes, rest=1)
     use_scheduler(ctx, archive, scheduler)
     if render_dir is not None:
@@ -249,7 +255,8 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, method, min_s
                 continue
             try:
                 status = max(status, _query_span(archive.index(0), q.text, k, fmt, swap, mirror, min_similarity,
-                                                 exclude_clip, skeleton_map, tables, render_dir, similarity))
+                                                 exclude_clip, skeleton_map, tables, render_dir, similarity,
+                                                 export_dir, force))
             except TangleIdxError as exc:
                 if not batch:
                     raise
@@ -264,6 +271,8 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, method, min_s
             click.echo(f"tangleidx: error: stdin line {line_no}: {q}", err=True)
             status = EXIT_BAD
             continue
+        if export_dir is not None:
+            note_line(f"{q.label}: --export cuts the segments of a SPAN query; not exporting a frame REF")
         if q.table.n_elements == 0 and similarity == "paper" and method != "joints":   # graded: ordered by pose
             untangled.append(q.label)
         records = [output.hit_record(q.label, rank, h, getattr(h, "frame_time", None)
@@ -361,17 +370,15 @@ class _Span:
 
 
 def _query_span(index, text, k, fmt, swap, mirror, min_similarity, exclude_clip, skeleton_map, tables,
-                render_dir, similarity) -> int:
-    """Answer one SPAN with segments; the exit status it calls for."""
+                render_dir, similarity, export_dir=None, force=False) -> int:
+    """Answer one SPAN with segments (and draw or export them); the exit status it calls for."""
     from tangleidx.segments import resolve_span, search_segments
 
     sq = resolve_span(index, text, skeleton_map=skeleton_map)
-    if render_dir is not None:
-        note_line(f"{sq.label}: --render draws frame queries only; not drawing segments into {render_dir}")
     segs = search_segments(index, sq.table, k=k, swap=swap, mirror=mirror,
                            exclude_clip=sq.clip if exclude_clip else None, similarity=similarity)
-    records = [output.segment_record(sq.label, rank, s)
-               for rank, s in enumerate([s for s in segs if s.score >= min_similarity], start=1)]
+    kept = [s for s in segs if s.score >= min_similarity]
+    records = [output.segment_record(sq.label, rank, s) for rank, s in enumerate(kept, start=1)]
     if fmt == "json":
         for r in records:
             click.echo(output.json_line(r))
@@ -387,6 +394,17 @@ def _query_span(index, text, k, fmt, swap, mirror, min_similarity, exclude_clip,
     if not records:
         note_line(f"{sq.label}: no segment with score >= {min_similarity:g}")
         return EXIT_NOTHING
+    if render_dir is not None:
+        from tangleidx.animation import render_segments
+        strips = render_segments(index, sq.label, kept, render_dir)
+        note_line(f"wrote {len(strips)} strip{'s' if len(strips) != 1 else ''} (start, middle, end frames) "
+                  f"into {render_dir}")
+    if export_dir is not None:
+        from tangleidx.export import export_segment
+
+        from .export_commands import exported_line
+        for s in kept:
+            note_line(exported_line(export_segment(index, s, export_dir, force=force)))
     return EXIT_OK
 
 

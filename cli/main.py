@@ -1,4 +1,4 @@
-"""Entry point of the `tangleidx` command: build, query, show, info, verify, render, timeline, graph, synth.
+"""Entry point of the `tangleidx` command: build, query, show, info, verify, render, timeline, graph, synth, export.
 
 In: command-line arguments (and REFs on stdin for ``query INDEX -``). Out: results on stdout;
 progress bars, warnings and errors on stderr; the exit status 0 (success), 1 (ran but found
@@ -20,7 +20,7 @@ import sys
 
 import click
 
-from . import commands, eval_commands, graph_commands, viz_commands
+from . import commands, eval_commands, export_commands, graph_commands, viz_commands
 from .common import CLIError, Interrupted, Terminated, epilog, sigterm_raises
 from .exit_codes import EXIT_BROKEN_PIPE, EXIT_TEXT
 
@@ -128,7 +128,7 @@ def main() -> None:
 
 
 for _command in (*commands.COMMANDS, *viz_commands.COMMANDS, *graph_commands.COMMANDS,
-                 *eval_commands.COMMANDS):
+                 *eval_commands.COMMANDS, *export_commands.COMMANDS):
     main.add_command(_command)
 
 

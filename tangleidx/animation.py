@@ -254,3 +254,24 @@ def animate_span(index, span: Span, out: str | Path, view="auto", size: tuple[in
     return draw_animation(pa, pb, span.frames, span.frame_time, out, name=f"clip {span.clip}",
                           threshold=index.params.threshold, view=view, size=size or ANIMATION_SIZE,
                           progress=progress)
+
+
+def segment_strip_frames(start: int, end: int) -> np.ndarray:
+    """The start, middle and end frame of a segment (fewer when it is shorter than three)."""
+    return np.unique(np.array([start, (start + end) // 2, end], dtype=np.int64))
+
+
+def render_segments(index, label: str, segments: Sequence, folder: str | Path, view="auto") -> list[Path]:
+    """One strip per result segment of SPAN query ``label``: its start, middle and end frames
+    (:func:`segment_strip_frames`), ``folder/query-<label>-<rank>.png`` (``<label>`` made a safe
+    file name, rank 01, 02, ...; ``folder`` created if missing). Returns the paths written."""
+    render.require_matplotlib()
+    folder = render.picture_folder(folder)
+    stem = f"query-{render.safe_name(label)}"
+    width = max(2, len(str(len(segments))))
+    written = []
+    for rank, s in enumerate(segments, start=1):
+        c = index.clip(s.clip)
+        span = Span(c.name, segment_strip_frames(s.start, s.end), float(c.frame_time), f"{s.clip}:{s.start}-{s.end}")
+        written.append(animate_span(index, span, folder / f"{stem}-{rank:0{width}d}.png", view=view).path)
+    return written
