@@ -137,6 +137,7 @@ def _stdin_refs():
     "  printf 'hug:10\\npiggyback:30\\n' | tangleidx query samples.h5 - --format tsv",
     "  tangleidx query samples.h5 - --format json < refs.txt | jq -r '.clip'",
     "  tangleidx query samples.h5 headlock:36-89 -k 5 --exclude-clip",
+    "  tangleidx query samples.h5 headlock:36-89 -k 3 --export cuts/ --render pictures/",
     "",
     "REF forms (split at the LAST ':' or '@', so clip names may contain both):",
     "  CLIP:FRAME        frame number as in the clip's file (0 = first frame);",
@@ -154,6 +155,8 @@ def _stdin_refs():
     "  Segment columns: rank, clip, start, end, start/end time, score (1 - the DTW cost",
     "  per unit of path length, docs/ALGORITHM.md 'Segment queries'), length (aligned",
     "  frame pairs); JSON and TSV add the frame fields of the segment's first frame.",
+    "  --render DIR: a strip of each result's start, middle and end frames;",
+    "  --export DIR: each result cut out of its clip's BVH files (see 'export').",
     "",
     "Output columns: query, rank, clip, frame, time (seconds), similarity",
     "(1 - D/(M1+M2): 1 = same tangles), distance D (TangleList edit distance).",
@@ -166,8 +169,9 @@ def _stdin_refs():
     exits={EXIT_OK: None,
            EXIT_NOTHING: "ran but some REF had no result at or above --min-similarity (the "
                          "others are still printed)",
-           EXIT_BAD: "bad usage or bad input: bad REF, unreadable BVH files, not an index (in a "
-                     "stdin batch: some line; the others are still answered)",
+           EXIT_BAD: "bad usage or bad input: bad REF, unreadable BVH files, not an index, an "
+                     "--export file that exists already (in a stdin batch: some line; the others "
+                     "are still answered)",
            EXIT_INTERRUPTED: None, EXIT_BROKEN_PIPE: None},
 ))
 @click.argument("operands", nargs=-1, metavar="[INDEX] REF")

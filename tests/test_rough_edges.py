@@ -110,7 +110,8 @@ def test_timeline_offers_did_you_mean_like_query(sample_index, tmp_path):
 # a file and name it on stderr); 1 where "ran but found nothing" has a meaning.
 EXITS = {"build": {0, 2, 130, 141}, "query": {0, 1, 2, 130, 141}, "show": {0, 2, 130, 141},
          "info": {0, 2, 130, 141}, "verify": {0, 2, 130, 141}, "render": {0, 2, 130},
-         "timeline": {0, 2, 130}, "graph": {0, 1, 2, 130, 141}, "synth": {0, 2, 130, 141}}
+         "timeline": {0, 2, 130}, "graph": {0, 1, 2, 130, 141}, "synth": {0, 2, 130, 141},
+         "export": {0, 2, 130}}
 
 
 def _exit_block(args) -> dict[int, str]:
