@@ -18,14 +18,13 @@ from __future__ import annotations
 
 import os
 import re
-import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 from typing import Callable
 
-PACKAGE = Path(__file__).resolve().parent
+PACKAGE = Path(__file__).resolve().parent.parent
 _CACHED = re.compile(r"@njit\([^)]*cache=True")
 
 
@@ -118,14 +117,14 @@ def warm_up() -> float:
     clip in a temporary folder; returns the seconds it took."""
     import numpy as np
 
-    from .build import build_index
-    from .descriptor import tangled_segments
-    from .index import open_index
-    from .pairing import find_pairs
-    from .refs import resolve_ref
-    from .samples import generate
-    from .search import search
-    from .skeleton import load_character
+    from ..build import build_index
+    from ..descriptor import tangled_segments
+    from ..index import open_index
+    from ..pairing import find_pairs
+    from ..refs import resolve_ref
+    from ..samples import generate
+    from ..search import search
+    from ..skeleton import load_character
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="tangleidx-warmup-") as tmp:
@@ -145,28 +144,3 @@ def warm_up() -> float:
         tangled_segments(a[40], b[40])
         np.asarray(a).sum()
     return time.perf_counter() - t0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m tangleidx.warmup [--if-cold]``: compile the kernels now (with ``--if-cold``
-    only when :func:`kernel_cache_is_cold`); one line on stderr, as ``python -m tangleidx.samples``
-    is this module's own command line."""
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m tangleidx.warmup",
-                                     description="Compile tangleidx's numba kernels ahead of the first command.")
-    parser.add_argument("--if-cold", action="store_true", help="do nothing when the kernels are cached already")
-    args = parser.parse_args(argv)
-    cold = kernel_cache_is_cold()
-    if args.if_cold and not cold:
-        return 0
-    if cold:
-        print("tangleidx: compiling the kernels, once, about 20 s ...", file=sys.stderr, flush=True)
-    seconds = warm_up()
-    state = "compiled" if cold else "were already compiled; loaded"
-    print(f"tangleidx: kernels {state} ({seconds:.1f} s)", file=sys.stderr)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -12,20 +12,18 @@ how they are made: docs/RETRIEVAL.md ("The evaluation set").
 
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
 
-from .bvh_io import Motion, write_bvh
-from .errors import InputError, TangleIdxError
-from .kinematics import forward_kinematics
-from .samples import (FRAME_TIME, Body, Rig, cmu_rig, floor_xz, hang, mixamo_rig, neck_ring,
+from ..bvh_io import Motion, write_bvh
+from ..errors import InputError
+from ..kinematics import forward_kinematics
+from ..samples import (FRAME_TIME, Body, Rig, cmu_rig, floor_xz, hang, mixamo_rig, neck_ring,
                       plant_legs, rotate, scene_front_headlock, scene_hug, scene_piggyback,
                       scene_walk_assist, unit, wave, yaw_matrix)
-from . import body as _body
+from .. import body as _body
 
 __all__ = ["KINDS", "HARD_NEGATIVES", "DEFAULT_CLIPS", "DEFAULT_FRAMES", "DEFAULT_SEED",
            "NOISE_CM", "make_clip", "generate", "main"]
@@ -315,26 +313,3 @@ def generate(out_dir: str | Path, clips: int = DEFAULT_CLIPS, n_frames: int = DE
     labels.write_text("\n".join(lines) + "\n", encoding="utf-8")
     written.append(labels)
     return written
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``python -m tangleidx.evalset OUT_DIR [--clips N] [--frames F] [--seed S]``."""
-    parser = argparse.ArgumentParser(prog="python -m tangleidx.evalset",
-                                     description="Write the labelled evaluation set (BVH pairs + labels.csv).")
-    parser.add_argument("out_dir")
-    parser.add_argument("--clips", type=int, default=DEFAULT_CLIPS, help="clips per kind")
-    parser.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help="frames per clip")
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
-    args = parser.parse_args(argv)
-    if args.clips < 1 or args.frames < 2:
-        parser.error("--clips must be >= 1 and --frames >= 2")
-    try:
-        paths = generate(args.out_dir, args.clips, args.frames, args.seed)
-    except TangleIdxError as exc:
-        parser.error(str(exc))
-    print(f"wrote {len(paths) - 1} BVH files and {paths[-1]}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
