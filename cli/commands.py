@@ -250,30 +250,19 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, method, min_s
     for line_no, q, hits in answers:
         seen += 1
         if isinstance(q, _Span):       # CLIP:START-END etc.: segments (tangleidx.segments), one index
-            if len(archive) > 1:
-                if not batch:
-                    raise CLIError(f"{q.text}: segment queries search one index; give a single INDEX")
-                click.echo(f"tangleidx: error: stdin line {line_no}: {q.text}: segment queries search one "
-                           "index", err=True)
-                status = EXIT_BAD
-                continue
             try:
+                if len(archive) > 1:
+                    raise CLIError(f"{q.text}: segment queries search one index; give a single INDEX")
                 status = max(status, _query_span(archive.index(0), q.text, k, fmt, swap, mirror, min_similarity,
                                                  exclude_clip, skeleton_map, tables, render_dir, similarity,
                                                  export_dir, force))
-            except TangleIdxError as exc:
-                if not batch:
-                    raise
-                click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
-                status = EXIT_BAD
+            except (TangleIdxError, CLIError) as exc:
+                status = _batch_error(batch, line_no, exc)
                 continue
             tables += 1
             continue
         if isinstance(q, TangleIdxError):
-            if not batch:
-                raise q
-            click.echo(f"tangleidx: error: stdin line {line_no}: {q}", err=True)
-            status = EXIT_BAD
+            status = _batch_error(batch, line_no, q)
             continue
         if export_dir is not None:
             note_line(f"{q.label}: --export cuts the segments of a SPAN query; not exporting a frame REF")
@@ -307,10 +296,7 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, method, min_s
                 pictures = render_query_results(archive.index(0), q, hits, render_dir, skeleton_map=skeleton_map,
                                                 animate=animate)
             except TangleIdxError as exc:
-                if not batch:
-                    raise
-                click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
-                status = EXIT_BAD
+                status = _batch_error(batch, line_no, exc)
                 continue
             gifs = sum(p.suffix == ".gif" for p in pictures)
             still = len(pictures) - 1 - gifs
@@ -321,6 +307,15 @@ def query(ctx, operands, indexes, scheduler, k, fmt, swap, mirror, method, min_s
     if untangled:
         note_line(output.untangled_note(untangled))
     ctx.exit(status)
+
+
+def _batch_error(batch: bool, line_no, exc: Exception) -> int:
+    """A REF's error: raised for a single REF (the command's one-line error), else reported for
+    its stdin line so the batch goes on; returns the batch's status for it."""
+    if not batch:
+        raise exc
+    click.echo(f"tangleidx: error: stdin line {line_no}: {exc}", err=True)
+    return EXIT_BAD
 
 
 def _joint_answers(index, refs, skeleton_map, k, swap, mirror, min_similarity, exclude_clip):
